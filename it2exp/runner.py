@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import functools
 import hashlib
+import json
 import logging
 import multiprocessing
 import os
@@ -176,11 +178,21 @@ class Preflight(Callback):
 
 
 # ----- simulation -----------------------------------------------------------------------
+@functools.lru_cache(maxsize=4)
+def _worker_config(container_json: str) -> DictConfig:
+    """typed_config of a job's config, built once per worker process (the merge into the
+    schema costs ~0.2 s, several ms per run at the default batch size); read-only, since
+    every batch of the job shares it."""
+    config = typed_config(json.loads(container_json))
+    OmegaConf.set_readonly(config, True)
+    return config
+
+
 def _run_batch_worker(container: dict, seeds: list[int]) -> list[dict]:
-    """Worker-process entry: rebuild the typed config and simulate one batch."""
+    """Worker-process entry: the job's typed config (cached) and one simulated batch."""
     from .experiment import run_batch
 
-    return run_batch(typed_config(container), list(seeds))
+    return run_batch(_worker_config(json.dumps(container, sort_keys=True)), list(seeds))
 
 
 def batches(seeds: list[int], batch_size: int) -> list[list[int]]:

@@ -228,3 +228,42 @@ def test_arrays_that_do_not_fit_the_plant_raise_value_error():
         simulate_compiled(plant, controller, scenario, settings, x0, x_hat0, Theta0[:, :, :-1])
     with pytest.raises(ValueError, match="x_hat0"):
         simulate_compiled(plant, controller, scenario, settings, x0, x_hat0[:, :-1], Theta0)
+
+
+# ----------------------------------------------------------------------------- approximators, bit for bit
+def approximators():
+    from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
+
+    rules = RuleBase.from_layout(4, np.linspace(-3.0, 3.0, 7), "diagonal", sigma=2.0, delta=0.5)
+    return [IT2Approximator(rules), IT2Approximator(rules, reducer="nie_tan", half=False), Type1Approximator(rules)]
+
+
+@pytest.mark.parametrize("index", [0, 1, 2], ids=["it2-exact", "it2-nie-tan-w1", "type1"])
+def test_evaluate_compiled_is_the_approximators_evaluate_bit_for_bit(index):
+    from it2exp.compiled import evaluate_compiled
+
+    approximator = approximators()[index]
+    rng = np.random.default_rng(index)
+    x = rng.normal(0.0, 2.0, (500, 4))
+    x[:5] = 60.0  # every rule's firing underflows to 0: the uniform basis
+    theta = rng.normal(size=(500, 6, approximator.n_params))
+    theta[5:50] = np.round(theta[5:50])  # tied consequents, as the paper's initial values
+    for got, want in zip(evaluate_compiled(approximator, x, theta), approximator.evaluate(x, theta)):
+        assert got.shape == want.shape and np.array_equal(got, want)
+    # leading axes broadcast as in evaluate: one theta for a (2, 3) grid of states
+    grid, one = x[:6].reshape(2, 3, 4), theta[0]
+    for got, want in zip(evaluate_compiled(approximator, grid, one), approximator.evaluate(grid, one)):
+        assert got.shape == want.shape and np.array_equal(got, want)
+
+
+def test_evaluate_compiled_validates_as_evaluate_does():
+    from it2exp.compiled import evaluate_compiled
+
+    approximator = approximators()[0]
+    theta = np.zeros((6, approximator.n_params))
+    with pytest.raises(ValueError, match="x must be finite"):
+        evaluate_compiled(approximator, np.array([np.nan, 0, 0, 0]), theta)
+    with pytest.raises(ValueError, match="theta must have shape"):
+        evaluate_compiled(approximator, np.zeros(4), theta[:, :-1])
+    with pytest.raises(NotImplementedError, match="approximator"):
+        evaluate_compiled(object(), np.zeros(4), theta)

@@ -1,5 +1,6 @@
 """A numba engine for the closed loop: `simulate_compiled` computes what it2exp.sim.simulate
-computes (same arguments, same Result), fast (benchmarks/bench_closed_loop.py).
+computes (same arguments, same Result), fast (benchmarks/bench_closed_loop.py);
+`evaluate_compiled` computes an approximator's `evaluate` (benchmarks/bench_fuzzy.py).
 
 Supported: every plant of it2exp.plants (the table in plants.py), the IT2 approximator with
 any reducer (exact or Nie-Tan, with or without the 1/2 of (24)) and the type-1 one, the
@@ -20,6 +21,6 @@ it2exp/compiled/__pycache__ or NUMBA_CACHE_DIR).
 A non-finite stage state propagates NaN and the run is marked diverged at the end of
 that step, as in `simulate` (whose hot loop uses the unvalidated forms).
 """
-from .engine import simulate_compiled
+from .engine import evaluate_compiled, simulate_compiled
 
-__all__ = ["simulate_compiled"]
+__all__ = ["evaluate_compiled", "simulate_compiled"]

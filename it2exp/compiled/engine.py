@@ -14,12 +14,12 @@ import functools
 import numpy as np
 
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
-from ..fuzzy.approximator import IT2Approximator, Type1Approximator
+from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_evaluation
 from ..fuzzy.typereduce import EXACT_METHODS
 from ..plants import Plant
 from ..sim import Result
 from .kernels import (CONSTANT_DELAY, EXP, EXPM1, IT2_EXACT, IT2_NIE_TAN, NO_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP,
-                      TYPE1, Model, Outputs, numpy_cube, numpy_unary, reference_table, run_all)
+                      TYPE1, Model, Outputs, evaluate_batch, numpy_cube, numpy_unary, reference_table, run_all)
 from .plants import pack_parameters, plant_kernel
 
 
@@ -80,6 +80,22 @@ def _approximator_fields(approximator) -> dict:
     shape = rules.centres.shape
     return dict(approximator=kind, weight=weight, centres=_array(rules.centres),
                 delta=_array(np.broadcast_to(rules.delta, shape)), sigma=_array(np.broadcast_to(rules.sigma, shape)))
+
+
+def evaluate_compiled(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
+    """approximator.evaluate(x, theta) (IT2Approximator or Type1Approximator) by the engine's
+    kernel: the same values (..., K) and regressor (..., K, p), to the bit, one state after
+    another. Inputs are validated as `evaluate` validates them."""
+    fields = _approximator_fields(approximator)
+    x, theta = _checked_evaluation(x, theta, approximator.n_inputs, approximator.n_params)
+    leading = np.broadcast_shapes(x.shape[:-1], theta.shape[:-2])
+    K, p = theta.shape[-2:]
+    x_rows = _array(np.broadcast_to(x, leading + x.shape[-1:]).reshape(-1, x.shape[-1]))
+    theta_rows = _array(np.broadcast_to(theta, leading + (K, p)).reshape(-1, K, p))
+    values, regressor = np.empty((x_rows.shape[0], K)), np.empty((x_rows.shape[0], K, p))
+    evaluate_batch(fields["approximator"], fields["weight"], x_rows, theta_rows, fields["centres"], fields["delta"],
+                   fields["sigma"], numpy_loops(), values, regressor)
+    return values.reshape(leading + (K,)), regressor.reshape(leading + (K, p))
 
 
 def _nominal_fields(controller, N: int) -> dict:

@@ -21,7 +21,8 @@ each cached function, not on those of the functions it calls.
    through their addresses (`numpy_unary`, `numpy_cube`): they differ from the C library's
    in the last bit for a few per cent of arguments. sin, cos, log and sqrt are the C
    library's, as numpy's float64 loops are.
-2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), for one state.
+2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), for one state (`evaluate`), or for
+   each state of a batch (`evaluate_batch`, behind engine.evaluate_compiled).
 3. F(x), G(x) of every plant of it2exp.plants, from packed parameters (plants.py).
 4. The closed loop. `run` integrates one run exactly as `simulate` integrates each row of
    its batch: RK4 with the control law at every stage (or held over the step, zoh), the
@@ -57,6 +58,10 @@ from numba.extending import intrinsic
 # per-run set-up, and sums of more than 128 terms) switch it back on.
 kernel = njit(cache=True, error_model="numpy", _nrt=False)
 allocating = njit(cache=True, error_model="numpy", _nrt=True)
+# Kernels that take the Model or a Workspace are inlined into their callers (numba's IR
+# inlining; the arithmetic is unchanged): numba passes a tuple argument member by member,
+# and those hundreds of scalars per call cost more than the work in them.
+inlined = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
 @intrinsic
@@ -101,7 +106,7 @@ def _numpy_loop(loops, which, count, scratch):
     _call_ufunc_loop(loops[which, 0], base, base + 24, base + 32, loops[which, 1])
 
 
-@kernel
+@inlined
 def numpy_unary(loops, which, a, start, count, scratch):
     """numpy's exp or expm1 (which = EXP, EXPM1) of a[start:start + count], in place,
     contiguous like the reference's arrays."""
@@ -185,7 +190,7 @@ def np_sum(a, count):
     return 0.0 + (_pairwise_block(a, 0, count) if count <= 128 else _pairwise_halves(a, 0, count))
 
 
-@kernel
+@inlined
 def einsum_dot(a, a_start, b, b_start, n):
     """np.einsum("...i,...i->...") of the contiguous rows a[a_start:a_start + n], b[b_start:
     b_start + n]: Σ a_i b_i in numpy's lane order."""
@@ -204,7 +209,7 @@ def einsum_dot(a, a_start, b, b_start, n):
     return 0.0 + (even + odd)
 
 
-@kernel
+@inlined
 def einsum_total(a, start, n):
     """np.einsum("...i->...") of the contiguous row a[start:start + n]: Σ a_i in numpy's lane order."""
     even = odd = 0.0
@@ -250,7 +255,7 @@ def all_finite(a):
     return True
 
 
-@kernel
+@inlined
 def lu_factor(a, pivots):
     """In-place LU with partial pivoting of the (m, m) matrix a, as OpenBLAS's getf2.
 
@@ -293,7 +298,7 @@ def lu_factor(a, pivots):
     return regular
 
 
-@kernel
+@inlined
 def lu_solve(a, pivots, b):
     """Solve (LU) x = P b in place in b, as OpenBLAS's getrs for one right-hand side."""
     m = a.shape[0]
@@ -310,7 +315,7 @@ def lu_solve(a, pivots, b):
             b[r] = fma(-b[i], a[r, i], b[r])
 
 
-@kernel
+@inlined
 def gain_is_invertible(lu, regular):
     """|det| > 1e-300 with det from the LU factors as numpy forms it (sign·exp(Σ log|u_ii|))."""
     if not regular:
@@ -328,7 +333,7 @@ def gain_is_invertible(lu, regular):
 IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 
 
-@kernel
+@inlined
 def firing_interval(x, x_start, centres, delta, sigma, lower, upper, terms_lower, terms_upper, loops, scratch):
     """RuleBase._firing_interval at x[x_start:x_start + n], (17)-(19): product t-norm as exp
     of a sum of log MFs."""
@@ -346,7 +351,7 @@ def firing_interval(x, x_start, centres, delta, sigma, lower, upper, terms_lower
     numpy_unary(loops, EXP, upper, 0, n_rules, scratch)
 
 
-@kernel
+@inlined
 def firing_type1(x, x_start, centres, sigma, firing, terms, loops, scratch):
     """RuleBase._firing_type1 at x[x_start:x_start + n]: product of the Gaussians at the centres."""
     n_rules, n = centres.shape
@@ -358,7 +363,7 @@ def firing_type1(x, x_start, centres, sigma, firing, terms, loops, scratch):
     numpy_unary(loops, EXP, firing, 0, n_rules, scratch)
 
 
-@kernel
+@inlined
 def uniform_if_unfired(lower, upper):
     """typereduce._uniform_if_unfired: an all-zero firing becomes unit firing (ξ = 1/M)."""
     for r in range(upper.size):
@@ -381,7 +386,7 @@ def _complex_less(a_real, a_imag, b_real, b_imag):
     return b_real != b_real
 
 
-@kernel
+@inlined
 def sort_with(y, width, order):
     """typereduce._sorted_with as a permutation: `order` lists the rules in ascending y + i·width.
 
@@ -402,7 +407,7 @@ def sort_with(y, width, order):
         order[j] = current
 
 
-@kernel
+@inlined
 def exact_side(y, lower, upper, width, lower_total, order, xi):
     """One side of typereduce._basis(exact=True), (20)/(22): ξ of the minimising corner.
 
@@ -429,7 +434,7 @@ def exact_side(y, lower, upper, width, lower_total, order, xi):
         xi[r] = (upper[r] if y[r] <= threshold else lower[r]) / den  # (22)-(23)
 
 
-@kernel
+@inlined
 def normalised(f, xi):
     """typereduce._normalised: ξ = f / Σf."""
     total = einsum_total(f, 0, f.size)
@@ -437,7 +442,7 @@ def normalised(f, xi):
         xi[r] = f[r] / total
 
 
-@kernel
+@inlined
 def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma, values, regressor, ws, loops):
     """IT2Approximator.evaluate / Type1Approximator.evaluate at one state, (22)-(28).
 
@@ -494,7 +499,7 @@ def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma
 ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
 
 
-@kernel
+@inlined
 def _arm(p, x, F, G, vertical):
     """Robot2Dof (64)-(66) (vertical: plus gravity): G = M⁻¹, F = sign · M⁻¹ (C q̇ [+ g(q)]).
 
@@ -541,7 +546,7 @@ def _belt_mass(p, x, F, G, loops, scratch, values):
     G[1, 0], G[1, 1] = 0.0, p[8]
 
 
-@kernel
+@inlined
 def drift_and_gain(kind, parameters, row, x, x_start, F, G, loops, scratch, values):
     """F(x) (m,) and G(x) (m, m) of plant `kind` with the parameters parameters[row], at the
     state x[x_start:x_start + n], into F and G (loops, scratch, values: for numpy_cube)."""
@@ -596,17 +601,36 @@ NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
 
 @allocating
-def _workspace(md):
-    """Scratch arrays of one run (allocated once per run, never in the step loop)."""
-    n, m, M, K, p = md.n, md.m, md.centres.shape[0], md.K, md.p
+def _fuzzy_workspace(n, M, K):
+    """Scratch of `evaluate` for n inputs, M rules and K outputs; the sort orders start as the identity."""
     orders = np.empty((K, 2, M), dtype=np.int64)  # sort permutations per output and side
     for i in range(K):
         for side in range(2):
             for r in range(M):
                 orders[i, side, r] = r
-    fuzzy = FuzzyWorkspace(np.empty(M), np.empty(M), np.empty(M), np.empty(M), np.empty(M),  # lower … xi_right
-                           np.empty(M), orders, np.empty(n), np.empty(n),  # y, orders, terms
-                           np.empty(8, dtype=np.int64))  # loop_scratch
+    return FuzzyWorkspace(np.empty(M), np.empty(M), np.empty(M), np.empty(M), np.empty(M),  # lower … xi_right
+                          np.empty(M), orders, np.empty(n), np.empty(n),  # y, orders, terms
+                          np.empty(8, dtype=np.int64))  # loop_scratch
+
+
+@allocating
+def evaluate_batch(kind, weight, x, theta, centres, delta, sigma, loops, values, regressor):
+    """`evaluate` at every state of a batch: x (N, n), theta (N, K, p) C-contiguous, into
+    values (N, K) and regressor (N, K, p) (IT2Approximator/Type1Approximator.evaluate)."""
+    N, n = x.shape
+    K, p = theta.shape[1], theta.shape[2]
+    ws = _fuzzy_workspace(n, centres.shape[0], K)
+    x_flat, theta_flat = x.reshape(N * n), theta.reshape(N * K * p)
+    for i in range(N):
+        evaluate(kind, weight, x_flat, i * n, theta_flat, i * K * p, centres, delta, sigma, values[i], regressor[i],
+                 ws, loops)
+
+
+@allocating
+def _workspace(md):
+    """Scratch arrays of one run (allocated once per run, never in the step loop)."""
+    n, m, K, p = md.n, md.m, md.K, md.p
+    fuzzy = _fuzzy_workspace(n, md.centres.shape[0], K)
     return Workspace(
         fuzzy, np.empty(K), np.empty((K, p)),  # values, regressor
         np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(m),  # y … y_m_r
@@ -620,14 +644,14 @@ def _workspace(md):
         np.empty(m), np.empty(8, dtype=np.int64), np.empty(3))  # grow (backlash), loop_scratch, loop_values
 
 
-@kernel
+@inlined
 def _copy(source, source_start, target, target_start, count):
     for j in range(count):
         target[target_start + j] = source[source_start + j]
 
 
 # ----------------------------------------------------------------------------- linear algebra
-@kernel
+@inlined
 def _vecmat(v, v_start, M, out, out_start, accumulate):
     """batched.vecmat for one row: v[v_start:] @ M, summed in order, into out[out_start:]
     (accumulate: added to what is there, the next term of a sum of vecmat's)."""
@@ -638,13 +662,13 @@ def _vecmat(v, v_start, M, out, out_start, accumulate):
         out[out_start + j] = out[out_start + j] + total if accumulate else total
 
 
-@kernel
+@inlined
 def _fill(a, value):
     for j in range(a.size):
         a[j] = value
 
 
-@kernel
+@inlined
 def _solve_gain(md, G, v, matrix, rhs, pivots, u):
     """Controller.solve_gain: u = [Ĝ + G₀]⁻¹ v, Tikhonov-regularised when ε is set (Remark 3);
     NaN when the matrix is non-finite or singular."""
@@ -676,7 +700,7 @@ def _solve_gain(md, G, v, matrix, rhs, pivots, u):
 
 
 # ----------------------------------------------------------------------------- projection
-@kernel
+@inlined
 def _sum_of_products(a, a_start, b, b_start, count, terms):
     """np.sum(a * b) over count contiguous entries."""
     for j in range(count):
@@ -684,7 +708,7 @@ def _sum_of_products(a, a_start, b, b_start, count, terms):
     return np_sum(terms, count)
 
 
-@kernel
+@inlined
 def _project(X, start, dX, count, threshold, terms):
     """project, (46)-(47), on the block X[start:start + count] and its update dX[start:…]:
     on the sphere ‖Θ‖² ≥ D²(1 − 1e-9) an outward update loses its radial part."""
@@ -696,7 +720,7 @@ def _project(X, start, dX, count, threshold, terms):
             dX[j] = dX[j] - scale * X[j]
 
 
-@kernel
+@inlined
 def _clip_to_ball(X, start, count, radius, terms):
     """clip_to_ball on the block X[start:start + count]: ‖Θ‖ > D is rescaled onto the sphere."""
     norm = math.sqrt(_sum_of_products(X, start, X, start, count, terms))
@@ -707,7 +731,7 @@ def _clip_to_ball(X, start, count, radius, terms):
 
 
 # ----------------------------------------------------------------------------- control laws
-@kernel
+@inlined
 def _laws(md, ws, run, X, use_hold, dX):
     """Controller.laws, (29)-(31), (40)-(47), into ws.u and dX[n:] (x̂̇, θ̂₀̇, Θ̇).
 
@@ -813,7 +837,7 @@ def reference_table(scale, shift, omega, phase, offset, relative_degrees, dt, n_
     return table
 
 
-@kernel
+@inlined
 def _tau(md, t):
     """τ(t) of the delay policy (delay.py)."""
     if md.delay_kind == CONSTANT_DELAY:
@@ -826,7 +850,7 @@ def _tau(md, t):
     return 0.0 if 0.0 > raw else raw
 
 
-@kernel
+@inlined
 def _history_push(md, ws, X, dX):
     """HistoryBuffer.push of (x, ẋ) at the next grid point."""
     slot = ws.history_count[0] % ws.history_x.shape[0]
@@ -836,7 +860,7 @@ def _history_push(md, ws, X, dX):
     ws.history_count[0] += 1
 
 
-@kernel
+@inlined
 def _history_query(md, ws, x0, t, out):
     """HistoryBuffer.query: x0 for t ≤ 0, one-step linear extrapolation past the last point,
     cubic Hermite inside."""
@@ -860,7 +884,7 @@ def _history_query(md, ws, x0, t, out):
         out[a] = h00 * hx[a_slot, a] + (h10 * dt) * hv[a_slot, a] + h01 * hx[b_slot, a] + (h11 * dt) * hv[b_slot, a]
 
 
-@kernel
+@inlined
 def _backlash(md, ws, v0, w0, v1, out):
     """hysteresis.step_unchecked, (5)-(6): ω at v1 along the monotone path from the sample (v0, ω0)."""
     alpha, c, b1, grow = md.alpha, md.c, md.b1, ws.grow
@@ -872,7 +896,7 @@ def _backlash(md, ws, v0, w0, v1, out):
         out[j] = w0[j] + c * delta + -grow[j] * ((b1 - c) * sign(delta) / alpha - (w0[j] - c * v0[j]))  # (6)
 
 
-@kernel
+@inlined
 def _actuator(md, ws, k, accept):
     """ω = P[u] into ws.w; at stage 1 (accept) the sample u(t_k) is accepted, ω(0) = w0 (errata 7)."""
     m, u, w = md.m, ws.u, ws.w
@@ -889,7 +913,7 @@ def _actuator(md, ws, k, accept):
 
 
 # ----------------------------------------------------------------------------- one stage
-@kernel
+@inlined
 def _derivative(md, ws, run, x0, t, k, X, d_index, use_hold, accept, dX):
     """dX/dt at (t, X) of the stage: the laws, the actuator, then the plant (10).
 
@@ -928,7 +952,7 @@ def _derivative(md, ws, run, x0, t, k, X, d_index, use_hold, accept, dX):
 
 
 # ----------------------------------------------------------------------------- one run
-@kernel
+@inlined
 def _record(md, ws, run, j, X, out):
     n, m, p, Theta = md.n, md.m, md.p, 2 * md.n + 1
     for i in range(m):
@@ -943,7 +967,7 @@ def _record(md, ws, run, j, X, out):
     out.theta2_norm[run, j] = math.sqrt(_sum_of_products(X, Theta + m * p, X, Theta + m * p, m * m * p, ws.terms))
 
 
-@kernel
+@inlined
 def _diverged(md, X):
     for value in X:
         if not (math.isfinite(value) and abs(value) <= md.divergence_bound):
