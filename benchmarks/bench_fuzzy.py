@@ -5,7 +5,9 @@
    EIASC called once per case; results are checked to agree (to 1e-12) and the
    per-evaluation medians and ratios are printed.  Goal: >= 100x faster per evaluation.
 2. Firing + type reduction of K = 6 outputs for 1,000 states (n = 4 inputs, M = 7
-   diagonal rules): IT2Approximator.evaluate and Type1Approximator.evaluate.  Goal <= 5 ms.
+   diagonal rules): IT2Approximator.evaluate and Type1Approximator.evaluate (numpy), and
+   the same by the compiled engine's kernel (it2exp.compiled.evaluate_compiled, checked
+   bit-identical first).  Goal <= 5 ms.
 
 Run standalone: .venv/bin/python benchmarks/bench_fuzzy.py;  benchmarks/run_all.py calls main().
 """
@@ -92,20 +94,36 @@ def _print_reducers(result):
     result["agree"] = agree
 
 
+def _compiled_evaluate():
+    try:
+        from it2exp.compiled import evaluate_compiled
+    except ImportError:  # numba missing
+        return None
+    return evaluate_compiled
+
+
 def _bench_approximators():
     rules = RuleBase.from_layout(N_INPUTS, np.linspace(-3.0, 3.0, M), "diagonal", sigma=2.0, delta=0.5)
     rng = np.random.default_rng(1)
     x = rng.normal(0.0, 2.0, (N_STATES, N_INPUTS))
+    compiled = _compiled_evaluate()
     result = {}
     for name, approximator in (("IT2Approximator", IT2Approximator(rules)), ("Type1Approximator", Type1Approximator(rules))):
         theta = rng.normal(size=(N_STATES, K, approximator.n_params))
-        approximator.evaluate(x, theta)  # warm-up
+        want = approximator.evaluate(x, theta)  # also the warm-up
         result[name] = 1e3 * _median_seconds(lambda: approximator.evaluate(x, theta), APPROXIMATOR_REPEATS)
+        if compiled is not None:
+            got = compiled(approximator, x, theta)  # warm-up: numba compile or cache load
+            if not all(np.array_equal(g, w) for g, w in zip(got, want)):
+                raise AssertionError(f"evaluate_compiled differs from {name}.evaluate")
+            result[name + " compiled"] = 1e3 * _median_seconds(lambda: compiled(approximator, x, theta),
+                                                               APPROXIMATOR_REPEATS)
     print(f"\nApproximator.evaluate: {N_STATES:,} states, n = {N_INPUTS}, M = {M} diagonal rules, K = {K} outputs "
-          f"(median of {APPROXIMATOR_REPEATS} repeats)")
+          f"(median of {APPROXIMATOR_REPEATS} repeats; compiled = it2exp.compiled.evaluate_compiled, checked "
+          f"bit-identical to evaluate)")
     for name, ms in result.items():
         met = "met" if ms <= APPROXIMATOR_GOAL_MS else "NOT met"
-        print(f"  {name:<18s} {ms:7.3f} ms per call   (goal <= {APPROXIMATOR_GOAL_MS:g} ms: {met})")
+        print(f"  {name:<27s} {ms:7.3f} ms per call   (goal <= {APPROXIMATOR_GOAL_MS:g} ms: {met})")
     return result
 
 

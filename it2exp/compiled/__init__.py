@@ -15,7 +15,7 @@ paper's 12 cells over 20 s): the kernels repeat numpy's operations in numpy's or
 numpy's own exp, expm1 and power loops, and reproduce OpenBLAS's 2×2 solve (kernels.py).
 A CPU whose OpenBLAS kernels round the solve differently would leave last-bit
 differences, which loops near divergence amplify (see tests/test_compiled.py). The
-kernels are compiled on first use (≈ 80 s) and cached on disk (numba's cache, in
+kernels are compiled on first use (≈ 100 s; ≈ 1 s to load after that) and cached on disk (numba's cache, in
 it2exp/compiled/__pycache__ or NUMBA_CACHE_DIR).
 
 A non-finite stage state propagates NaN and the run is marked diverged at the end of

@@ -478,12 +478,13 @@ def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma
     for i in range(K):
         left, right = theta_start + i * p, theta_start + i * p + n_rules
         if kind == IT2_EXACT:
-            for r in range(n_rules):
-                ws.y[r] = theta[left + r]
-            exact_side(ws.y, ws.lower, ws.upper, ws.width, lower_total, ws.orders[i, 0], ws.xi_left)  # (20), (22)
-            for r in range(n_rules):
-                ws.y[r] = -theta[right + r]
-            exact_side(ws.y, ws.lower, ws.upper, ws.width, lower_total, ws.orders[i, 1], ws.xi_right)  # (21), (23)
+            for side in range(2):  # one call site: the inlined exact_side is not duplicated
+                start, sign = (left, 1.0) if side == 0 else (right, -1.0)
+                for r in range(n_rules):
+                    ws.y[r] = sign * theta[start + r]  # θ_l, then −θ_r (exact: a product with ±1)
+                # (20), (22) for θ_l; (21), (23) for θ_r
+                exact_side(ws.y, ws.lower, ws.upper, ws.width, lower_total, ws.orders[i, side],
+                           ws.xi_left if side == 0 else ws.xi_right)
         # (24): y = w (θ_lᵀ ξ_l + θ_rᵀ ξ_r), regressor w [ξ_l; ξ_r]
         values[i] = weight * (einsum_dot(theta, left, ws.xi_left, 0, n_rules)
                               + einsum_dot(theta, right, ws.xi_right, 0, n_rules))
@@ -991,20 +992,29 @@ def _integrate(md, ws, run_index, X, X_new, X_stage, F, x0, out):
     size = X.size
     for k in range(md.n_steps + 1):
         t = k * dt
-        _derivative(md, ws, run_index, x0, t, k, X, 3 * k, False, True, F[0])
-        if md.delayed_any:
-            _history_push(md, ws, X, F[0])
-        if k % md.record_every == 0:
-            _record(md, ws, run_index, k // md.record_every, X, out)
-        if k == md.n_steps:
+        last = k == md.n_steps
+        # classical RK4 stages at t, t + dt/2, t + dt/2, t + dt; one call site of the
+        # inlined _derivative (stage 0 evaluates at X itself, copied into X_stage)
+        for stage in range(4):
+            h = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0) * dt
+            if stage == 0:
+                _copy(X, 0, X_stage, 0, size)
+            else:
+                for a in range(size):
+                    X_stage[a] = X[a] + h * F[stage - 1, a]
+            d_index = 3 * k + (0 if stage == 0 else (1 if stage < 3 else 2))
+            _derivative(md, ws, run_index, x0, t + h, k, X_stage, d_index, md.zoh and stage > 0, stage == 0,
+                        F[stage])
+            if stage == 0:
+                if md.delayed_any:
+                    _history_push(md, ws, X, F[0])
+                if k % md.record_every == 0:
+                    _record(md, ws, run_index, k // md.record_every, X, out)
+                if last:
+                    break
+                _copy(ws.u, 0, ws.u_hold, 0, m)
+        if last:
             break
-        _copy(ws.u, 0, ws.u_hold, 0, m)
-        for stage in range(1, 4):  # classical RK4 stages at t + dt/2, t + dt/2, t + dt
-            h = (0.5 if stage < 3 else 1.0) * dt
-            for a in range(size):
-                X_stage[a] = X[a] + h * F[stage - 1, a]
-            d_index = 3 * k + (1 if stage < 3 else 2)
-            _derivative(md, ws, run_index, x0, t + h, k, X_stage, d_index, md.zoh, False, F[stage])
         for a in range(size):
             X_new[a] = X[a] + dt / 6.0 * (F[0, a] + 2 * F[1, a] + 2 * F[2, a] + F[3, a])
         _clip_to_ball(X_new, Theta, m * p, md.D1, ws.terms)
