@@ -28,7 +28,6 @@ import dataclasses
 import multiprocessing
 import os
 import resource
-import statistics
 import time
 
 import numpy as np
@@ -40,20 +39,12 @@ from it2exp.compose import compose
 from it2exp.experiment import _scenario, design
 from it2exp.runner import _run_batch_worker, batches
 from it2exp.sim import Result, simulate
+from timing import load_line, median_seconds
 
 CASE3 = ["experiment=case3", "approximator=it2", "controller=iait2f", "sim.horizon=20", "sim.dt=0.01"]
 N_RUNS, N_WORKERS = 1000, 2
 NUMPY_REPEATS, COMPILED_REPEATS = 3, 7
 SINGLE_GOAL_MS, RATE_GOAL, MEMORY_GOAL_GIB, AGREE_TOL = 100.0, 200.0, 2.0, 1e-9
-
-
-def _median_seconds(call, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def _single_run():
@@ -79,8 +70,8 @@ def _bench_single(args):
     simulate_compiled(*args)  # warm-up: compile the kernels, or load them from numba's cache
     warm_up = time.perf_counter() - start
     compiled = simulate_compiled(*args)
-    numpy_s = _median_seconds(lambda: simulate(*args), NUMPY_REPEATS)
-    compiled_s = _median_seconds(lambda: simulate_compiled(*args), COMPILED_REPEATS)
+    numpy_s = median_seconds(lambda: simulate(*args), NUMPY_REPEATS)
+    compiled_s = median_seconds(lambda: simulate_compiled(*args), COMPILED_REPEATS)
     difference = _relative_difference(simulate(*args), compiled)
     met = "met" if 1e3 * compiled_s <= SINGLE_GOAL_MS else "NOT met"
     print("\n1. One run of case 3 (it2 + iait2f, 2,000 RK4 steps), in process after warm-up")
@@ -164,7 +155,7 @@ def _bench_pyit2fls(args, compiled):
     start = time.perf_counter()
     result = simulate(plant, peer, *rest)
     seconds = time.perf_counter() - start
-    compiled_s = _median_seconds(lambda: simulate_compiled(*args), COMPILED_REPEATS)
+    compiled_s = median_seconds(lambda: simulate_compiled(*args), COMPILED_REPEATS)
     difference = _relative_difference(result, compiled)
     print("\n3. The run of 1 by the reference loop with pyit2fls.KM_algorithm as the type reducer (1 run)")
     print(f"  pyit2fls loop {seconds:8.1f} s;  compiled {1e3 * compiled_s:.1f} ms;  ours {seconds / compiled_s:,.0f}x faster")
@@ -175,7 +166,7 @@ def _bench_pyit2fls(args, compiled):
 
 def main():
     """Run the three benchmarks, print the figures and return them as a dict."""
-    print("load average (1, 5, 15 min): %.2f %.2f %.2f on %d CPUs" % (*os.getloadavg(), os.cpu_count()))
+    print(load_line())
     start = time.perf_counter()
     args = _single_run()
     single, compiled = _bench_single(args)

@@ -13,27 +13,15 @@ Run standalone: .venv/bin/python benchmarks/bench_fuzzy.py;  benchmarks/run_all.
 """
 from __future__ import annotations
 
-import os
-import statistics
-import time
-
 import numpy as np
 
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator, basis, eiasc, ekm, exhaustive, km
+from timing import load_line, median_seconds
 
 M, K, N_INPUTS, N_STATES = 7, 6, 4, 1000
 BATCHES = (1_000, 10_000)
 OURS_REPEATS, PEER_REPEATS, APPROXIMATOR_REPEATS = 15, 3, 31
 SPEEDUP_GOAL, APPROXIMATOR_GOAL_MS, AGREE_TOL = 100.0, 5.0, 1e-12
-
-
-def _median_seconds(call, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def _random_cases(n, seed=0):
@@ -65,12 +53,12 @@ def _bench_reducers(n, peer):
     for name, function in ours.items():
         got = function(*cases)
         result["max_diff"][name] = max(float(np.abs(g - r).max()) for g, r in zip(got, reference))
-        result["ours_us"][name] = 1e6 * _median_seconds(lambda: function(*cases), OURS_REPEATS) / n
+        result["ours_us"][name] = 1e6 * median_seconds(lambda: function(*cases), OURS_REPEATS) / n
     if peer is not None:
         for name, algorithm in (("KM", peer.KM_algorithm), ("EIASC", peer.EIASC_algorithm)):
             got = _per_case(algorithm, *cases)
             result["max_diff"]["pyit2fls " + name] = float(np.abs(got - np.stack(reference, axis=-1)).max())
-            seconds = _median_seconds(lambda: _per_case(algorithm, *cases), PEER_REPEATS)
+            seconds = median_seconds(lambda: _per_case(algorithm, *cases), PEER_REPEATS)
             result["peer_us"][name] = 1e6 * seconds / n
     return result
 
@@ -111,12 +99,12 @@ def _bench_approximators():
     for name, approximator in (("IT2Approximator", IT2Approximator(rules)), ("Type1Approximator", Type1Approximator(rules))):
         theta = rng.normal(size=(N_STATES, K, approximator.n_params))
         want = approximator.evaluate(x, theta)  # also the warm-up
-        result[name] = 1e3 * _median_seconds(lambda: approximator.evaluate(x, theta), APPROXIMATOR_REPEATS)
+        result[name] = 1e3 * median_seconds(lambda: approximator.evaluate(x, theta), APPROXIMATOR_REPEATS)
         if compiled is not None:
             got = compiled(approximator, x, theta)  # warm-up: numba compile or cache load
             if not all(np.array_equal(g, w) for g, w in zip(got, want)):
                 raise AssertionError(f"evaluate_compiled differs from {name}.evaluate")
-            result[name + " compiled"] = 1e3 * _median_seconds(lambda: compiled(approximator, x, theta),
+            result[name + " compiled"] = 1e3 * median_seconds(lambda: compiled(approximator, x, theta),
                                                                APPROXIMATOR_REPEATS)
     print(f"\nApproximator.evaluate: {N_STATES:,} states, n = {N_INPUTS}, M = {M} diagonal rules, K = {K} outputs "
           f"(median of {APPROXIMATOR_REPEATS} repeats; compiled = it2exp.compiled.evaluate_compiled, checked "
@@ -129,7 +117,7 @@ def _bench_approximators():
 
 def main():
     """Run both benchmarks, print the figures and return them as a dict."""
-    print("load average (1, 5, 15 min): %.2f %.2f %.2f on %d CPUs" % (*os.getloadavg(), os.cpu_count()))
+    print(load_line())
     peer = _pyit2fls()
     if peer is None:
         print("pyit2fls is not installed: timing our reducers only")

@@ -256,3 +256,13 @@ def validate(cfg) -> None:
         raise ConfigError("approximator.centres", "must hold at least one centre")
     if cfg.disturbance.n_components < 1:
         raise ConfigError("disturbance.n_components", "must be >= 1")
+
+
+def flatten(node, leaf=lambda value: value, prefix="") -> dict:
+    """A nested config dict as {"a.b.c": leaf(value)} (lists and scalars are leaves)."""
+    if isinstance(node, dict):
+        out = {}
+        for k, v in node.items():
+            out.update(flatten(v, leaf, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: leaf(node)}

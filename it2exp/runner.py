@@ -42,7 +42,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from . import traces
 from . import compose
-from .config import AppConfig, ConfigError, seed_list
+from .config import AppConfig, ConfigError, flatten, seed_list
 
 log = logging.getLogger(__name__)
 
@@ -98,23 +98,14 @@ def ensure_writable(path: Path, key: str) -> None:
         raise ConfigError(key, f"must be a writable directory; {path}: {exc.strerror or exc}") from None
 
 
-def _flatten(node, prefix="") -> dict:
-    if isinstance(node, dict):
-        out = {}
-        for k, v in node.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: traces._normalise(node)}
-
-
 def _differing_keys(stored_yaml: str, container: dict, limit: int = 6) -> str:
     try:
         stored = OmegaConf.to_container(OmegaConf.create(stored_yaml), resolve=True)
     except Exception:  # an unparsable stored config: nothing to compare
         return ""
     ignored = set(traces.HASH_IGNORED_KEYS)
-    a = {k: v for k, v in _flatten({k: v for k, v in stored.items() if k not in ignored}).items()}
-    b = {k: v for k, v in _flatten({k: v for k, v in container.items() if k not in ignored}).items()}
+    a = {k: v for k, v in flatten({k: v for k, v in stored.items() if k not in ignored}, traces._normalise).items()}
+    b = {k: v for k, v in flatten({k: v for k, v in container.items() if k not in ignored}, traces._normalise).items()}
     keys = sorted(k for k in set(a) | set(b) if a.get(k, "<unset>") != b.get(k, "<unset>"))
     if not keys:
         return ""

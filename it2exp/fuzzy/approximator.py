@@ -16,18 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from it2exp.fuzzy.sets import RuleBase
+from it2exp.fuzzy.sets import RuleBase, _finite_array as _finite
 from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, _basis, _dot, _type1_basis
-
-
-def _finite(name, value):
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numeric, got {value!r}") from None
-    if not np.isfinite(array).all():
-        raise ValueError(f"{name} must be finite (found NaN or inf)")
-    return array
 
 
 def _checked_rules(rules):

@@ -29,6 +29,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get, find_traces
+from ..config import flatten
 from .markdown import md_table
 
 PROG = "it2exp-report ablation"
@@ -115,13 +116,8 @@ ABLATIONS: Dict[str, Ablation] = {a.name: a for a in (
 
 
 # --------------------------------------------------------------------------- loading
-def _flatten(node, prefix="") -> dict:
-    if isinstance(node, dict):
-        out = {}
-        for k, v in node.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: json.dumps(node, sort_keys=True)}
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True)
 
 
 @dataclass
@@ -157,7 +153,7 @@ def load(spec: Ablation, sweep_dir) -> Tuple[List[Point], dict]:
             raise ReportError(f"{f}: its config has no {spec.key}")
         setting = spec.transform(raw)
         cell = (str(cfg_get(cfg, "approximator.kind")), str(cfg_get(cfg, "controller.kind")))
-        flat = {k: v for k, v in _flatten({k: v for k, v in cfg.items() if k not in IGNORED}).items()
+        flat = {k: v for k, v in flatten({k: v for k, v in cfg.items() if k not in IGNORED}, _canonical).items()
                 if k != spec.key and not k.startswith(spec.varies or ("\0",))}
         common = {k: v for k, v in flat.items() if not k.startswith(("approximator.", "controller."))}
         for store, key, value in ((rest_by_cell, cell, flat), (rest_common, "all", common)):

@@ -439,16 +439,23 @@ def boxes_figure(cells):
             for patch, col in zip(bp["boxes"], cols):
                 patch.set_facecolor(col)
                 patch.set_alpha(0.45)
-            if all(d.size and np.all(d > 0) for d in data):
-                ax.set_yscale("log")
-                _plain_log_ticks(ax)
-            ax.tick_params(axis="x", labelsize=7)
-            ax.grid(True, axis="y", alpha=0.3)
-            if i == 0:
-                ax.set_title(case)
-            if j == 0:
-                ax.set_ylabel(metric)
+            _style_box_axis(ax, all(d.size and np.all(d > 0) for d in data), case if i == 0 else None,
+                            metric if j == 0 else None)
     return fig
+
+
+def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
+    """The shared look of the box-plot panels: log y when asked, small x labels, y grid;
+    the title on the top row and the y label on the left column."""
+    if log:
+        ax.set_yscale("log")
+        _plain_log_ticks(ax)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(True, axis="y", alpha=0.3)
+    if title is not None:
+        ax.set_title(title)
+    if ylabel is not None:
+        ax.set_ylabel(ylabel, **({} if ylabel_size is None else {"fontsize": ylabel_size}))
 
 
 def paired_figure(cells):
@@ -472,15 +479,8 @@ def paired_figure(cells):
                 data.append(r[np.isfinite(r) & (r > 0)])
             ax.boxplot(data, tick_labels=metrics, widths=0.6, flierprops=dict(markersize=2))
             ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
-            if all(d.size for d in data):
-                ax.set_yscale("log")
-                _plain_log_ticks(ax)
-            ax.tick_params(axis="x", labelsize=7)
-            ax.grid(True, axis="y", alpha=0.3)
-            if i == 0:
-                ax.set_title(case)
-            if j == 0:
-                ax.set_ylabel(f"{'+'.join(b_key)}\n/ {'+'.join(a_key)}", fontsize=8)
+            _style_box_axis(ax, all(d.size for d in data), case if i == 0 else None,
+                            f"{'+'.join(b_key)}\n/ {'+'.join(a_key)}" if j == 0 else None, ylabel_size=8)
     return fig
 
 
