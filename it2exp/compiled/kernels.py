@@ -58,9 +58,12 @@ from numba.extending import intrinsic
 # per-run set-up, and sums of more than 128 terms) switch it back on.
 kernel = njit(cache=True, error_model="numpy", _nrt=False)
 allocating = njit(cache=True, error_model="numpy", _nrt=True)
-# Kernels that take the Model or a Workspace are inlined into their callers (numba's IR
-# inlining; the arithmetic is unchanged): numba passes a tuple argument member by member,
-# and those hundreds of scalars per call cost more than the work in them.
+# The kernels that take the Model or a Workspace, and the small helpers of the step, are
+# inlined into their callers (numba's IR inlining; the arithmetic is unchanged): numba
+# passes a tuple argument member by member, and those hundreds of scalars per call cost
+# more than the work in them (a case-3 run: ~40 ms called, ~18 ms inlined). Each is
+# inlined at one call site where it can (one loop over the RK4 stages, one over the two
+# sides of the type reduction), which keeps the cold compile near 100 s.
 inlined = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
