@@ -1,9 +1,11 @@
 """Benchmark of it2exp.fuzzy: batched type reduction vs pyit2fls per case, and the approximators.
 
 1. The same random M = 7 interval weighted averages (batches of 1,000 and 10,000) reduced
-   by our batched km, ekm, eiasc, exhaustive and basis, and by pyit2fls 0.9.0's KM and
-   EIASC called once per case; results are checked to agree (to 1e-12) and the
-   per-evaluation medians and ratios are printed.  Goal: >= 100x faster per evaluation.
+   by our batched km, ekm, eiasc, exhaustive and basis (numpy), by the compiled engine's
+   EIASC (it2exp.compiled.eiasc_compiled, checked bit-identical to eiasc first), and by
+   pyit2fls 0.9.0's KM and EIASC called once per case; results are checked to agree (to
+   1e-12) and the per-evaluation medians and ratios are printed.  Goal: >= 100x faster
+   per evaluation.
 2. Firing + type reduction of K = 6 outputs for 1,000 states (n = 4 inputs, M = 7
    diagonal rules): IT2Approximator.evaluate and Type1Approximator.evaluate (numpy), and
    the same by the compiled engine's kernel (it2exp.compiled.evaluate_compiled, checked
@@ -48,6 +50,11 @@ def _per_case(algorithm, f_lower, f_upper, y_left, y_right):
 def _bench_reducers(n, peer):
     cases = _random_cases(n)
     ours = {"km": km, "ekm": ekm, "eiasc": eiasc, "exhaustive": exhaustive, "basis": lambda *c: basis(*c)[:2]}
+    compiled = _compiled("eiasc_compiled")
+    if compiled is not None:
+        ours["eiasc compiled"] = compiled
+        if not all(np.array_equal(g, w) for g, w in zip(compiled(*cases), eiasc(*cases))):  # also the warm-up
+            raise AssertionError("eiasc_compiled differs from eiasc")
     result = {"batch": n, "ours_us": {}, "peer_us": {}, "max_diff": {}}
     reference = exhaustive(*cases)
     for name, function in ours.items():
@@ -68,11 +75,11 @@ def _print_reducers(result):
     print(f"\nType reduction, M = {M}, batch {n:,} (median per evaluation; ours {OURS_REPEATS} repeats, "
           f"pyit2fls {PEER_REPEATS} repeats)")
     for name, us in result["ours_us"].items():
-        print(f"  ours {name:<12s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff'][name]:.1e}")
+        print(f"  ours {name:<15s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff'][name]:.1e}")
     for name, us in result["peer_us"].items():
-        print(f"  pyit2fls {name:<8s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff']['pyit2fls ' + name]:.1e}")
-    for ours_name, peer_name in (("km", "KM"), ("eiasc", "EIASC"), ("basis", "KM")):
-        if peer_name in result["peer_us"]:
+        print(f"  pyit2fls {name:<11s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff']['pyit2fls ' + name]:.1e}")
+    for ours_name, peer_name in (("km", "KM"), ("eiasc", "EIASC"), ("eiasc compiled", "EIASC"), ("basis", "KM")):
+        if peer_name in result["peer_us"] and ours_name in result["ours_us"]:
             ratio = result["ours_us"][ours_name] / result["peer_us"][peer_name]
             met = "met" if 1 / ratio >= SPEEDUP_GOAL else "NOT met"
             print(f"  ours {ours_name} / pyit2fls {peer_name}: time ratio {ratio:.4f} = {1 / ratio:,.0f}x faster "
@@ -82,19 +89,20 @@ def _print_reducers(result):
     result["agree"] = agree
 
 
-def _compiled_evaluate():
+def _compiled(name):
+    """it2exp.compiled.<name>, or None without numba."""
     try:
-        from it2exp.compiled import evaluate_compiled
-    except ImportError:  # numba missing
+        import it2exp.compiled as compiled
+    except ImportError:
         return None
-    return evaluate_compiled
+    return getattr(compiled, name)
 
 
 def _bench_approximators():
     rules = RuleBase.from_layout(N_INPUTS, np.linspace(-3.0, 3.0, M), "diagonal", sigma=2.0, delta=0.5)
     rng = np.random.default_rng(1)
     x = rng.normal(0.0, 2.0, (N_STATES, N_INPUTS))
-    compiled = _compiled_evaluate()
+    compiled = _compiled("evaluate_compiled")
     result = {}
     for name, approximator in (("IT2Approximator", IT2Approximator(rules)), ("Type1Approximator", Type1Approximator(rules))):
         theta = rng.normal(size=(N_STATES, K, approximator.n_params))

@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, basis, km, nie_tan
+from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, basis, eiasc, km, nie_tan
 
 TOL = 1e-12
 KINDS = ("generic", "ties", "zero_lower", "type1", "unfired_rules", "wide_range")
@@ -369,3 +369,44 @@ def test_rejects_bad_input(method, kwargs, match):
 def test_basis_rejects_unknown_method():
     with pytest.raises(ValueError, match="method"):
         basis(**GOOD, method="kmm")
+
+
+# --------------------------------------------------------------------------- the compiled EIASC
+
+
+def _eiasc_compiled():
+    pytest.importorskip("numba")
+    from it2exp.compiled import eiasc_compiled
+
+    return eiasc_compiled
+
+
+def test_compiled_eiasc_is_eiasc_bit_for_bit_and_exact(solved_cases):
+    """it2exp.compiled.eiasc_compiled against numpy's eiasc (to the bit) and the enumeration
+    oracle (to TOL), on the 3,600 cases: M = 1..12 with ties, zero lower firing, type-1
+    firing, unfired rules and a wide firing range."""
+    compiled = _eiasc_compiled()
+    for m, kind, case, (want_l, want_r, _, _) in solved_cases:
+        got, reference = compiled(*case), eiasc(*case)
+        assert all(np.array_equal(g, r) for g, r in zip(got, reference)), (m, kind)
+        assert np.abs(got[0] - want_l).max() <= TOL and np.abs(got[1] - want_r).max() <= TOL, (m, kind)
+
+
+def test_compiled_eiasc_all_zero_firing_broadcasting_and_empty_batches():
+    compiled = _eiasc_compiled()
+    rng = np.random.default_rng(7)
+    f_lower, f_upper, _, _ = _cases(rng, 40, 7, "generic")  # 40 rows: one full block of lanes and a part one
+    f_lower[::4], f_upper[::4] = 0.0, 0.0  # every fourth row unfired: uniform weights
+    y_left, y_right = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))
+    args = (f_lower[:, None, :], f_upper[:, None, :], y_left, y_right)
+    got, want = compiled(*args), eiasc(*args)
+    assert got[0].shape == (40, 3) and all(np.array_equal(g, w) for g, w in zip(got, want))
+    np.testing.assert_allclose(got[0][::4], np.broadcast_to(y_left.mean(-1), (10, 3)), rtol=0, atol=TOL)
+    empty = compiled(np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7)))
+    assert empty[0].shape == empty[1].shape == (0,)
+
+
+@pytest.mark.parametrize("kwargs, match", BAD_INPUTS)
+def test_compiled_eiasc_rejects_bad_input_as_eiasc_does(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        _eiasc_compiled()(**kwargs)

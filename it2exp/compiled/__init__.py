@@ -1,6 +1,7 @@
 """A numba engine for the closed loop: `simulate_compiled` computes what it2exp.sim.simulate
 computes (same arguments, same Result), fast (benchmarks/bench_closed_loop.py);
-`evaluate_compiled` computes an approximator's `evaluate` (benchmarks/bench_fuzzy.py).
+`evaluate_compiled` an approximator's `evaluate` and `eiasc_compiled` the EIASC type
+reducer of it2exp.fuzzy.typereduce, each to the bit (benchmarks/bench_fuzzy.py).
 
 Supported: every plant of it2exp.plants (the table in plants.py), the IT2 approximator with
 any reducer (exact or Nie-Tan, with or without the 1/2 of (24)) and the type-1 one, the
@@ -21,6 +22,6 @@ it2exp/compiled/__pycache__ or NUMBA_CACHE_DIR).
 A non-finite stage state propagates NaN and the run is marked diverged at the end of
 that step, as in `simulate` (whose hot loop uses the unvalidated forms).
 """
-from .engine import evaluate_compiled, simulate_compiled
+from .engine import eiasc_compiled, evaluate_compiled, simulate_compiled
 
-__all__ = ["evaluate_compiled", "simulate_compiled"]
+__all__ = ["eiasc_compiled", "evaluate_compiled", "simulate_compiled"]

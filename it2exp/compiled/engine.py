@@ -15,11 +15,11 @@ import numpy as np
 
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
 from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_evaluation
-from ..fuzzy.typereduce import EXACT_METHODS
+from ..fuzzy.typereduce import EXACT_METHODS, _ends, _prepared
 from ..plants import Plant
 from ..sim import Result
 from .kernels import (CONSTANT_DELAY, EXP, EXPM1, IT2_EXACT, IT2_NIE_TAN, NO_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP,
-                      TYPE1, Model, Outputs, evaluate_batch, numpy_cube, numpy_unary, reference_table, run_all)
+                      TYPE1, Model, Outputs, eiasc_batch, evaluate_batch, numpy_cube, numpy_unary, reference_table, run_all)
 from .plants import pack_parameters, plant_kernel
 
 
@@ -96,6 +96,17 @@ def evaluate_compiled(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     evaluate_batch(fields["approximator"], fields["weight"], x_rows, theta_rows, fields["centres"], fields["delta"],
                    fields["sigma"], numpy_loops(), values, regressor)
     return values.reshape(leading + (K,)), regressor.reshape(leading + (K, p))
+
+
+def eiasc_compiled(f_lower, f_upper, y_left, y_right) -> tuple[np.ndarray, np.ndarray]:
+    """it2exp.fuzzy.typereduce.eiasc by the engine's kernel: the same (yl, yr), to the bit,
+    for the same arguments (validated as eiasc validates them, broadcasting over leading axes)."""
+    y, lower, upper = _prepared(f_lower, f_upper, y_left, y_right)  # y: the two sides stacked on axis 0
+    out = np.empty(y.shape[:-1])
+    if out.size:
+        eiasc_batch(_array(y).reshape(-1), _array(lower).reshape(-1), _array(upper).reshape(-1),
+                    out.reshape(-1))
+    return _ends(out)
 
 
 def _nominal_fields(controller, N: int) -> dict:

@@ -437,6 +437,68 @@ def exact_side(y, lower, upper, width, lower_total, order, xi):
         xi[r] = (upper[r] if y[r] <= threshold else lower[r]) / den  # (22)-(23)
 
 
+EIASC_LANES = 32  # rows advanced together by eiasc_batch (measured: 32 beats 8 and 16)
+
+
+@allocating
+def eiasc_batch(y, lower, upper, out):
+    """typereduce._eiasc_min for every row: y (R·M,) the rows of the stacked sides (side-major,
+    as typereduce._sides stacks them), lower, upper (N·M,) the firing rows, row i of y using
+    firing row i mod N; into out (R,)."""
+    M = y.size // out.size
+    L = EIASC_LANES
+    _eiasc_rows(y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L), np.empty(L), np.empty(L),
+                np.empty(L))
+
+
+@kernel
+def _eiasc_rows(y, lower, upper, out, ys, width, a, b, value, found):
+    """EIASC (Wu & Nie 2011) on blocks of L rows in lockstep, lane index innermost, so that
+    no step branches on a row's data (random rows would mispredict every branch).
+
+    Per row, as typereduce._eiasc_min: a = Σ y f_lower and b = Σ f_lower (numpy's einsum
+    order), the rules sorted by (y, width) (numpy's complex order: an odd-even transposition
+    network of compare-exchanges; equal pairs are interchangeable), then a += y_k w_k,
+    b += w_k in that order, and the result is a/b at the first k where b > 0 and a/b is at
+    or below the next rule's y (or k is the last rule). The later k are computed and not
+    used. Padding lanes of the last block repeat its first row."""
+    M, L = ys.shape
+    R, N = out.size, lower.size // M
+    for base in range(0, R, L):
+        lanes = min(L, R - base)
+        for lane in range(L):
+            row = base + lane if lane < lanes else base
+            start, firing = row * M, (row % N) * M
+            for r in range(M):
+                ys[r, lane] = y[start + r]
+                width[r, lane] = upper[firing + r] - lower[firing + r]
+            a[lane] = einsum_dot(y, start, lower, firing, M)
+            b[lane] = einsum_total(lower, firing, M)
+            value[lane] = 0.0
+            found[lane] = 0.0
+        for sweep in range(M):
+            for j in range(sweep & 1, M - 1, 2):
+                for lane in range(L):
+                    y0, w0, y1, w1 = ys[j, lane], width[j, lane], ys[j + 1, lane], width[j + 1, lane]
+                    swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
+                    ys[j, lane] = y1 if swap else y0
+                    ys[j + 1, lane] = y0 if swap else y1
+                    width[j, lane] = w1 if swap else w0
+                    width[j + 1, lane] = w0 if swap else w1
+        for k in range(M):
+            last = k + 1 == M
+            following = k if last else k + 1
+            for lane in range(L):
+                a_k, b_k = a[lane] + ys[k, lane] * width[k, lane], b[lane] + width[k, lane]
+                a[lane], b[lane] = a_k, b_k
+                average = a_k / b_k
+                stop = (b_k > 0) & ((average <= ys[following, lane]) | last) & (found[lane] == 0.0)
+                value[lane] = average if stop else value[lane]
+                found[lane] = 1.0 if stop else found[lane]
+        for lane in range(lanes):
+            out[base + lane] = value[lane]
+
+
 @inlined
 def normalised(f, xi):
     """typereduce._normalised: ξ = f / Σf."""

@@ -78,8 +78,11 @@ def _check_method(method):
 
 
 def _uniform_if_unfired(lower, upper):
-    """Replace an all-zero firing by unit firing, so that xi = 1/M (documented choice)."""
-    unfired = ~upper.any(axis=-1, keepdims=True)
+    """Replace an all-zero firing by unit firing, so that xi = 1/M (documented choice).
+
+    The firing is >= 0 (or NaN, in a diverging run), so a rule set is unfired exactly when
+    its sum is 0 (a NaN counts as fired); the sum is quicker than any() over a short axis."""
+    unfired = (_total(upper) == 0)[..., None]
     if unfired.any():
         lower = np.where(unfired, 1.0, lower)
         upper = np.where(unfired, 1.0, upper)
@@ -90,7 +93,10 @@ def _sides(y_left, y_right, firing_shape):
     """(20) and -(21) as one min problem: y = [y_left, -y_right] on a new axis 0, broadcast
     with the firing's shape."""
     shape = np.broadcast_shapes(y_left.shape, y_right.shape, firing_shape)
-    return np.stack([np.broadcast_to(y_left, shape), -np.broadcast_to(y_right, shape)])
+    y = np.empty((2,) + shape)
+    y[0] = y_left
+    np.negative(y_right, out=y[1])
+    return y
 
 
 def _prepared(f_lower, f_upper, y_left, y_right):
