@@ -22,7 +22,8 @@ each cached function, not on those of the functions it calls.
    in the last bit for a few per cent of arguments. sin, cos, log and sqrt are the C
    library's, as numpy's float64 loops are.
 2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), for one state (`evaluate`), or for
-   each state of a batch (`evaluate_batch`, behind engine.evaluate_compiled).
+   each state of a batch (`evaluate_batch`, behind engine.evaluate_compiled); and EIASC
+   for a batch of interval weighted averages (`eiasc_batch`, behind engine.eiasc_compiled).
 3. F(x), G(x) of every plant of it2exp.plants, from packed parameters (plants.py).
 4. The closed loop. `run` integrates one run exactly as `simulate` integrates each row of
    its batch: RK4 with the control law at every stage (or held over the step, zoh), the
