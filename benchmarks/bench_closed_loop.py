@@ -3,7 +3,8 @@
 1. One run of case 3 (IT2 approximator + IAIT2F controller, delay and backlash, 20 s at
    dt = 0.01: 2,000 RK4 steps of 4 stages) in this process after warm-up:
    it2exp.sim.simulate against it2exp.compiled.simulate_compiled (median ms, ratio).
-   Goal: compiled <= 100 ms.
+   Goal: compiled <= 100 ms. Also the same run as one of a block of 64 (64 copies of seed 0
+   in one simulate_compiled call: the engine's 64-lane width), per run.
 2. 1,000 such runs (seeds 0..999) as it2exp-run computes them: batches of `batch_size`
    seeds (runner.batches) sent to a spawned ProcessPoolExecutor of 2 workers running
    runner._run_batch_worker (experiment.run_batch with sim.engine=numba: metrics and full
@@ -42,7 +43,7 @@ from it2exp.sim import Result, simulate
 from timing import load_line, median_seconds
 
 CASE3 = ["experiment=case3", "approximator=it2", "controller=iait2f", "sim.horizon=20", "sim.dt=0.01"]
-N_RUNS, N_WORKERS = 1000, 2
+N_RUNS, N_WORKERS, BLOCK = 1000, 2, 64
 NUMPY_REPEATS, COMPILED_REPEATS = 3, 7
 SINGLE_GOAL_MS, RATE_GOAL, MEMORY_GOAL_GIB, AGREE_TOL = 100.0, 200.0, 2.0, 1e-9
 
@@ -65,13 +66,23 @@ def _relative_difference(a: Result, b: Result) -> float:
     return float(worst)
 
 
+def _block_of(args, count):
+    """The arguments of `count` copies of the run of `args` (one batch)."""
+    plant, controller, scenario, settings, x0, x_hat0, Theta0 = args
+    copies = lambda a: np.repeat(a, count, axis=0)  # noqa: E731
+    return plant, controller, scenario, settings, copies(x0), copies(x_hat0), copies(Theta0)
+
+
 def _bench_single(args):
+    block = _block_of(args, BLOCK)
     start = time.perf_counter()
     simulate_compiled(*args)  # warm-up: compile the kernels, or load them from numba's cache
+    simulate_compiled(*block)
     warm_up = time.perf_counter() - start
     compiled = simulate_compiled(*args)
     numpy_s = median_seconds(lambda: simulate(*args), NUMPY_REPEATS)
     compiled_s = median_seconds(lambda: simulate_compiled(*args), COMPILED_REPEATS)
+    block_s = median_seconds(lambda: simulate_compiled(*block), 3) / BLOCK
     difference = _relative_difference(simulate(*args), compiled)
     met = "met" if 1e3 * compiled_s <= SINGLE_GOAL_MS else "NOT met"
     print("\n1. One run of case 3 (it2 + iait2f, 2,000 RK4 steps), in process after warm-up")
@@ -79,9 +90,11 @@ def _bench_single(args):
     print(f"  compiled         {1e3 * compiled_s:10.1f} ms  (median of {COMPILED_REPEATS})   "
           f"goal <= {SINGLE_GOAL_MS:g} ms: {met}")
     print(f"  ratio numpy / compiled {numpy_s / compiled_s:,.0f}x;  max relative difference {difference:.1e}")
-    print(f"  first compiled call (numba compile, or cache load): {warm_up:.1f} s")
+    print(f"  in a block of {BLOCK} (the {BLOCK}-lane width) {1e3 * block_s:6.1f} ms a run (median of 3), "
+          f"{compiled_s / block_s:.2f}x the run alone")
+    print(f"  first compiled calls (numba compile, or cache load; both widths): {warm_up:.1f} s")
     return {"numpy_ms": 1e3 * numpy_s, "compiled_ms": 1e3 * compiled_s, "ratio": numpy_s / compiled_s,
-            "max_relative_difference": difference, "warm_up_s": warm_up}, compiled
+            "block_ms_per_run": 1e3 * block_s, "max_relative_difference": difference, "warm_up_s": warm_up}, compiled
 
 
 def _measured_batch(container, seeds):

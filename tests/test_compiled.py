@@ -138,17 +138,39 @@ def test_a_diverging_run_diverges_at_the_same_step():
     assert_same(reference, compiled)  # includes the NaN pattern after the divergence
 
 
-def test_a_batch_gives_every_run_the_bits_it_gets_alone():
-    overrides = ["experiment=case3", "disturbance=sinusoids", "disturbance.amplitude=0.5",
-                 "disturbance.noise_std=0.001", "plant.x0_noise_std=0.05", "+plant.uncertainty.me=0.1"]
-    seeds = (3, 1, 7)
-    batch = simulate_compiled(*prepared(overrides, seeds))
-    for i, seed in enumerate(seeds):
-        single = simulate_compiled(*prepared(overrides, (seed,)))
+PER_RUN = ["experiment=case3", "disturbance=sinusoids", "disturbance.amplitude=0.5", "disturbance.noise_std=0.001",
+           "plant.x0_noise_std=0.05", "+plant.uncertainty.me=0.1"]
+
+
+@pytest.mark.parametrize("seeds, checked", [
+    ((3, 1, 7), (0, 1, 2)),  # fewer than engine.WIDE_MIN: one lane at a time
+    (tuple(range(20)), (0, 19)),  # one block of LANES lanes, 20 of them live
+    (tuple(range(66)), (0, 63, 64, 65)),  # a full block, then 2 runs alone
+], ids=["narrow", "padded-block", "full-block"])
+def test_a_batch_gives_every_run_the_bits_it_gets_alone(seeds, checked):
+    """Whichever lane width and lane a run gets, its bits are those of the run alone (width 1)."""
+    from it2exp.compiled.engine import WIDE_MIN
+
+    assert (len(seeds) >= WIDE_MIN) == (len(seeds) > 3)
+    batch = simulate_compiled(*prepared(PER_RUN, seeds))
+    for i in checked:
+        seed = seeds[i]
+        single = simulate_compiled(*prepared(PER_RUN, (seed,)))
         for field in dataclasses.fields(Result):
             value = getattr(batch, field.name)
             per_run = value if field.name in ("t", "y_ref") else value[i:i + 1]
             assert np.array_equal(per_run, getattr(single, field.name), equal_nan=True), (seed, field.name)
+
+
+@pytest.mark.parametrize("overrides", [PER_RUN, ["errata.kc=printed", "controller.nominal=exact",
+                                                   "plant.x0_noise_std=0.05"]], ids=["per-run", "diverging"])
+def test_a_block_of_lanes_matches_the_reference(overrides):
+    """20 runs in one block of LANES lanes (differing x0, plant, noise; or each leaving the
+    bound at its own step) against the numpy reference's batch."""
+    reference, compiled = both(overrides, seeds=tuple(range(20)))
+    if "errata.kc=printed" in overrides:
+        assert reference.diverged.all() and len(set(reference.diverged_time)) > 1  # frozen at different steps
+    assert_same(reference, compiled)
 
 
 def test_run_batch_with_engine_numba_gives_the_reference_results():

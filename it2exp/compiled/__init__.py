@@ -15,9 +15,13 @@ Agreement with the numpy reference is to the bit on this machine (every dataset 
 paper's 12 cells over 20 s): the kernels repeat numpy's operations in numpy's order, call
 numpy's own exp, expm1 and power loops, and reproduce OpenBLAS's 2×2 solve (kernels.py).
 A CPU whose OpenBLAS kernels round the solve differently would leave last-bit
-differences, which loops near divergence amplify (see tests/test_compiled.py). The
-kernels are compiled on first use (≈ 100 s; ≈ 1 s to load after that) and cached on disk (numba's cache, in
-it2exp/compiled/__pycache__ or NUMBA_CACHE_DIR).
+differences, which loops near divergence amplify (see tests/test_compiled.py).
+
+Runs are simulated in blocks of 64 lanes (about 2.2x faster a run than one at a time),
+fewer than 16 left over one at a time; a run's bits do not depend on its block. The
+kernels are compiled on first use, once per width (a few minutes each; about 1 s to load
+after that) and cached on disk (numba's cache, in it2exp/compiled/__pycache__ or
+NUMBA_CACHE_DIR).
 
 A non-finite stage state propagates NaN and the run is marked diverged at the end of
 that step, as in `simulate` (whose hot loop uses the unvalidated forms).

@@ -18,8 +18,9 @@ from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_ev
 from ..fuzzy.typereduce import EXACT_METHODS, _ends, _prepared
 from ..plants import Plant
 from ..sim import Result
-from .kernels import (CONSTANT_DELAY, EXP, EXPM1, IT2_EXACT, IT2_NIE_TAN, NO_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP,
-                      TYPE1, Model, Outputs, eiasc_batch, evaluate_batch, numpy_cube, numpy_unary, reference_table, run_all)
+from .kernels import (CONSTANT_DELAY, EXP, EXPM1, IT2_EXACT, IT2_NIE_TAN, LANES, NO_DELAY, SINUSOIDAL_ABS,
+                      SINUSOIDAL_CLIP, TYPE1, Model, Outputs, eiasc_batch, evaluate_batch, numpy_cube, numpy_unary,
+                      reference_table, run_block)
 from .plants import pack_parameters, plant_kernel
 
 
@@ -60,6 +61,29 @@ def numpy_loops() -> np.ndarray:
     return loops
 
 
+# The kernels' lane width is the length of a tuple (a compile-time constant to numba, so each
+# width is compiled once, on first use): width 1 is straight scalar code, width LANES loops
+# over the runs in vector instructions. A block of LANES lanes costs about as much as
+# WIDE_MIN runs one at a time (measured on case 3: ~10 ms a run in a full block, ~40 ms
+# alone), so fewer rows than that go one at a time. Neither choice changes a bit.
+NARROW, WIDE = (False,), (False,) * LANES
+WIDE_MIN = 16
+
+
+def _blocks(count: int):
+    """(base, live, lanes) of the blocks that cover `count` rows: full blocks of LANES, then a
+    padded one if WIDE_MIN rows or more are left, else those rows one at a time."""
+    base = 0
+    while base < count:
+        live = min(LANES, count - base)
+        if live >= WIDE_MIN:
+            yield base, live, WIDE
+        else:
+            live = 1
+            yield base, live, NARROW
+        base += live
+
+
 def _unsupported(what: str) -> NotImplementedError:
     return NotImplementedError(f"compiled engine: {what} is not supported; use it2exp.sim.simulate")
 
@@ -93,8 +117,10 @@ def evaluate_compiled(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     x_rows = _array(np.broadcast_to(x, leading + x.shape[-1:]).reshape(-1, x.shape[-1]))
     theta_rows = _array(np.broadcast_to(theta, leading + (K, p)).reshape(-1, K, p))
     values, regressor = np.empty((x_rows.shape[0], K)), np.empty((x_rows.shape[0], K, p))
-    evaluate_batch(fields["approximator"], fields["weight"], x_rows, theta_rows, fields["centres"], fields["delta"],
-                   fields["sigma"], numpy_loops(), values, regressor)
+    if x_rows.shape[0]:
+        evaluate_batch(fields["approximator"], fields["weight"], x_rows, theta_rows, fields["centres"],
+                       fields["delta"], fields["sigma"], numpy_loops(), values, regressor,
+                       WIDE if x_rows.shape[0] >= WIDE_MIN else NARROW)
     return values.reshape(leading + (K,)), regressor.reshape(leading + (K, p))
 
 
@@ -248,7 +274,8 @@ def simulate_compiled(plant, controller, scenario, settings, x0: np.ndarray, x_h
                                               Theta0.reshape(N, -1)], axis=1), dtype=float)
     T = md.n_steps // md.record_every + 1
     out = _outputs(N, T, n, plant.m, K, p)
-    run_all(md, X0, out)
+    for base, live, lanes in _blocks(N):
+        run_block(md, X0, out, base, live, lanes)
     k = np.arange(T) * md.record_every  # the recorded steps
     t = k * md.dt
     y_ref = md.reference[3 * k][:, list(plant.output_indices)]  # Reference.output(t_k): y_i,m in x_d

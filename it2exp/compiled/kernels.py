@@ -1,4 +1,4 @@
-"""Numba kernels of the compiled engine: it2exp.sim.simulate for one run at a time.
+"""Numba kernels of the compiled engine: it2exp.sim.simulate for a block of runs in lanes.
 
 Every kernel mirrors a numpy function of the reference (named in its docstring) operation
 for operation, in numpy's order, so the two agree to the bit, not merely to truncation
@@ -21,18 +21,26 @@ each cached function, not on those of the functions it calls.
    through their addresses (`numpy_unary`, `numpy_cube`): they differ from the C library's
    in the last bit for a few per cent of arguments. sin, cos, log and sqrt are the C
    library's, as numpy's float64 loops are.
-2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), for one state (`evaluate`), or for
-   each state of a batch (`evaluate_batch`, behind engine.evaluate_compiled); and EIASC
-   for a batch of interval weighted averages (`eiasc_batch`, behind engine.eiasc_compiled).
+   Their lane forms (`lane_total`, `lane_dot`, `lane_sum`) do the same in every lane.
+2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), at the states of a block of lanes
+   (`evaluate`), or at each state of a batch (`evaluate_batch`, behind
+   engine.evaluate_compiled); and EIASC for a batch of interval weighted averages
+   (`eiasc_batch`, behind engine.eiasc_compiled).
 3. F(x), G(x) of every plant of it2exp.plants, from packed parameters (plants.py).
-4. The closed loop. `run` integrates one run exactly as `simulate` integrates each row of
-   its batch: RK4 with the control law at every stage (or held over the step, zoh), the
-   backlash accepted at each grid sample, the history buffer pushed at stage 1, the
-   projection clipping after each step, divergence freezing and recording. `run_all`
-   runs a batch one run after the other; runs do not interact, so a batch gives every run
-   the bits it gets alone. No numba threads: parallelism over runs comes from the runner's
-   processes (a prange over runs on 2 threads gave the runs/s of 2 processes), so
-   NUMBA_NUM_THREADS needs no setting.
+4. The closed loop. `run_block` integrates a block of runs, one per lane, exactly as
+   `simulate` integrates each row of its batch: RK4 with the control law at every stage
+   (or held over the step, zoh), the backlash accepted at each grid sample, the history
+   buffer pushed at stage 1, the projection clipping after each step, divergence freezing
+   and recording. Lanes do not interact, so a run gets the bits it gets alone, in any lane
+   of a block of any width. The plant and the gain solve run lane by lane (libm calls and
+   pivoting), everything else in loops over the lanes. No numba threads: parallelism over
+   runs comes from the runner's processes (a prange over runs on 2 threads gave the runs/s
+   of 2 processes), so NUMBA_NUM_THREADS needs no setting.
+
+Lanes. Every per-run array has a trailing lane axis; `lanes` is a tuple whose length is the
+block's width (numba folds len() of a tuple to a constant, so each width is compiled
+once): width 1 compiles to straight scalar code, width LANES to loops over the runs in
+vector instructions (engine.py picks the width per block).
 
 `md` (a `Model`, built by engine.py) holds the batch's constants and `out` (`Outputs`) the
 traces. The flat state of a run is X = [x (n), x̂ (n), θ̂₀, Θ (K·p)] as in sim._Layout, Θ
@@ -56,7 +64,7 @@ from numba.extending import intrinsic
 # counting (the internal option _nrt=False, inherited by every kernel they call that does
 # not set it): with it, the atomic increments and decrements of array references took
 # over half the run time. They therefore never allocate; `allocating` kernels (the
-# per-run set-up, and sums of more than 128 terms) switch it back on.
+# per-block set-up, and sums of more than 128 terms) switch it back on.
 kernel = njit(cache=True, error_model="numpy", _nrt=False)
 allocating = njit(cache=True, error_model="numpy", _nrt=True)
 # The kernels that take the Model or a Workspace, and the small helpers of the step, are
@@ -64,7 +72,8 @@ allocating = njit(cache=True, error_model="numpy", _nrt=True)
 # passes a tuple argument member by member, and those hundreds of scalars per call cost
 # more than the work in them (a case-3 run: ~40 ms called, ~18 ms inlined). Each is
 # inlined at one call site where it can (one loop over the RK4 stages, one over the two
-# sides of the type reduction), which keeps the cold compile near 100 s.
+# sides of the type reduction), and `evaluate` (once a stage) stays a kernel of its own,
+# which keeps the cold compile to minutes.
 inlined = njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 
 
@@ -232,26 +241,6 @@ def einsum_total(a, start, n):
 
 
 @kernel
-def maximum(a, b):
-    """np.maximum: NaN if either is NaN."""
-    if math.isnan(a) or math.isnan(b):
-        return math.nan
-    return a if a >= b else b
-
-
-@kernel
-def sign(a):
-    """np.sign: −1, 0 or 1, NaN for NaN."""
-    if a > 0.0:
-        return 1.0
-    if a < 0.0:
-        return -1.0
-    if a == 0.0:
-        return 0.0
-    return math.nan
-
-
-@kernel
 def all_finite(a):
     for value in a.flat:
         if not math.isfinite(value):
@@ -330,6 +319,107 @@ def gain_is_invertible(lu, regular):
     return math.exp(log_det) > 1e-300
 
 
+# ----------------------------------------------------------------------------- lanes
+# A block of runs has every per-run array with a trailing lane axis, and the innermost
+# loops run over it, so that the compiler turns them into vector instructions across runs.
+# Each lane's operations are the scalar ones, in the same order (vector lanes round as
+# scalars do, and nothing is contracted or reassociated), so a run gets the same bits
+# whichever lane and block it is in.
+# The wide width. At 8, 16 or 32 the compiler unrolls each lane loop into scalar code
+# instead of vectorising it (measured on a loop of this shape; the whole engine at width 8
+# took 26 ms a run, slower than width 1); at 64 it vectorises, with one overlap test per loop.
+LANES = 64
+
+
+@inlined
+def lane_total(lanes, a, start, n, out, row, acc):
+    """einsum_total in every lane: out[row, l] = Σ_i a[start + i, l] in numpy's order (acc: (≥2, L) scratch; L = len(lanes))."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        acc[0, l] = 0.0
+        acc[1, l] = 0.0
+    i = 0
+    while n - i >= 8:
+        a0 = start + i
+        for l in range(L):
+            acc[0, l] = ((a[a0, l] + a[a0 + 2, l]) + (a[a0 + 4, l] + a[a0 + 6, l])) + acc[0, l]
+            acc[1, l] = ((a[a0 + 1, l] + a[a0 + 3, l]) + (a[a0 + 5, l] + a[a0 + 7, l])) + acc[1, l]
+        i += 8
+    while i < n:
+        for l in range(L):
+            acc[0, l] = a[start + i, l] + acc[0, l]
+        if i + 1 < n:
+            for l in range(L):
+                acc[1, l] = a[start + i + 1, l] + acc[1, l]
+        i += 2
+    for l in range(L):
+        out[row, l] = 0.0 + (acc[0, l] + acc[1, l])
+
+
+@inlined
+def lane_dot(lanes, a, a_start, b, b_start, n, out, row, acc):
+    """einsum_dot in every lane: out[row, l] = Σ_i a[a_start + i, l] b[b_start + i, l] in numpy's order."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        acc[0, l] = 0.0
+        acc[1, l] = 0.0
+    i = 0
+    while n - i >= 8:
+        a0, b0 = a_start + i, b_start + i
+        for l in range(L):
+            acc[0, l] = a[a0, l] * b[b0, l] + (a[a0 + 2, l] * b[b0 + 2, l] + (
+                a[a0 + 4, l] * b[b0 + 4, l] + (a[a0 + 6, l] * b[b0 + 6, l] + acc[0, l])))
+            acc[1, l] = a[a0 + 1, l] * b[b0 + 1, l] + (a[a0 + 3, l] * b[b0 + 3, l] + (
+                a[a0 + 5, l] * b[b0 + 5, l] + (a[a0 + 7, l] * b[b0 + 7, l] + acc[1, l])))
+        i += 8
+    while i < n:
+        for l in range(L):
+            acc[0, l] = a[a_start + i, l] * b[b_start + i, l] + acc[0, l]
+        if i + 1 < n:
+            for l in range(L):
+                acc[1, l] = a[a_start + i + 1, l] * b[b_start + i + 1, l] + acc[1, l]
+        i += 2
+    for l in range(L):
+        out[row, l] = 0.0 + (acc[0, l] + acc[1, l])
+
+
+@inlined
+def lane_sum(lanes, a, count, out, row, acc, column):
+    """np_sum in every lane: out[row, l] = np.sum(a[:count, l]) (acc: (8, L) scratch). Above
+    128 terms (numpy's halving) each lane is summed alone through `column` (count,)."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    if count > 128:
+        for l in range(L):
+            for i in range(count):
+                column[i] = a[i, l]
+            out[row, l] = np_sum(column, count)
+        return
+    if count < 8:
+        for l in range(L):
+            acc[0, l] = -0.0
+        for i in range(count):
+            for l in range(L):
+                acc[0, l] = acc[0, l] + a[i, l]
+    else:
+        for q in range(8):
+            for l in range(L):
+                acc[q, l] = a[q, l]
+        i = 8
+        while i < count - count % 8:
+            for q in range(8):
+                for l in range(L):
+                    acc[q, l] = acc[q, l] + a[i + q, l]
+            i += 8
+        for l in range(L):
+            acc[0, l] = ((acc[0, l] + acc[1, l]) + (acc[2, l] + acc[3, l])) + ((acc[4, l] + acc[5, l]) + (acc[6, l] + acc[7, l]))
+        while i < count:
+            for l in range(L):
+                acc[0, l] = acc[0, l] + a[i, l]
+            i += 1
+    for l in range(L):
+        out[row, l] = 0.0 + acc[0, l]
+
+
 # ======================================================================================
 # 2. Fuzzy approximators
 # ======================================================================================
@@ -338,107 +428,189 @@ IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 
 
 @inlined
-def firing_interval(x, x_start, centres, delta, sigma, lower, upper, terms_lower, terms_upper, loops, scratch):
-    """RuleBase._firing_interval at x[x_start:x_start + n], (17)-(19): product t-norm as exp
-    of a sum of log MFs."""
+def firing_interval(lanes, x, x_start, centres, delta, sigma, lower, upper, terms_lower, terms_upper, acc, loops, scratch):
+    """RuleBase._firing_interval at the states x[x_start:x_start + n, l] into lower, upper
+    (M, L), (17)-(19): product t-norm as exp of a sum of log MFs."""
+    L = len(lanes)  # the lane width, a compile-time constant
     n_rules, n = centres.shape
     for r in range(n_rules):
         for k in range(n):
-            distance = abs(x[x_start + k] - centres[r, k])
-            z_lower = (distance + delta[r, k]) / sigma[r, k]  # the farther Gaussian (Fig. 2)
-            terms_lower[k] = -0.5 * (z_lower * z_lower)
-            z_upper = maximum(distance - delta[r, k], 0.0) / sigma[r, k]  # 1 inside [c − δ, c + δ]
-            terms_upper[k] = -0.5 * (z_upper * z_upper)
-        lower[r] = einsum_total(terms_lower, 0, n)  # log of (18)
-        upper[r] = einsum_total(terms_upper, 0, n)  # log of (19)
-    numpy_unary(loops, EXP, lower, 0, n_rules, scratch)
-    numpy_unary(loops, EXP, upper, 0, n_rules, scratch)
+            centre, spread, width = centres[r, k], delta[r, k], sigma[r, k]
+            for l in range(L):
+                distance = abs(x[x_start + k, l] - centre)
+                z_lower = (distance + spread) / width  # the farther Gaussian (Fig. 2)
+                terms_lower[k, l] = -0.5 * (z_lower * z_lower)
+                gap = distance - spread
+                z_upper = (0.0 if gap < 0.0 else gap) / width  # np.maximum(gap, 0): 1 inside [c − δ, c + δ]
+                terms_upper[k, l] = -0.5 * (z_upper * z_upper)
+        lane_total(lanes, terms_lower, 0, n, lower, r, acc)  # log of (18)
+        lane_total(lanes, terms_upper, 0, n, upper, r, acc)  # log of (19)
+    numpy_unary(loops, EXP, lower, 0, lower.size, scratch)
+    numpy_unary(loops, EXP, upper, 0, upper.size, scratch)
 
 
 @inlined
-def firing_type1(x, x_start, centres, sigma, firing, terms, loops, scratch):
-    """RuleBase._firing_type1 at x[x_start:x_start + n]: product of the Gaussians at the centres."""
+def firing_type1(lanes, x, x_start, centres, sigma, firing, terms, acc, loops, scratch):
+    """RuleBase._firing_type1 at x[x_start:x_start + n, l]: product of the Gaussians at the centres."""
+    L = len(lanes)  # the lane width, a compile-time constant
     n_rules, n = centres.shape
     for r in range(n_rules):
         for k in range(n):
-            z = abs(x[x_start + k] - centres[r, k]) / sigma[r, k]
-            terms[k] = -0.5 * (z * z)
-        firing[r] = einsum_total(terms, 0, n)
-    numpy_unary(loops, EXP, firing, 0, n_rules, scratch)
+            centre, width = centres[r, k], sigma[r, k]
+            for l in range(L):
+                z = abs(x[x_start + k, l] - centre) / width
+                terms[k, l] = -0.5 * (z * z)
+        lane_total(lanes, terms, 0, n, firing, r, acc)
+    numpy_unary(loops, EXP, firing, 0, firing.size, scratch)
 
 
 @inlined
-def uniform_if_unfired(lower, upper):
-    """typereduce._uniform_if_unfired: an all-zero firing becomes unit firing (ξ = 1/M)."""
-    for r in range(upper.size):
-        if upper[r] != 0.0:  # NaN counts as fired, as in ndarray.any
-            return
-    for r in range(upper.size):
-        lower[r] = 1.0
-        upper[r] = 1.0
+def uniform_if_unfired(lanes, lower, upper, fired):
+    """typereduce._uniform_if_unfired per lane: an all-zero firing becomes unit firing (ξ = 1/M)."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        fired[l] = 0.0
+    for r in range(upper.shape[0]):
+        for l in range(L):
+            fired[l] = fired[l] + (0.0 if upper[r, l] == 0.0 else 1.0)  # NaN counts as fired, as in ndarray.any
+    for r in range(upper.shape[0]):
+        for l in range(L):
+            unfired = fired[l] == 0.0
+            lower[r, l] = 1.0 if unfired else lower[r, l]
+            upper[r, l] = 1.0 if unfired else upper[r, l]
+
+
+@inlined
+def sort_pairs(lanes, ys, widths):
+    """Sort every lane's rules by (y, width), numpy's complex order, in place: an odd-even
+    transposition network (M rounds of compare-exchanges), the same steps in every lane.
+    Rules with equal (y, width) are interchangeable, so any correct sort gives the
+    reference's sorted values. (Non-finite values, which numpy orders last, occur only in
+    a stage whose step is then discarded as diverged.)"""
+    L = len(lanes)  # the lane width, a compile-time constant
+    M = ys.shape[0]
+    for sweep in range(M):
+        for j in range(sweep & 1, M - 1, 2):
+            for l in range(L):
+                y0, w0, y1, w1 = ys[j, l], widths[j, l], ys[j + 1, l], widths[j + 1, l]
+                swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
+                ys[j, l] = y1 if swap else y0
+                ys[j + 1, l] = y0 if swap else y1
+                widths[j, l] = w1 if swap else w0
+                widths[j + 1, l] = w0 if swap else w1
+
+
+@inlined
+def exact_side(lanes, y, lower, upper, width, totals, ys, widths, side, acc, xi):
+    """One side of typereduce._basis(exact=True) in every lane, (20)/(22): ξ of the minimising corner.
+
+    typereduce._exhaustive_min: running sums over the rules in ascending y from the
+    all-lower corner (Σ f_lower: totals[0]); a switch point is a candidate only where a
+    group of tied y ends, the first strict minimum wins. Then _corner: f_upper where y ≤ the
+    threshold, f_lower elsewhere, divided by that corner's Σf. ys, widths: sorting scratch;
+    side (5, L): numerator, denominator, best value, its threshold and its Σf.
+    """
+    L = len(lanes)  # the lane width, a compile-time constant
+    n_rules = y.shape[0]
+    lane_dot(lanes, y, 0, lower, 0, n_rules, side, 0, acc)
+    for r in range(n_rules):
+        for l in range(L):
+            ys[r, l] = y[r, l]
+            widths[r, l] = width[r, l]
+    for l in range(L):
+        side[1, l] = totals[0, l]
+        side[2, l] = math.inf
+        side[3, l] = math.nan
+        side[4, l] = math.nan
+    sort_pairs(lanes, ys, widths)
+    for k in range(n_rules):
+        last = k + 1 == n_rules
+        following = k if last else k + 1
+        for l in range(L):
+            numerator = side[0, l] + ys[k, l] * widths[k, l]
+            denominator = side[1, l] + widths[k, l]
+            side[0, l], side[1, l] = numerator, denominator
+            candidate = numerator / denominator
+            better = (last | (ys[k, l] < ys[following, l])) & (candidate < side[2, l])  # a group's end, a new minimum
+            side[2, l] = candidate if better else side[2, l]
+            side[3, l] = ys[k, l] if better else side[3, l]
+            side[4, l] = denominator if better else side[4, l]
+    for r in range(n_rules):
+        for l in range(L):
+            xi[r, l] = (upper[r, l] if y[r, l] <= side[3, l] else lower[r, l]) / side[4, l]  # (22)-(23)
+
+
+@inlined
+def normalised(lanes, f, xi, totals, acc):
+    """typereduce._normalised in every lane: ξ = f / Σf (Σf into totals[3])."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    lane_total(lanes, f, 0, f.shape[0], totals, 3, acc)
+    for r in range(f.shape[0]):
+        for l in range(L):
+            xi[r, l] = f[r, l] / totals[3, l]
 
 
 @kernel
-def _complex_less(a_real, a_imag, b_real, b_imag):
-    """numpy's order of complex numbers (real part, then imaginary part; NaNs last)."""
-    if a_real < b_real:
-        return a_imag == a_imag or b_imag != b_imag
-    if a_real > b_real:
-        return b_imag != b_imag and a_imag == a_imag
-    if a_real == b_real or (a_real != a_real and b_real != b_real):
-        return a_imag < b_imag or (b_imag != b_imag and a_imag == a_imag)
-    return b_real != b_real
+def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma, values, regressor, ws, loops):
+    """IT2Approximator.evaluate / Type1Approximator.evaluate at L = len(ws.lanes) states, (22)-(28).
 
-
-@inlined
-def sort_with(y, width, order):
-    """typereduce._sorted_with as a permutation: `order` lists the rules in ascending y + i·width.
-
-    Insertion sort from the previous order (the consequents move little between calls, so
-    it is nearly sorted). Rules with equal (y, width) are interchangeable: any order of them
-    gives the reference's sorted values.
+    Lane l's state is x[x_start:x_start + n, l], its K parameter rows θ_i = theta[theta_start
+    + i p:theta_start + (i + 1) p, l]; fills values (K, L) and regressor (K, p, L).
+    ws: a FuzzyWorkspace; loops: Model.loops.
     """
-    for r in range(1, order.size):
-        current = order[r]
-        y_current, width_current = y[current], width[current]
-        j = r
-        while j > 0:
-            before = order[j - 1]
-            if not _complex_less(y_current, width_current, y[before], width[before]):
-                break
-            order[j] = before
-            j -= 1
-        order[j] = current
-
-
-@inlined
-def exact_side(y, lower, upper, width, lower_total, order, xi):
-    """One side of typereduce._basis(exact=True), (20)/(22): ξ of the minimising corner.
-
-    typereduce._exhaustive_min: running sums over the rules in ascending y from the
-    all-lower corner; a switch point is a candidate only where a group of tied y ends, the
-    first strict minimum wins. Then _corner: f_upper where y ≤ the threshold, f_lower
-    elsewhere, divided by that corner's Σf. order: this side's permutation (kept sorted).
-    """
-    n_rules = y.size
-    numerator, denominator = einsum_dot(y, 0, lower, 0, n_rules), lower_total
-    sort_with(y, width, order)
-    value, threshold, den = math.inf, math.nan, math.nan
-    rule = order[0]
-    for k in range(n_rules):
-        numerator = numerator + y[rule] * width[rule]
-        denominator = denominator + width[rule]
-        following = order[k + 1] if k + 1 < n_rules else rule
-        if k + 1 == n_rules or y[rule] < y[following]:  # the end of a group of tied y
-            candidate = numerator / denominator
-            if candidate < value:
-                value, threshold, den = candidate, y[rule], denominator
-        rule = following
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    n_rules = centres.shape[0]
+    K, p = regressor.shape[0], regressor.shape[1]
+    totals, acc = ws.totals, ws.acc
+    if kind == TYPE1:
+        firing_type1(lanes, x, x_start, centres, sigma, ws.upper, ws.terms_upper, acc, loops, ws.loop_scratch)
+        uniform_if_unfired(lanes, ws.upper, ws.upper, ws.fired)
+        normalised(lanes, ws.upper, ws.xi_left, totals, acc)
+        for i in range(K):
+            for r in range(n_rules):
+                for l in range(L):
+                    regressor[i, r, l] = ws.xi_left[r, l]
+            lane_dot(lanes, theta, theta_start + i * p, ws.xi_left, 0, n_rules, values, i, acc)
+        return
+    firing_interval(lanes, x, x_start, centres, delta, sigma, ws.lower, ws.upper, ws.terms_lower, ws.terms_upper, acc, loops,
+                    ws.loop_scratch)
+    uniform_if_unfired(lanes, ws.lower, ws.upper, ws.fired)
+    lane_total(lanes, ws.lower, 0, n_rules, totals, 0, acc)
     for r in range(n_rules):
-        xi[r] = (upper[r] if y[r] <= threshold else lower[r]) / den  # (22)-(23)
+        for l in range(L):
+            if kind == IT2_NIE_TAN:
+                ws.width[r, l] = 0.5 * (ws.lower[r, l] + ws.upper[r, l])  # the mid firing
+            else:
+                ws.width[r, l] = ws.upper[r, l] - ws.lower[r, l]
+    if kind == IT2_NIE_TAN:
+        normalised(lanes, ws.width, ws.xi_left, totals, acc)
+        for r in range(n_rules):
+            for l in range(L):
+                ws.xi_right[r, l] = ws.xi_left[r, l]
+    for i in range(K):
+        left, right = theta_start + i * p, theta_start + i * p + n_rules
+        if kind == IT2_EXACT:
+            for side in range(2):  # one call site: the inlined exact_side is not duplicated
+                start, sign = (left, 1.0) if side == 0 else (right, -1.0)
+                for r in range(n_rules):
+                    for l in range(L):
+                        ws.y[r, l] = sign * theta[start + r, l]  # θ_l, then −θ_r (exact: a product with ±1)
+                # (20), (22) for θ_l; (21), (23) for θ_r
+                exact_side(lanes, ws.y, ws.lower, ws.upper, ws.width, totals, ws.ys, ws.widths, ws.side, acc,
+                           ws.xi_left if side == 0 else ws.xi_right)
+        # (24): y = w (θ_lᵀ ξ_l + θ_rᵀ ξ_r), regressor w [ξ_l; ξ_r]
+        lane_dot(lanes, theta, left, ws.xi_left, 0, n_rules, totals, 1, acc)
+        lane_dot(lanes, theta, right, ws.xi_right, 0, n_rules, totals, 2, acc)
+        for l in range(L):
+            values[i, l] = weight * (totals[1, l] + totals[2, l])
+        for r in range(n_rules):
+            for l in range(L):
+                regressor[i, r, l] = weight * ws.xi_left[r, l]
+                regressor[i, n_rules + r, l] = weight * ws.xi_right[r, l]
 
 
-EIASC_LANES = 32  # rows advanced together by eiasc_batch (measured: 32 beats 8 and 16)
+EIASC_LANES = (False,) * LANES  # eiasc_batch's width: rows advanced together
 
 
 @allocating
@@ -446,14 +618,13 @@ def eiasc_batch(y, lower, upper, out):
     """typereduce._eiasc_min for every row: y (R·M,) the rows of the stacked sides (side-major,
     as typereduce._sides stacks them), lower, upper (N·M,) the firing rows, row i of y using
     firing row i mod N; into out (R,)."""
-    M = y.size // out.size
-    L = EIASC_LANES
-    _eiasc_rows(y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L), np.empty(L), np.empty(L),
-                np.empty(L))
+    M, L = y.size // out.size, len(EIASC_LANES)
+    _eiasc_rows(EIASC_LANES, y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L), np.empty(L),
+                np.empty(L), np.empty(L))
 
 
 @kernel
-def _eiasc_rows(y, lower, upper, out, ys, width, a, b, value, found):
+def _eiasc_rows(width_token, y, lower, upper, out, ys, width, a, b, value, found):
     """EIASC (Wu & Nie 2011) on blocks of L rows in lockstep, lane index innermost, so that
     no step branches on a row's data (random rows would mispredict every branch).
 
@@ -463,7 +634,7 @@ def _eiasc_rows(y, lower, upper, out, ys, width, a, b, value, found):
     b += w_k in that order, and the result is a/b at the first k where b > 0 and a/b is at
     or below the next rule's y (or k is the last rule). The later k are computed and not
     used. Padding lanes of the last block repeat its first row."""
-    M, L = ys.shape
+    M, L = ys.shape[0], len(width_token)
     R, N = out.size, lower.size // M
     for base in range(0, R, L):
         lanes = min(L, R - base)
@@ -477,15 +648,7 @@ def _eiasc_rows(y, lower, upper, out, ys, width, a, b, value, found):
             b[lane] = einsum_total(lower, firing, M)
             value[lane] = 0.0
             found[lane] = 0.0
-        for sweep in range(M):
-            for j in range(sweep & 1, M - 1, 2):
-                for lane in range(L):
-                    y0, w0, y1, w1 = ys[j, lane], width[j, lane], ys[j + 1, lane], width[j + 1, lane]
-                    swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
-                    ys[j, lane] = y1 if swap else y0
-                    ys[j + 1, lane] = y0 if swap else y1
-                    width[j, lane] = w1 if swap else w0
-                    width[j + 1, lane] = w0 if swap else w1
+        sort_pairs(width_token, ys, width)
         for k in range(M):
             last = k + 1 == M
             following = k if last else k + 1
@@ -498,65 +661,6 @@ def _eiasc_rows(y, lower, upper, out, ys, width, a, b, value, found):
                 found[lane] = 1.0 if stop else found[lane]
         for lane in range(lanes):
             out[base + lane] = value[lane]
-
-
-@inlined
-def normalised(f, xi):
-    """typereduce._normalised: ξ = f / Σf."""
-    total = einsum_total(f, 0, f.size)
-    for r in range(f.size):
-        xi[r] = f[r] / total
-
-
-@inlined
-def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma, values, regressor, ws, loops):
-    """IT2Approximator.evaluate / Type1Approximator.evaluate at one state, (22)-(28).
-
-    The state is x[x_start:x_start + n], the K parameter rows θ_i = theta[theta_start + i p:
-    theta_start + (i + 1) p]; fills values (K,) and regressor (K, p). ws: a
-    FuzzyWorkspace (firing, sorting and basis scratch; its orders persist between calls);
-    loops: Model.loops.
-    """
-    n_rules = centres.shape[0]
-    K, p = regressor.shape
-    if kind == TYPE1:
-        firing_type1(x, x_start, centres, sigma, ws.upper, ws.terms_upper, loops, ws.loop_scratch)
-        uniform_if_unfired(ws.upper, ws.upper)
-        normalised(ws.upper, ws.xi_left)
-        for i in range(K):
-            for r in range(n_rules):
-                regressor[i, r] = ws.xi_left[r]
-            values[i] = einsum_dot(theta, theta_start + i * p, ws.xi_left, 0, n_rules)
-        return
-    firing_interval(x, x_start, centres, delta, sigma, ws.lower, ws.upper, ws.terms_lower, ws.terms_upper, loops,
-                    ws.loop_scratch)
-    uniform_if_unfired(ws.lower, ws.upper)
-    lower_total = einsum_total(ws.lower, 0, n_rules)
-    if kind == IT2_NIE_TAN:
-        for r in range(n_rules):
-            ws.width[r] = 0.5 * (ws.lower[r] + ws.upper[r])  # the mid firing
-        normalised(ws.width, ws.xi_left)
-        for r in range(n_rules):
-            ws.xi_right[r] = ws.xi_left[r]
-    else:
-        for r in range(n_rules):
-            ws.width[r] = ws.upper[r] - ws.lower[r]
-    for i in range(K):
-        left, right = theta_start + i * p, theta_start + i * p + n_rules
-        if kind == IT2_EXACT:
-            for side in range(2):  # one call site: the inlined exact_side is not duplicated
-                start, sign = (left, 1.0) if side == 0 else (right, -1.0)
-                for r in range(n_rules):
-                    ws.y[r] = sign * theta[start + r]  # θ_l, then −θ_r (exact: a product with ±1)
-                # (20), (22) for θ_l; (21), (23) for θ_r
-                exact_side(ws.y, ws.lower, ws.upper, ws.width, lower_total, ws.orders[i, side],
-                           ws.xi_left if side == 0 else ws.xi_right)
-        # (24): y = w (θ_lᵀ ξ_l + θ_rᵀ ξ_r), regressor w [ξ_l; ξ_r]
-        values[i] = weight * (einsum_dot(theta, left, ws.xi_left, 0, n_rules)
-                              + einsum_dot(theta, right, ws.xi_right, 0, n_rules))
-        for r in range(n_rules):
-            regressor[i, r] = weight * ws.xi_left[r]
-            regressor[i, n_rules + r] = weight * ws.xi_right[r]
 
 
 # ======================================================================================
@@ -657,58 +761,78 @@ Outputs = namedtuple("Outputs", (
     "y", "u", "u_applied", "x", "x_hat", "theta0_hat", "theta1_norm", "theta2_norm", "diverged",
     "diverged_time", "Theta_final"))
 FuzzyWorkspace = namedtuple("FuzzyWorkspace", (
-    "lower", "upper", "width", "xi_left", "xi_right", "y", "orders", "terms_lower", "terms_upper", "loop_scratch"))
+    "lower", "upper", "width", "xi_left", "xi_right", "y", "ys", "widths", "terms_lower", "terms_upper", "fired",
+    "totals", "side", "acc", "loop_scratch", "lanes"))
+# Arrays with a trailing lane axis hold one value per lane; x_d, y_m_r (the reference) are
+# shared; the *_one arrays hold one lane's operands for the scalar kernels (plant, solve).
 Workspace = namedtuple("Workspace", (
     "fuzzy", "values", "regressor", "y", "y_measured", "output_error", "tracking_error", "x_d", "y_m_r",
-    "F_hat", "G_hat", "robust", "theta0_term", "v", "u", "u_hold", "applied", "matrix", "rhs", "pivots",
-    "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "terms",
-    "history_x", "history_x_dot", "history_count", "grow", "loop_scratch", "loop_values"))
+    "F_hat", "G_hat", "robust", "theta0_term", "v", "u", "u_hold", "applied",
+    "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "terms", "norms", "acc",
+    "history_x", "history_x_dot", "history_count", "grow", "alive", "runs",
+    "x_one", "F_one", "G_one", "v_one", "u_one", "matrix", "rhs", "pivots", "terms_one", "loop_scratch",
+    "loop_values", "lanes"))
 
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
 
 @allocating
-def _fuzzy_workspace(n, M, K):
-    """Scratch of `evaluate` for n inputs, M rules and K outputs; the sort orders start as the identity."""
-    orders = np.empty((K, 2, M), dtype=np.int64)  # sort permutations per output and side
-    for i in range(K):
-        for side in range(2):
-            for r in range(M):
-                orders[i, side, r] = r
-    return FuzzyWorkspace(np.empty(M), np.empty(M), np.empty(M), np.empty(M), np.empty(M),  # lower … xi_right
-                          np.empty(M), orders, np.empty(n), np.empty(n),  # y, orders, terms
-                          np.empty(8, dtype=np.int64))  # loop_scratch
+def _fuzzy_workspace(n, M, lanes):
+    """Scratch of `evaluate` for n inputs, M rules and len(lanes) lanes."""
+    L = len(lanes)
+    return FuzzyWorkspace(np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # lower … xi_left
+                          np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # xi_right … widths
+                          np.empty((n, L)), np.empty((n, L)), np.empty(L),  # terms, fired
+                          np.empty((4, L)), np.empty((5, L)), np.empty((8, L)),  # totals, side, acc
+                          np.empty(8, dtype=np.int64), lanes)  # loop_scratch, the lane width
 
 
 @allocating
-def evaluate_batch(kind, weight, x, theta, centres, delta, sigma, loops, values, regressor):
-    """`evaluate` at every state of a batch: x (N, n), theta (N, K, p) C-contiguous, into
-    values (N, K) and regressor (N, K, p) (IT2Approximator/Type1Approximator.evaluate)."""
+def evaluate_batch(kind, weight, x, theta, centres, delta, sigma, loops, values, regressor, lanes):
+    """`evaluate` at every state of a batch, len(lanes) at a time: x (N, n), theta (N, K, p),
+    into values (N, K) and regressor (N, K, p) (IT2Approximator/Type1Approximator.evaluate).
+    Padding lanes of the last block repeat its first state."""
     N, n = x.shape
-    K, p = theta.shape[1], theta.shape[2]
-    ws = _fuzzy_workspace(n, centres.shape[0], K)
-    x_flat, theta_flat = x.reshape(N * n), theta.reshape(N * K * p)
-    for i in range(N):
-        evaluate(kind, weight, x_flat, i * n, theta_flat, i * K * p, centres, delta, sigma, values[i], regressor[i],
-                 ws, loops)
+    K, p, L = theta.shape[1], theta.shape[2], len(lanes)
+    ws = _fuzzy_workspace(n, centres.shape[0], lanes)
+    states, parameters = np.empty((n, L)), np.empty((K * p, L))
+    values_lanes, regressor_lanes = np.empty((K, L)), np.empty((K, p, L))
+    for base in range(0, N, L):
+        live = min(L, N - base)
+        for l in range(L):
+            row = base + l if l < live else base
+            for a in range(n):
+                states[a, l] = x[row, a]
+            for i in range(K):
+                for q in range(p):
+                    parameters[i * p + q, l] = theta[row, i, q]
+        evaluate(kind, weight, states, 0, parameters, 0, centres, delta, sigma, values_lanes, regressor_lanes, ws,
+                 loops)
+        for l in range(live):
+            for i in range(K):
+                values[base + l, i] = values_lanes[i, l]
+                for q in range(p):
+                    regressor[base + l, i, q] = regressor_lanes[i, q, l]
 
 
 @allocating
-def _workspace(md):
-    """Scratch arrays of one run (allocated once per run, never in the step loop)."""
-    n, m, K, p = md.n, md.m, md.K, md.p
-    fuzzy = _fuzzy_workspace(n, md.centres.shape[0], K)
+def _workspace(md, lanes):
+    """Scratch arrays of a block of len(lanes) runs (allocated once per block, never in the step loop)."""
+    n, m, K, p, L = md.n, md.m, md.K, md.p, len(lanes)
+    H, terms = md.history_size, max(K * p, n, m)
     return Workspace(
-        fuzzy, np.empty(K), np.empty((K, p)),  # values, regressor
-        np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(m),  # y … y_m_r
-        np.empty(m), np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m),  # F_hat … v
-        np.empty(m), np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m),  # u … rhs
-        np.empty(m, dtype=np.int64),  # pivots
-        np.empty(m), np.empty((m, m)), np.empty(m), np.empty((m, m)), np.empty(n),  # F_plant … x_delayed
-        np.empty(m), np.empty(m), np.empty(m),  # w, v_last, w_last
-        np.empty(max(K * p, n, m)),  # terms of a sum
-        np.empty((md.history_size, n)), np.empty((md.history_size, n)), np.zeros(1, dtype=np.int64),  # history
-        np.empty(m), np.empty(8, dtype=np.int64), np.empty(3))  # grow (backlash), loop_scratch, loop_values
+        _fuzzy_workspace(n, md.centres.shape[0], lanes), np.empty((K, L)), np.empty((K, p, L)),  # fuzzy, values, regressor
+        np.empty((m, L)), np.empty((m, L)), np.empty((m, L)), np.empty((n, L)), np.empty(n), np.empty(m),  # y … y_m_r
+        np.empty((m, L)), np.empty((m, m, L)), np.empty((m, L)), np.empty((m, L)), np.empty((m, L)),  # F_hat … v
+        np.empty((m, L)), np.empty((m, L)), np.empty((m, L)),  # u, u_hold, applied
+        np.empty((m, L)), np.empty((m, m, L)), np.empty((m, L)), np.empty((m, m, L)), np.empty((n, L)),  # F_plant …
+        np.empty((m, L)), np.empty((m, L)), np.empty((m, L)),  # w, v_last, w_last
+        np.empty((terms, L)), np.empty((2, L)), np.empty((8, L)),  # terms of a sum, θ norms, sum scratch
+        np.empty((H, n, L)), np.empty((H, n, L)), np.zeros(1, dtype=np.int64),  # history
+        np.empty((m, L)), np.ones(L), np.zeros(L, dtype=np.int64),  # grow (backlash), alive, runs
+        np.empty(n), np.empty(m), np.empty((m, m)), np.empty(m), np.empty(m),  # x_one … u_one
+        np.empty((m, m)), np.empty(m), np.empty(m, dtype=np.int64),  # matrix, rhs, pivots
+        np.empty(terms), np.empty(8, dtype=np.int64), np.empty(3), lanes)  # terms_one … loop_values, the width
 
 
 @inlined
@@ -717,16 +841,29 @@ def _copy(source, source_start, target, target_start, count):
         target[target_start + j] = source[source_start + j]
 
 
+@inlined
+def _copy_lanes(lanes, source, source_start, target, target_start, count):
+    L = len(lanes)  # the lane width, a compile-time constant
+    for j in range(count):
+        for l in range(L):
+            target[target_start + j, l] = source[source_start + j, l]
+
+
 # ----------------------------------------------------------------------------- linear algebra
 @inlined
-def _vecmat(v, v_start, M, out, out_start, accumulate):
-    """batched.vecmat for one row: v[v_start:] @ M, summed in order, into out[out_start:]
+def _vecmat(lanes, v, v_start, M, out, out_start, accumulate, acc):
+    """batched.vecmat in every lane: v[v_start:, l] @ M, summed in order, into out[out_start:, l]
     (accumulate: added to what is there, the next term of a sum of vecmat's)."""
+    L = len(lanes)  # the lane width, a compile-time constant
     for j in range(M.shape[1]):
-        total = 0.0
+        for l in range(L):
+            acc[0, l] = 0.0
         for a in range(M.shape[0]):
-            total += v[v_start + a] * M[a, j]
-        out[out_start + j] = out[out_start + j] + total if accumulate else total
+            weight = M[a, j]
+            for l in range(L):
+                acc[0, l] = acc[0, l] + v[v_start + a, l] * weight
+        for l in range(L):
+            out[out_start + j, l] = out[out_start + j, l] + acc[0, l] if accumulate else acc[0, l]
 
 
 @inlined
@@ -737,8 +874,8 @@ def _fill(a, value):
 
 @inlined
 def _solve_gain(md, G, v, matrix, rhs, pivots, u):
-    """Controller.solve_gain: u = [Ĝ + G₀]⁻¹ v, Tikhonov-regularised when ε is set (Remark 3);
-    NaN when the matrix is non-finite or singular."""
+    """Controller.solve_gain for one lane: u = [Ĝ + G₀]⁻¹ v, Tikhonov-regularised when ε is
+    set (Remark 3); NaN when the matrix is non-finite or singular."""
     m = md.m
     for a in range(m):
         if md.regularised:  # (GᵀG + εI)⁻¹ Gᵀ v
@@ -766,113 +903,180 @@ def _solve_gain(md, G, v, matrix, rhs, pivots, u):
     lu_solve(matrix, pivots, u)
 
 
+@inlined
+def _solve_gain_lanes(md, ws):
+    """ws.u = [Ĝ + G₀]⁻¹ ws.v lane by lane (pivoting branches on the data: no vectors here)."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    m = md.m
+    for l in range(L):
+        for i in range(m):
+            ws.v_one[i] = ws.v[i, l]
+            for j in range(m):
+                ws.G_one[i, j] = ws.G_hat[i, j, l]
+        _solve_gain(md, ws.G_one, ws.v_one, ws.matrix, ws.rhs, ws.pivots, ws.u_one)
+        for i in range(m):
+            ws.u[i, l] = ws.u_one[i]
+
+
+@inlined
+def _plant_lanes(md, ws, kind, parameters, x, F, G):
+    """drift_and_gain lane by lane: F (m, L), G (m, m, L) at the states x[:n, l], with
+    each lane's run's parameter row."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    n, m = md.n, md.m
+    for l in range(L):
+        for a in range(n):
+            ws.x_one[a] = x[a, l]
+        drift_and_gain(kind, parameters, ws.runs[l], ws.x_one, 0, ws.F_one, ws.G_one, md.loops, ws.loop_scratch,
+                       ws.loop_values)
+        for i in range(m):
+            F[i, l] = ws.F_one[i]
+            for j in range(m):
+                G[i, j, l] = ws.G_one[i, j]
+
+
 # ----------------------------------------------------------------------------- projection
 @inlined
-def _sum_of_products(a, a_start, b, b_start, count, terms):
-    """np.sum(a * b) over count contiguous entries."""
-    for j in range(count):
-        terms[j] = a[a_start + j] * b[b_start + j]
-    return np_sum(terms, count)
+def _sum_of_products(a, a_start, b, b_start, count, ws, row):
+    """np.sum(a * b) over count contiguous entries in every lane, into ws.norms[row]."""
+    lanes = ws.lanes
+    _products_sum(lanes, a, a_start, b, b_start, count, ws.terms, ws.norms, row, ws.acc, ws.terms_one)
 
 
 @inlined
-def _project(X, start, dX, count, threshold, terms):
+def _products_sum(lanes, a, a_start, b, b_start, count, terms, out, row, acc, column):
+    L = len(lanes)  # the lane width, a compile-time constant
+    for j in range(count):
+        for l in range(L):
+            terms[j, l] = a[a_start + j, l] * b[b_start + j, l]
+    lane_sum(lanes, terms, count, out, row, acc, column)
+
+
+@inlined
+def _project(X, start, dX, count, threshold, ws):
     """project, (46)-(47), on the block X[start:start + count] and its update dX[start:…]:
     on the sphere ‖Θ‖² ≥ D²(1 − 1e-9) an outward update loses its radial part."""
-    norm_sq = _sum_of_products(X, start, X, start, count, terms)
-    outward = _sum_of_products(X, start, dX, start, count, terms)
-    if norm_sq >= threshold and outward > 0:
-        scale = outward / norm_sq
-        for j in range(start, start + count):
-            dX[j] = dX[j] - scale * X[j]
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    _sum_of_products(X, start, X, start, count, ws, 0)
+    _sum_of_products(X, start, dX, start, count, ws, 1)
+    norms = ws.norms
+    for j in range(start, start + count):
+        for l in range(L):
+            norm_sq, outward = norms[0, l], norms[1, l]
+            scale = outward / norm_sq
+            active = (norm_sq >= threshold) & (outward > 0)
+            dX[j, l] = dX[j, l] - scale * X[j, l] if active else dX[j, l]
 
 
 @inlined
-def _clip_to_ball(X, start, count, radius, terms):
+def _clip_to_ball(X, start, count, radius, ws):
     """clip_to_ball on the block X[start:start + count]: ‖Θ‖ > D is rescaled onto the sphere."""
-    norm = math.sqrt(_sum_of_products(X, start, X, start, count, terms))
-    if norm > radius:
-        factor = radius / norm
-        for j in range(start, start + count):
-            X[j] = X[j] * factor
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    _sum_of_products(X, start, X, start, count, ws, 0)
+    norms = ws.norms
+    for j in range(start, start + count):
+        for l in range(L):
+            norm = math.sqrt(norms[0, l])
+            X[j, l] = X[j, l] * (radius / norm) if norm > radius else X[j, l]
 
 
 # ----------------------------------------------------------------------------- control laws
 @inlined
-def _laws(md, ws, run, X, use_hold, dX):
-    """Controller.laws, (29)-(31), (40)-(47), into ws.u and dX[n:] (x̂̇, θ̂₀̇, Θ̇).
+def _laws(md, ws, X, use_hold, dX):
+    """Controller.laws, (29)-(31), (40)-(47), into ws.u and dX[n:] (x̂̇, θ̂₀̇, Θ̇), in every lane.
 
     ws.y_measured, ws.x_d, ws.y_m_r hold the stage's measured output and reference.
     use_hold: u = ws.u_hold (zero-order hold) instead of (40).
     """
-    n, m, p = md.n, md.m, md.p
-    theta0, Theta = X[2 * n], 2 * n + 1  # θ̂₀ and the offset of Θ in X
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    n, m, p, acc = md.n, md.m, md.p, ws.acc
+    theta0, Theta = 2 * n, 2 * n + 1  # the rows of θ̂₀ and of Θ's start in X
     oe, te = ws.output_error, ws.tracking_error
-    _vecmat(X, n, md.C, oe, 0, False)
+    _vecmat(lanes, X, n, md.C, oe, 0, False, acc)
     for j in range(m):
-        oe[j] = ws.y_measured[j] - oe[j]  # y − Cᵀx̂ = Cᵀe
+        for l in range(L):
+            oe[j, l] = ws.y_measured[j, l] - oe[j, l]  # y − Cᵀx̂ = Cᵀe
     for a in range(n):
-        te[a] = ws.x_d[a] - X[n + a]  # ê = x_d − x̂
+        for l in range(L):
+            te[a, l] = ws.x_d[a] - X[n + a, l]  # ê = x_d − x̂
     evaluate(md.approximator, md.weight, X, n, X, Theta, md.centres, md.delta, md.sigma, ws.values, ws.regressor,
              ws.fuzzy, md.loops)
     F_hat, G_hat = ws.F_hat, ws.G_hat
-    for i in range(m):  # (27)-(28), plus F₀₁, G₀ for a nominal model
-        F_hat[i] = ws.values[i]
-        for j in range(m):
-            G_hat[i, j] = ws.values[m + i * m + j]
     if md.nominal:
-        drift_and_gain(md.nominal_kind, md.nominal_parameters, run, X, n, ws.F_plant, ws.G_plant, md.loops,
-                       ws.loop_scratch, ws.loop_values)
-        for i in range(m):
-            F_hat[i] = F_hat[i] + ws.F_plant[i]
-            for j in range(m):
-                G_hat[i, j] = G_hat[i, j] + ws.G_plant[i, j]
+        _plant_lanes(md, ws, md.nominal_kind, md.nominal_parameters, X[n:], ws.F_plant, ws.G_plant)
+    for i in range(m):  # (27)-(28), plus F₀₁, G₀ for a nominal model
+        for l in range(L):
+            F_hat[i, l] = ws.values[i, l] + ws.F_plant[i, l] if md.nominal else ws.values[i, l]
+        for j in range(m):
+            for l in range(L):
+                value = ws.values[m + i * m + j, l]
+                G_hat[i, j, l] = value + ws.G_plant[i, j, l] if md.nominal else value
 
     robust, theta0_term, v, u = ws.robust, ws.theta0_term, ws.v, ws.u
-    _vecmat(oe, 0, md.R_inv_T, robust, 0, False)
+    _vecmat(lanes, oe, 0, md.R_inv_T, robust, 0, False, acc)
     for j in range(m):
-        robust[j] = -robust[j]  # u_inf (41)
+        for l in range(L):
+            robust[j, l] = -robust[j, l]  # u_inf (41)
     if md.compensators:
-        Y_m_norm = math.sqrt(_sum_of_products(ws.x_d, 0, ws.x_d, 0, n, ws.terms))  # ‖Y_m‖ = ‖x_d‖
+        for a in range(n):
+            ws.terms_one[a] = ws.x_d[a] * ws.x_d[a]
+        Y_m_norm = math.sqrt(np_sum(ws.terms_one, n))  # ‖Y_m‖ = ‖x_d‖
         for j in range(m):
-            robust[j] = robust[j] + -oe[j] * Y_m_norm  # + u_a (42)
-            theta0_term[j] = 0.5 * theta0 * oe[j]
-        _vecmat(te, 0, md.P1_K_O, robust, 0, True)  # + u_s (43): K_Oᵀ P₁ ê
+            for l in range(L):
+                robust[j, l] = robust[j, l] + -oe[j, l] * Y_m_norm  # + u_a (42)
+                theta0_term[j, l] = 0.5 * X[theta0, l] * oe[j, l]
+        _vecmat(lanes, te, 0, md.P1_K_O, robust, 0, True, acc)  # + u_s (43): K_Oᵀ P₁ ê
     else:
         for j in range(m):
-            robust[j] = robust[j] + 0.0 + 0.0
-            theta0_term[j] = 0.0
-    _vecmat(te, 0, md.K_C, v, 0, False)
+            for l in range(L):
+                robust[j, l] = robust[j, l] + 0.0 + 0.0
+                theta0_term[j, l] = 0.0
+    _vecmat(lanes, te, 0, md.K_C, v, 0, False, acc)
     for j in range(m):  # (40)
-        v[j] = -F_hat[j] + ws.y_m_r[j] + v[j] + robust[j] - theta0_term[j]
+        for l in range(L):
+            v[j, l] = -F_hat[j, l] + ws.y_m_r[j] + v[j, l] + robust[j, l] - theta0_term[j, l]
     if use_hold:
-        _copy(ws.u_hold, 0, u, 0, m)
+        _copy_lanes(lanes, ws.u_hold, 0, u, 0, m)
     else:
-        _solve_gain(md, G_hat, v, ws.matrix, ws.rhs, ws.pivots, u)
+        _solve_gain_lanes(md, ws)
 
     applied = ws.applied
     for i in range(m):  # F̂ + Ĝu − robust, plus the θ̂₀ term
-        total = 0.0
+        for l in range(L):
+            acc[0, l] = 0.0
         for j in range(m):
-            total += G_hat[i, j] * u[j]
-        applied[i] = F_hat[i] + total - robust[i] + theta0_term[i]
-    _vecmat(X, n, md.A_T, dX, n, False)  # (29)
-    _vecmat(applied, 0, md.B_T, dX, n, True)
-    _vecmat(oe, 0, md.K_O_T, dX, n, True)
+            for l in range(L):
+                acc[0, l] = acc[0, l] + G_hat[i, j, l] * u[j, l]
+        for l in range(L):
+            applied[i, l] = F_hat[i, l] + acc[0, l] - robust[i, l] + theta0_term[i, l]
+    _vecmat(lanes, X, n, md.A_T, dX, n, False, acc)  # (29)
+    _vecmat(lanes, applied, 0, md.B_T, dX, n, True, acc)
+    _vecmat(lanes, oe, 0, md.K_O_T, dX, n, True, acc)
 
     if md.compensators:
-        dX[2 * n] = md.gamma0 * _sum_of_products(oe, 0, oe, 0, m, ws.terms)  # (31)
+        _sum_of_products(oe, 0, oe, 0, m, ws, 0)
+        for l in range(L):
+            dX[theta0, l] = md.gamma0 * ws.norms[0, l]  # (31)
     else:
-        dX[2 * n] = 0.0
+        for l in range(L):
+            dX[theta0, l] = 0.0
     regressor = ws.regressor
     for i in range(m):
         for q in range(p):
-            dX[Theta + i * p + q] = md.gain1 * regressor[i, q] * oe[i]  # (44)
+            for l in range(L):
+                dX[Theta + i * p + q, l] = md.gain1 * regressor[i, q, l] * oe[i, l]  # (44)
             for j in range(m):
                 r = m + i * m + j
-                dX[Theta + r * p + q] = md.gain2 * regressor[r, q] * (oe[i] * u[j])  # (45)
-    _project(X, Theta, dX, m * p, md.threshold1, ws.terms)  # (46)
-    _project(X, Theta + m * p, dX, m * m * p, md.threshold2, ws.terms)  # (47)
+                for l in range(L):
+                    dX[Theta + r * p + q, l] = md.gain2 * regressor[r, q, l] * (oe[i, l] * u[j, l])  # (45)
+    _project(X, Theta, dX, m * p, md.threshold1, ws)  # (46)
+    _project(X, Theta + m * p, dX, m * m * p, md.threshold2, ws)  # (47)
+
 
 
 # ----------------------------------------------------------------------------- scenario
@@ -917,22 +1121,29 @@ def _tau(md, t):
     return 0.0 if 0.0 > raw else raw
 
 
+
+
 @inlined
 def _history_push(md, ws, X, dX):
-    """HistoryBuffer.push of (x, ẋ) at the next grid point."""
+    """HistoryBuffer.push of (x, ẋ) at the next grid point, in every lane."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
     slot = ws.history_count[0] % ws.history_x.shape[0]
     for a in range(md.n):
-        ws.history_x[slot, a] = X[a]
-        ws.history_x_dot[slot, a] = dX[a]
+        for l in range(L):
+            ws.history_x[slot, a, l] = X[a, l]
+            ws.history_x_dot[slot, a, l] = dX[a, l]
     ws.history_count[0] += 1
 
 
 @inlined
 def _history_query(md, ws, x0, t, out):
-    """HistoryBuffer.query: x0 for t ≤ 0, one-step linear extrapolation past the last point,
-    cubic Hermite inside."""
+    """HistoryBuffer.query in every lane: x0 for t ≤ 0, one-step linear extrapolation past the
+    last point, cubic Hermite inside (t is the same in every lane)."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
     if t <= 0.0:
-        _copy(x0, 0, out, 0, md.n)
+        _copy_lanes(lanes, x0, 0, out, 0, md.n)
         return
     size, dt, hx, hv = ws.history_x.shape[0], md.dt, ws.history_x, ws.history_x_dot
     last = ws.history_count[0] - 1
@@ -940,7 +1151,8 @@ def _history_query(md, ws, x0, t, out):
     if ahead >= 0.0:
         slot = last % size
         for a in range(md.n):
-            out[a] = hx[slot, a] + ahead * hv[slot, a]
+            for l in range(L):
+                out[a, l] = hx[slot, a, l] + ahead * hv[slot, a, l]
         return
     k = min(int(t // dt), last - 1)
     s = t / dt - k
@@ -948,114 +1160,147 @@ def _history_query(md, ws, x0, t, out):
     h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2
     a_slot, b_slot = k % size, (k + 1) % size
     for a in range(md.n):
-        out[a] = h00 * hx[a_slot, a] + (h10 * dt) * hv[a_slot, a] + h01 * hx[b_slot, a] + (h11 * dt) * hv[b_slot, a]
+        for l in range(L):
+            out[a, l] = (h00 * hx[a_slot, a, l] + (h10 * dt) * hv[a_slot, a, l] + h01 * hx[b_slot, a, l]
+                         + (h11 * dt) * hv[b_slot, a, l])
 
 
 @inlined
 def _backlash(md, ws, v0, w0, v1, out):
-    """hysteresis.step_unchecked, (5)-(6): ω at v1 along the monotone path from the sample (v0, ω0)."""
+    """hysteresis.step_unchecked, (5)-(6), in every lane: ω at v1 along the monotone path from
+    the sample (v0, ω0)."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
     alpha, c, b1, grow = md.alpha, md.c, md.b1, ws.grow
-    for j in range(v1.size):
-        grow[j] = -alpha * abs(v1[j] - v0[j])
-    numpy_unary(md.loops, EXPM1, grow, 0, v1.size, ws.loop_scratch)
-    for j in range(v1.size):
-        delta = v1[j] - v0[j]
-        out[j] = w0[j] + c * delta + -grow[j] * ((b1 - c) * sign(delta) / alpha - (w0[j] - c * v0[j]))  # (6)
+    for j in range(md.m):
+        for l in range(L):
+            grow[j, l] = -alpha * abs(v1[j, l] - v0[j, l])
+    numpy_unary(md.loops, EXPM1, grow, 0, grow.size, ws.loop_scratch)
+    for j in range(md.m):
+        for l in range(L):
+            delta = v1[j, l] - v0[j, l]
+            sign = 1.0 if delta > 0.0 else (-1.0 if delta < 0.0 else (0.0 if delta == 0.0 else math.nan))  # np.sign
+            out[j, l] = w0[j, l] + c * delta + -grow[j, l] * ((b1 - c) * sign / alpha - (w0[j, l] - c * v0[j, l]))  # (6)
 
 
 @inlined
 def _actuator(md, ws, k, accept):
     """ω = P[u] into ws.w; at stage 1 (accept) the sample u(t_k) is accepted, ω(0) = w0 (errata 7)."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
     m, u, w = md.m, ws.u, ws.w
     if not md.hysteresis:
-        _copy(u, 0, w, 0, m)
+        _copy_lanes(lanes, u, 0, w, 0, m)
         return
     if accept and k == 0:
-        _fill(w, md.w0)
+        for j in range(m):
+            for l in range(L):
+                w[j, l] = md.w0
     else:
         _backlash(md, ws, ws.v_last, ws.w_last, u, w)
     if accept:
-        _copy(u, 0, ws.v_last, 0, m)
-        _copy(w, 0, ws.w_last, 0, m)
+        _copy_lanes(lanes, u, 0, ws.v_last, 0, m)
+        _copy_lanes(lanes, w, 0, ws.w_last, 0, m)
 
 
 # ----------------------------------------------------------------------------- one stage
 @inlined
-def _derivative(md, ws, run, x0, t, k, X, d_index, use_hold, accept, dX):
-    """dX/dt at (t, X) of the stage: the laws, the actuator, then the plant (10).
+def _derivative(md, ws, x0, t, k, X, d_index, use_hold, accept, dX):
+    """dX/dt at (t, X) of the stage in every lane: the laws, the actuator, then the plant (10).
 
     k: the step (its noise sample is held); d_index: the row of the tabulated d(t) and reference;
     accept: stage 1, where the backlash accepts the sample."""
-    n, m = md.n, md.m
-    _vecmat(X, 0, md.C, ws.y, 0, False)  # y = Cᵀx
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
+    n, m, acc, runs = md.n, md.m, ws.acc, ws.runs
+    _vecmat(lanes, X, 0, md.C, ws.y, 0, False, acc)  # y = Cᵀx
     for j in range(m):
-        ws.y_measured[j] = ws.y[j] + md.noise[k, run, j] if md.noisy else ws.y[j]
+        for l in range(L):
+            ws.y_measured[j, l] = ws.y[j, l] + md.noise[k, runs[l], j] if md.noisy else ws.y[j, l]
     for a in range(n):
         ws.x_d[a] = md.reference[d_index, a]
     for i in range(m):
         ws.y_m_r[i] = md.reference[d_index, n + i]
-    _laws(md, ws, run, X, use_hold, dX)
+    _laws(md, ws, X, use_hold, dX)
     _actuator(md, ws, k, accept)
 
     F, G, w = ws.F_plant, ws.G_plant, ws.w
-    drift_and_gain(md.plant_kind, md.plant_parameters, run, X, 0, F, G, md.loops, ws.loop_scratch, ws.loop_values)
+    _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, X, F, G)
     if md.delayed_any:
         _history_query(md, ws, x0, t - _tau(md, t), ws.x_delayed)
-        drift_and_gain(md.plant_kind, md.plant_parameters, run, ws.x_delayed, 0, ws.F_delayed, ws.G_delayed, md.loops,
-                       ws.loop_scratch, ws.loop_values)
+        _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, ws.x_delayed, ws.F_delayed, ws.G_delayed)
         for i in range(m):
             if md.delayed[i]:
-                F[i] = ws.F_delayed[i]  # (67): f_i(x(t − τ))
+                for l in range(L):
+                    F[i, l] = ws.F_delayed[i, l]  # (67): f_i(x(t − τ))
     for a in range(n - 1):
-        dX[a] = X[a + 1]  # chains of integrators; each block's last state is set below
+        for l in range(L):
+            dX[a, l] = X[a + 1, l]  # chains of integrators; each block's last state is set below
     for i in range(m):
-        total = 0.0
+        for l in range(L):
+            acc[0, l] = 0.0
         for j in range(m):
-            total += G[i, j] * w[j]
-        accel = F[i] + total  # (10): f_i + Σ_j g_ij ω_j
-        if md.disturbed:
-            accel = accel - md.disturbance[d_index, run, i]  # (1): − d_i
-        dX[md.block_ends[i]] = accel
+            for l in range(L):
+                acc[0, l] = acc[0, l] + G[i, j, l] * w[j, l]
+        end = md.block_ends[i]
+        for l in range(L):
+            accel = F[i, l] + acc[0, l]  # (10): f_i + Σ_j g_ij ω_j
+            dX[end, l] = accel - md.disturbance[d_index, runs[l], i] if md.disturbed else accel  # (1): − d_i
 
 
-# ----------------------------------------------------------------------------- one run
+# ----------------------------------------------------------------------------- one block of runs
 @inlined
-def _record(md, ws, run, j, X, out):
+def _record(md, ws, base, live, j, X, out):
+    """The traces at record j of the block's runs (lanes 0 … live − 1; the rest pad the block)."""
+    L = len(ws.lanes)  # the lane width, a compile-time constant
     n, m, p, Theta = md.n, md.m, md.p, 2 * md.n + 1
-    for i in range(m):
-        out.y[run, j, i] = ws.y[i]
-        out.u[run, j, i] = ws.u[i]
-        out.u_applied[run, j, i] = ws.w[i]
-    for a in range(n):
-        out.x[run, j, a] = X[a]
-        out.x_hat[run, j, a] = X[n + a]
-    out.theta0_hat[run, j] = X[2 * n]
-    out.theta1_norm[run, j] = math.sqrt(_sum_of_products(X, Theta, X, Theta, m * p, ws.terms))
-    out.theta2_norm[run, j] = math.sqrt(_sum_of_products(X, Theta + m * p, X, Theta + m * p, m * m * p, ws.terms))
-
-
-@inlined
-def _diverged(md, X):
-    for value in X:
-        if not (math.isfinite(value) and abs(value) <= md.divergence_bound):
-            return True
-    return False
+    _sum_of_products(X, Theta, X, Theta, m * p, ws, 0)
+    for l in range(L):
+        ws.norms[1, l] = math.sqrt(ws.norms[0, l])
+    _sum_of_products(X, Theta + m * p, X, Theta + m * p, m * m * p, ws, 0)
+    for l in range(live):
+        if ws.alive[l] == 0.0:
+            continue
+        run = base + l
+        for i in range(m):
+            out.y[run, j, i] = ws.y[i, l]
+            out.u[run, j, i] = ws.u[i, l]
+            out.u_applied[run, j, i] = ws.w[i, l]
+        for a in range(n):
+            out.x[run, j, a] = X[a, l]
+            out.x_hat[run, j, a] = X[n + a, l]
+        out.theta0_hat[run, j] = X[2 * n, l]
+        out.theta1_norm[run, j] = ws.norms[1, l]
+        out.theta2_norm[run, j] = math.sqrt(ws.norms[0, l])
 
 
 @allocating
-def run(md, run_index, X0, out):
-    """Simulate run `run_index` from the packed initial state X0 (size,), into out[run_index]."""
-    size = X0.size
-    _integrate(md, _workspace(md), run_index, X0.copy(), np.empty(size), np.empty(size), np.empty((4, size)),
-               X0[:md.n].copy(), out)
+def run_block(md, X0, out, base, live, lanes):
+    """Runs base … base + live − 1 of the batch (X0: (N, size) packed initial states) in one
+    block of len(lanes) lanes; lanes past `live` repeat run `base` and record nothing."""
+    size, L = X0.shape[1], len(lanes)
+    ws = _workspace(md, lanes)
+    X = np.empty((size, L))
+    for l in range(L):
+        ws.runs[l] = base + l if l < live else base
+        for a in range(size):
+            X[a, l] = X0[ws.runs[l], a]
+    x0 = np.empty((md.n, L))
+    _copy_lanes(lanes, X, 0, x0, 0, md.n)
+    _integrate(md, ws, base, live, X, np.empty((size, L)), np.empty((size, L)), np.empty((4, size, L)), x0, out)
 
 
 @kernel
-def _integrate(md, ws, run_index, X, X_new, X_stage, F, x0, out):
-    """The step loop of `run` from X (the initial state; updated in place); x0: x(0) for the
-    history's initial function; X_new, X_stage, F: scratch."""
+def _integrate(md, ws, base, live, X, X_new, X_stage, F, x0, out):
+    """The step loop of the runs base … base + live − 1 from X (their initial states, one per
+    lane; updated in place); x0: x(0) for the history's initial function; X_new, X_stage, F:
+    scratch. A run that leaves the bound is frozen at its last finite state (its lane goes on
+    computing, unrecorded); the loop ends when every run has."""
+    lanes = ws.lanes
+    L = len(lanes)  # the lane width, a compile-time constant
     m, p, dt, Theta = md.m, md.p, md.dt, 2 * md.n + 1
-    size = X.size
+    size = X.shape[0]
+    alive = ws.alive
     for k in range(md.n_steps + 1):
         t = k * dt
         last = k == md.n_steps
@@ -1064,40 +1309,49 @@ def _integrate(md, ws, run_index, X, X_new, X_stage, F, x0, out):
         for stage in range(4):
             h = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0) * dt
             if stage == 0:
-                _copy(X, 0, X_stage, 0, size)
+                _copy_lanes(lanes, X, 0, X_stage, 0, size)
             else:
                 for a in range(size):
-                    X_stage[a] = X[a] + h * F[stage - 1, a]
+                    for l in range(L):
+                        X_stage[a, l] = X[a, l] + h * F[stage - 1, a, l]
             d_index = 3 * k + (0 if stage == 0 else (1 if stage < 3 else 2))
-            _derivative(md, ws, run_index, x0, t + h, k, X_stage, d_index, md.zoh and stage > 0, stage == 0,
-                        F[stage])
+            _derivative(md, ws, x0, t + h, k, X_stage, d_index, md.zoh and stage > 0, stage == 0, F[stage])
             if stage == 0:
                 if md.delayed_any:
                     _history_push(md, ws, X, F[0])
                 if k % md.record_every == 0:
-                    _record(md, ws, run_index, k // md.record_every, X, out)
+                    _record(md, ws, base, live, k // md.record_every, X, out)
                 if last:
                     break
-                _copy(ws.u, 0, ws.u_hold, 0, m)
+                _copy_lanes(lanes, ws.u, 0, ws.u_hold, 0, m)
         if last:
             break
         for a in range(size):
-            X_new[a] = X[a] + dt / 6.0 * (F[0, a] + 2 * F[1, a] + 2 * F[2, a] + F[3, a])
-        _clip_to_ball(X_new, Theta, m * p, md.D1, ws.terms)
-        _clip_to_ball(X_new, Theta + m * p, m * m * p, md.D2, ws.terms)
-        if _diverged(md, X_new):  # frozen at the last finite state, marked at t + dt
-            out.diverged[run_index] = True
-            out.diverged_time[run_index] = t + dt
+            for l in range(L):
+                X_new[a, l] = X[a, l] + dt / 6.0 * (F[0, a, l] + 2 * F[1, a, l] + 2 * F[2, a, l] + F[3, a, l])
+        _clip_to_ball(X_new, Theta, m * p, md.D1, ws)
+        _clip_to_ball(X_new, Theta + m * p, m * m * p, md.D2, ws)
+        for l in range(L):  # a run leaving the bound: frozen at its last finite state, marked at t + dt
+            ws.norms[0, l] = 0.0
+        for a in range(size):
+            for l in range(L):
+                value = X_new[a, l]
+                ws.norms[0, l] = ws.norms[0, l] if (math.isfinite(value) and abs(value) <= md.divergence_bound) else 1.0
+        running = 0
+        for l in range(L):
+            if alive[l] != 0.0 and ws.norms[0, l] != 0.0:
+                alive[l] = 0.0
+                if l < live:
+                    out.diverged[base + l] = True
+                    out.diverged_time[base + l] = t + dt
+            if l < live and alive[l] != 0.0:
+                running += 1
+        for a in range(size):
+            for l in range(L):
+                X[a, l] = X_new[a, l] if alive[l] != 0.0 else X[a, l]
+        if running == 0:
             break
-        _copy(X_new, 0, X, 0, size)
-    for i in range(md.K):
-        for q in range(p):
-            out.Theta_final[run_index, i, q] = X[Theta + i * p + q]
-
-
-@allocating
-def run_all(md, X0, out):
-    """Every run of the batch in turn (X0: (N, size) packed initial states)."""
-    for i in range(X0.shape[0]):
-        run(md, i, X0[i], out)
-
+    for l in range(live):
+        for i in range(md.K):
+            for q in range(p):
+                out.Theta_final[base + l, i, q] = X[Theta + i * p + q, l]
