@@ -222,6 +222,23 @@ def test_pairwise_and_einsum_sums_are_numpys_bit_for_bit():
     assert kernels.einsum_dot(a, 3, a, 20, 17) == np.einsum("i,i->", a[3:20], a[20:37])
 
 
+@pytest.mark.parametrize("width", [1, kernels.LANES])
+def test_lane_sums_are_numpys_in_every_lane(width):
+    """lane_total, lane_dot, lane_sum: in every lane of a block, what einsum and np.sum give for that column."""
+    rng = np.random.default_rng(width)
+    lanes, acc, out = (False,) * width, np.empty((8, width)), np.empty((1, width))
+    column = lambda x, l: np.ascontiguousarray(x[:, l])  # noqa: E731  (numpy's contiguous loops, as the engine's rows)
+    for n in list(range(1, 140)) + [300]:
+        a, b = (rng.standard_normal((n + 2, width)) * 10.0 ** rng.integers(-6, 6, (n + 2, width)) for _ in range(2))
+        kernels.lane_total(lanes, a, 2, n, out, 0, acc)
+        assert np.array_equal(out[0], [np.einsum("i->", column(a[2:], l)) for l in range(width)]), n
+        kernels.lane_dot(lanes, a, 1, b, 2, n, out, 0, acc)
+        assert np.array_equal(out[0], [np.einsum("i,i->", column(a[1:n + 1], l), column(b[2:], l))
+                                       for l in range(width)]), n
+        kernels.lane_sum(lanes, a, n, out, 0, acc, np.empty(n))
+        assert np.array_equal(out[0], [np.sum(column(a[:n], l)) for l in range(width)]), n
+
+
 def numba_solve(matrix, rhs):
     lu, pivots, x = matrix.copy(), np.empty(len(rhs), dtype=np.int64), rhs.copy()
     regular = kernels.lu_factor(lu, pivots)

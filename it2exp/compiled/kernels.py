@@ -334,31 +334,19 @@ LANES = 64
 @inlined
 def lane_total(lanes, a, start, n, out, row, acc):
     """einsum_total in every lane: out[row, l] = Σ_i a[start + i, l] in numpy's order (acc: (≥2, L) scratch; L = len(lanes))."""
-    L = len(lanes)  # the lane width, a compile-time constant
-    for l in range(L):
-        acc[0, l] = 0.0
-        acc[1, l] = 0.0
-    i = 0
-    while n - i >= 8:
-        a0 = start + i
-        for l in range(L):
-            acc[0, l] = ((a[a0, l] + a[a0 + 2, l]) + (a[a0 + 4, l] + a[a0 + 6, l])) + acc[0, l]
-            acc[1, l] = ((a[a0 + 1, l] + a[a0 + 3, l]) + (a[a0 + 5, l] + a[a0 + 7, l])) + acc[1, l]
-        i += 8
-    while i < n:
-        for l in range(L):
-            acc[0, l] = a[start + i, l] + acc[0, l]
-        if i + 1 < n:
-            for l in range(L):
-                acc[1, l] = a[start + i + 1, l] + acc[1, l]
-        i += 2
-    for l in range(L):
-        out[row, l] = 0.0 + (acc[0, l] + acc[1, l])
+    _lane_einsum(lanes, a, start, a, start, n, out, row, acc, False)
 
 
 @inlined
 def lane_dot(lanes, a, a_start, b, b_start, n, out, row, acc):
     """einsum_dot in every lane: out[row, l] = Σ_i a[a_start + i, l] b[b_start + i, l] in numpy's order."""
+    _lane_einsum(lanes, a, a_start, b, b_start, n, out, row, acc, True)
+
+
+@inlined
+def _lane_einsum(lanes, a, a_start, b, b_start, n, out, row, acc, dot):
+    """einsum_dot (dot) or einsum_total (b unused) in every lane: even and odd terms in acc[0]
+    and acc[1], eight terms a step (a dot nests its products; a total adds pairs)."""
     L = len(lanes)  # the lane width, a compile-time constant
     for l in range(L):
         acc[0, l] = 0.0
@@ -367,17 +355,21 @@ def lane_dot(lanes, a, a_start, b, b_start, n, out, row, acc):
     while n - i >= 8:
         a0, b0 = a_start + i, b_start + i
         for l in range(L):
-            acc[0, l] = a[a0, l] * b[b0, l] + (a[a0 + 2, l] * b[b0 + 2, l] + (
-                a[a0 + 4, l] * b[b0 + 4, l] + (a[a0 + 6, l] * b[b0 + 6, l] + acc[0, l])))
-            acc[1, l] = a[a0 + 1, l] * b[b0 + 1, l] + (a[a0 + 3, l] * b[b0 + 3, l] + (
-                a[a0 + 5, l] * b[b0 + 5, l] + (a[a0 + 7, l] * b[b0 + 7, l] + acc[1, l])))
+            if dot:
+                acc[0, l] = a[a0, l] * b[b0, l] + (a[a0 + 2, l] * b[b0 + 2, l] + (
+                    a[a0 + 4, l] * b[b0 + 4, l] + (a[a0 + 6, l] * b[b0 + 6, l] + acc[0, l])))
+                acc[1, l] = a[a0 + 1, l] * b[b0 + 1, l] + (a[a0 + 3, l] * b[b0 + 3, l] + (
+                    a[a0 + 5, l] * b[b0 + 5, l] + (a[a0 + 7, l] * b[b0 + 7, l] + acc[1, l])))
+            else:
+                acc[0, l] = ((a[a0, l] + a[a0 + 2, l]) + (a[a0 + 4, l] + a[a0 + 6, l])) + acc[0, l]
+                acc[1, l] = ((a[a0 + 1, l] + a[a0 + 3, l]) + (a[a0 + 5, l] + a[a0 + 7, l])) + acc[1, l]
         i += 8
     while i < n:
-        for l in range(L):
-            acc[0, l] = a[a_start + i, l] * b[b_start + i, l] + acc[0, l]
-        if i + 1 < n:
-            for l in range(L):
-                acc[1, l] = a[a_start + i + 1, l] * b[b_start + i + 1, l] + acc[1, l]
+        for parity in range(2):
+            if parity == 0 or i + 1 < n:
+                j, k = a_start + i + parity, b_start + i + parity
+                for l in range(L):
+                    acc[parity, l] = (a[j, l] * b[k, l] if dot else a[j, l]) + acc[parity, l]
         i += 2
     for l in range(L):
         out[row, l] = 0.0 + (acc[0, l] + acc[1, l])
