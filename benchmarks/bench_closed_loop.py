@@ -5,13 +5,13 @@
    it2exp.sim.simulate against it2exp.compiled.simulate_compiled (median ms, ratio).
    Goal: compiled <= 100 ms. Also the same run as one of a block of 64 (64 copies of seed 0
    in one simulate_compiled call: the engine's 64-lane width), per run.
-2. 1,000 such runs (seeds 0..999) as it2exp-run computes them: batches of `batch_size`
-   seeds (runner.batches) sent to a spawned ProcessPoolExecutor of 2 workers running
-   runner._run_batch_worker (experiment.run_batch with sim.engine=numba: metrics and full
-   traces), every result kept in this process. runs/s over the wall clock (worker start-up
-   included), and over the workers' CPU time (what 2 otherwise idle cores would give: the
-   machine is shared); peak memory = the workers' peak RSS, summed, plus this process's RSS
-   while it holds the results. Goals: >= 200 runs/s and <= 2 GiB.
+2. 1,000 such runs (seeds 0..999) as it2exp-run computes them, in a fresh process:
+   batches of `batch_size` seeds (runner.batches) through runner.simulate_batches with
+   n_jobs = 2, i.e. on 2 threads (the compiled kernels release the GIL), metrics and full
+   traces, every result kept. runs/s over the wall clock (the kernels' first load from
+   numba's cache included) and over the CPU time; peak memory = that process's peak RSS.
+   Goals: >= 200 runs/s and <= 2 GiB. Baseline in the same run: the same batches on 2
+   spawned worker processes (the runner's path before threads; still the numpy engine's).
 3. The run of 1 with pyit2fls's KM_algorithm as the type reducer: the reference loop (one
    run: a per-step Python loop) with an approximator that calls KM_algorithm for every
    output at every stage and takes xi_l, xi_r from the corners its y_l, y_r imply (f_upper
@@ -32,7 +32,6 @@ import resource
 import time
 
 import numpy as np
-import psutil
 from omegaconf import OmegaConf
 
 from it2exp.compiled import simulate_compiled
@@ -97,42 +96,63 @@ def _bench_single(args):
             "block_ms_per_run": 1e3 * block_s, "max_relative_difference": difference, "warm_up_s": warm_up}, compiled
 
 
-def _measured_batch(container, seeds):
-    """runner's worker, plus this worker's pid, peak RSS (bytes) and CPU seconds so far."""
-    results = _run_batch_worker(container, seeds)
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    return results, os.getpid(), usage.ru_maxrss * 1024, usage.ru_utime + usage.ru_stime
+def _batch_job(mode, report):
+    """In a fresh spawned process: the 1,000 runs as it2exp-run computes them, timed from the
+    first batch submitted to the last result held (imports and config outside the timer;
+    the kernels' first load, from numba's cache, inside). mode "threads": runner.simulate_
+    batches (the compiled engine's path: threads of this process); "processes": the same
+    batches on a spawned ProcessPoolExecutor of runner._run_batch_worker, the runner's path
+    for the numpy reference. Reports seconds, CPU seconds (this process and its workers),
+    this process's peak RSS (the threads' job holds everything) and the results' seeds."""
+    from it2exp.runner import simulate_batches
 
-
-def _bench_batch():
     cfg = compose(CASE3 + ["sim.engine=numba"])
     container = OmegaConf.to_container(cfg, resolve=True)
     work = batches(list(range(N_RUNS)), int(cfg.batch_size))
-    peaks, cpu, results = {}, {}, []
+    results = []
     start = time.perf_counter()
-    with cf.ProcessPoolExecutor(N_WORKERS, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for future in cf.as_completed([pool.submit(_measured_batch, container, batch) for batch in work]):
-            batch_results, pid, peak, cpu_s = future.result()
+    if mode == "threads":
+        for _, batch_results in simulate_batches(container, work, N_WORKERS):
             results.extend(batch_results)
-            peaks[pid], cpu[pid] = max(peaks.get(pid, 0), peak), max(cpu.get(pid, 0.0), cpu_s)
+    else:
+        context = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(N_WORKERS, mp_context=context) as pool:
+            for future in cf.as_completed([pool.submit(_run_batch_worker, container, batch) for batch in work]):
+                results.extend(future.result())
     seconds = time.perf_counter() - start
-    assert sorted(r["seed"] for r in results) == list(range(N_RUNS))
-    held = psutil.Process().memory_info().rss
-    memory_gib = (sum(peaks.values()) + held) / 2**30
-    rate, cpu_rate = N_RUNS / seconds, N_WORKERS * N_RUNS / sum(cpu.values())
-    diverged = sum(r["status"] != "ok" for r in results)
-    print(f"\n2. {N_RUNS:,} runs of case 3 (seeds 0..{N_RUNS - 1}), batches of {cfg.batch_size} on "
-          f"{N_WORKERS} spawned workers, sim.engine=numba, metrics and full traces kept ({diverged} diverged)")
-    print(f"  wall clock {seconds:.1f} s = {rate:.0f} runs/s   goal >= {RATE_GOAL:g}: "
-          f"{'met' if rate >= RATE_GOAL else 'NOT met'}")
-    print(f"  workers' CPU time {sum(cpu.values()):.1f} s (start-up included) = {cpu_rate:.0f} runs/s had the "
-          f"{N_WORKERS} cores been ours (sharing still costs cache and SMT)   goal >= {RATE_GOAL:g}: "
-          f"{'met' if cpu_rate >= RATE_GOAL else 'NOT met'}")
-    print(f"  peak memory {memory_gib:.2f} GiB (workers' peaks {sum(peaks.values()) / 2**30:.2f} GiB over "
-          f"{len(peaks)} processes + this process {held / 2**30:.2f} GiB holding the results)   goal <= "
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    report.put({"seconds": seconds, "cpu": cpu, "peak": own.ru_maxrss * 1024, "cfg_batch": int(cfg.batch_size),
+                "seeds": sorted(r["seed"] for r in results), "diverged": sum(r["status"] != "ok" for r in results)})
+
+
+def _timed_job(mode):
+    context = multiprocessing.get_context("spawn")
+    report = context.Queue()
+    process = context.Process(target=_batch_job, args=(mode, report))
+    process.start()
+    figures = report.get()
+    process.join()
+    assert figures["seeds"] == list(range(N_RUNS)), "the job lost or duplicated runs"
+    return figures
+
+
+def _bench_batch():
+    threads, processes = _timed_job("threads"), _timed_job("processes")
+    rate, cpu_rate = N_RUNS / threads["seconds"], N_RUNS / threads["cpu"] * N_WORKERS
+    memory_gib = threads["peak"] / 2**30
+    print(f"\n2. {N_RUNS:,} runs of case 3 (seeds 0..{N_RUNS - 1}), batches of {threads['cfg_batch']} on "
+          f"{N_WORKERS} workers, sim.engine=numba, metrics and full traces kept ({threads['diverged']} diverged)")
+    print(f"  runner (threads, a fresh process, the kernels' cache load included)  wall clock "
+          f"{threads['seconds']:.1f} s = {rate:.0f} runs/s   goal >= {RATE_GOAL:g}: {'met' if rate >= RATE_GOAL else 'NOT met'}")
+    print(f"  its CPU time {threads['cpu']:.1f} s (imports included) = {cpu_rate:.0f} runs/s had the {N_WORKERS} "
+          f"cores been ours (the machine is shared)")
+    print(f"  baseline, the same batches on {N_WORKERS} spawned worker processes: {processes['seconds']:.1f} s = "
+          f"{N_RUNS / processes['seconds']:.0f} runs/s; threads / processes {processes['seconds'] / threads['seconds']:.2f}x")
+    print(f"  peak memory {memory_gib:.2f} GiB (the process, holding every result)   goal <= "
           f"{MEMORY_GOAL_GIB:g} GiB: {'met' if memory_gib <= MEMORY_GOAL_GIB else 'NOT met'}")
-    return {"seconds": seconds, "runs_per_s": rate, "runs_per_cpu_s": cpu_rate / N_WORKERS,
-            "peak_memory_gib": memory_gib, "diverged": diverged}
+    return {"seconds": threads["seconds"], "runs_per_s": rate, "runs_per_cpu_s": cpu_rate / N_WORKERS,
+            "processes_seconds": processes["seconds"], "peak_memory_gib": memory_gib, "diverged": threads["diverged"]}
 
 
 class Pyit2flsApproximator:

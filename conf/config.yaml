@@ -25,8 +25,9 @@ defaults:
 name: default
 # An int N means seeds 0..N-1; a list means exactly those seeds, e.g. seeds=[3,7].
 seeds: 1
-# Worker processes, and runs per batched simulator call; the batches are spread over the
-# processes (a single batch, or n_jobs=1, runs in this process).
+# Workers (threads for sim.engine=numba, spawned processes for numpy), and runs per batched
+# simulator call; the batches are spread over the workers (a single batch, or n_jobs=1, runs
+# in this process).
 # Neither changes any result; nor do `seeds`, `overwrite` and `name` (they are left out
 # of the config hash that guards an output directory).
 n_jobs: 2

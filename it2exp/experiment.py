@@ -23,7 +23,7 @@ from .fuzzy.approximator import IT2Approximator, Type1Approximator
 from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
 from .plants import PLANTS, canonical_form, make_plant
-from .sim import Backlash, Reference, Scenario, Settings, simulate
+from .sim import Backlash, Reference, Result, Scenario, Settings, simulate
 
 # Streams spawned from each run's SeedSequence, by purpose (order fixed forever).
 _STREAMS = ("plant", "x0", "disturbance", "noise")
@@ -299,12 +299,20 @@ def _engine(cfg):
 
 def run_batch(cfg, seeds) -> list[dict]:
     """Simulate the runs of `seeds` in lockstep; one result dict per seed (see runner)."""
-    d = design(cfg)
     seeds = [int(s) for s in seeds]
+    return batch_results(seeds, _engine(cfg)(*batch_inputs(cfg, design(cfg), seeds)))
+
+
+def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:
+    """The arguments of the simulator for the runs of `seeds`: (plant, controller, scenario,
+    settings, x0, x̂0, Θ0), as `it2exp.sim.simulate` takes them."""
     scenario, x0, x_hat0, plant = _scenario(cfg, d, seeds)
-    N = len(seeds)
-    Theta0 = np.broadcast_to(d.Theta0, (N,) + d.Theta0.shape).copy()
-    res = _engine(cfg)(plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0)
+    Theta0 = np.broadcast_to(d.Theta0, (len(seeds),) + d.Theta0.shape).copy()
+    return plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0
+
+
+def batch_results(seeds: list[int], res: Result) -> list[dict]:
+    """One result dict per seed (its traces, status and metrics) from the batch's Result."""
     metrics = tracking_metrics(res.t, res.y, res.y_ref, res.u)
     results = []
     for i, seed in enumerate(seeds):

@@ -12,8 +12,9 @@ Flow of one job (`execute`):
    `traces.h5.tmp`; a half-written run group (no ``complete`` attribute) is dropped, and
    so is a run computed by other code (its ``code_fingerprint`` differs).
 3. The remaining seeds are cut into batches of `batch_size`, simulated by
-   `experiment.run_batch` in min(`n_jobs`, number of batches) spawned worker processes
-   (in this process when that is 1); this process is the only HDF5 writer and flushes
+   `experiment.run_batch` on min(`n_jobs`, number of batches) workers (in this process
+   when that is 1): threads for sim.engine=numba (its kernels release the GIL), spawned
+   processes for the numpy reference. This process is the only HDF5 writer and flushes
    every run as it arrives.
 4. `traces.h5.tmp` is renamed to `traces.h5`; `metrics.csv` (one row per run) is written.
 
@@ -197,17 +198,61 @@ def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
 
 
 def simulate_batches(container: dict, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
-    """Yield (batch, results) as batches finish; in this process when one worker suffices."""
+    """Yield (batch, results) as batches finish: in this process when one worker suffices,
+    else on min(n_jobs, batches) threads for the compiled engine (`_threaded_batches`) or
+    spawned processes for the numpy reference (its small array operations hold the GIL)."""
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:
             yield batch, _run_batch_worker(container, batch)
+        return
+    if container["sim"]["engine"] == "numba":
+        yield from _threaded_batches(container, work, workers)
         return
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
         futures = {pool.submit(_run_batch_worker, container, batch): batch for batch in work}
         for future in cf.as_completed(futures):
             yield futures[future], future.result()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _threaded_batches(container: dict, work: list[list[int]], workers: int) -> Iterator[tuple[list[int], list[dict]]]:
+    """The compiled engine's batches on `workers` threads of this process.
+
+    Its kernels release the GIL, so threads use the cores as processes would, without a
+    process start-up (imports, loading the kernels: ~2 s of a 1,000-run job) or pickling
+    the traces back. Only `simulate_compiled` runs in the threads; this thread reads the
+    config (OmegaConf is not thread-safe) to build each batch's inputs and turns each
+    Result into the batch's results. At most 2·workers batches are in flight, so the
+    inputs and traces held stay bounded however many seeds the job has.
+    """
+    from .compiled import simulate_compiled
+    from .experiment import batch_inputs, batch_results, design
+
+    cfg = _worker_config(json.dumps(container, sort_keys=True))
+    d = design(cfg)
+    pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="it2exp-sim")
+    queued, pending = iter(work), {}
+
+    def submit_next():
+        batch = next(queued, None)
+        if batch is not None:
+            pending[pool.submit(simulate_compiled, *batch_inputs(cfg, d, batch))] = batch
+
+    try:
+        for _ in range(2 * workers):
+            submit_next()
+        while pending:
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for future in done:
+                batch = pending.pop(future)
+                results = batch_results(batch, future.result())
+                submit_next()  # before yielding: the threads keep busy while the caller writes
+                yield batch, results
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise

@@ -112,6 +112,7 @@ def projection_radii():
     ["delay.negative=clip"],
     ["hysteresis=fig1"],
     ["sim.record_every=5"],
+    ["approximator.sigma=1.7"],  # not a power of two: the firing divides (σ = 2 multiplies)
     "projection",
 ], ids=lambda v: v if isinstance(v, str) else v[0])
 def test_case3_variants_match_the_reference(variant):
@@ -224,7 +225,7 @@ def test_pairwise_and_einsum_sums_are_numpys_bit_for_bit():
 
 @pytest.mark.parametrize("width", [1, kernels.LANES])
 def test_lane_sums_are_numpys_in_every_lane(width):
-    """lane_total, lane_dot, lane_sum: in every lane of a block, what einsum and np.sum give for that column."""
+    """lane_total, lane_dot, lane_sum_of_products: in every lane of a block, what einsum and np.sum give for that column."""
     rng = np.random.default_rng(width)
     lanes, acc, out = (False,) * width, np.empty((8, width)), np.empty((1, width))
     column = lambda x, l: np.ascontiguousarray(x[:, l])  # noqa: E731  (numpy's contiguous loops, as the engine's rows)
@@ -235,8 +236,25 @@ def test_lane_sums_are_numpys_in_every_lane(width):
         kernels.lane_dot(lanes, a, 1, b, 2, n, out, 0, acc)
         assert np.array_equal(out[0], [np.einsum("i,i->", column(a[1:n + 1], l), column(b[2:], l))
                                        for l in range(width)]), n
-        kernels.lane_sum(lanes, a, n, out, 0, acc, np.empty(n))
-        assert np.array_equal(out[0], [np.sum(column(a[:n], l)) for l in range(width)]), n
+        kernels.lane_sum_of_products(lanes, a, 2, b, 1, n, out, 0, acc, np.empty(n))
+        assert np.array_equal(out[0], [np.sum(column(a[2:], l) * column(b[1:n + 1], l)) for l in range(width)]), n
+
+
+@pytest.mark.parametrize("count", range(1, 13))
+def test_sorting_network_sorts_every_zero_one_sequence(count):
+    """Batcher's network on `count` items: by the 0-1 principle (Knuth 5.3.4), a comparator
+    network sorts every input if it sorts the 2^count sequences of zeros and ones; checked
+    exhaustively here, as numpy's sort orders them. Its size is the textbook one for
+    2, 4, 8 items (1, 5, 19 comparators) and, for 7, the optimum 16."""
+    network = kernels.sorting_network(count)
+    assert network.shape[1] == 2 and np.all(network[:, 0] < network[:, 1]) and np.all(network[:, 1] < count)
+    sequences = ((np.arange(2 ** count)[:, None] >> np.arange(count)) & 1).astype(float)
+    values = sequences.copy()
+    for j, k in network:
+        low, high = np.minimum(values[:, j], values[:, k]), np.maximum(values[:, j], values[:, k])
+        values[:, j], values[:, k] = low, high
+    assert np.array_equal(values, np.sort(sequences, axis=1))
+    assert len(network) == {2: 1, 4: 5, 7: 16, 8: 19}.get(count, len(network))
 
 
 def numba_solve(matrix, rhs):
@@ -274,10 +292,12 @@ def approximators():
     from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
 
     rules = RuleBase.from_layout(4, np.linspace(-3.0, 3.0, 7), "diagonal", sigma=2.0, delta=0.5)
-    return [IT2Approximator(rules), IT2Approximator(rules, reducer="nie_tan", half=False), Type1Approximator(rules)]
+    other = RuleBase.from_layout(4, np.linspace(-3.0, 3.0, 7), "diagonal", sigma=1.7, delta=0.5)
+    return [IT2Approximator(rules), IT2Approximator(rules, reducer="nie_tan", half=False), Type1Approximator(rules),
+            IT2Approximator(other)]
 
 
-@pytest.mark.parametrize("index", [0, 1, 2], ids=["it2-exact", "it2-nie-tan-w1", "type1"])
+@pytest.mark.parametrize("index", [0, 1, 2, 3], ids=["it2-exact", "it2-nie-tan-w1", "type1", "it2-sigma-1.7"])
 def test_evaluate_compiled_is_the_approximators_evaluate_bit_for_bit(index):
     from it2exp.compiled import evaluate_compiled
 
@@ -293,6 +313,22 @@ def test_evaluate_compiled_is_the_approximators_evaluate_bit_for_bit(index):
     grid, one = x[:6].reshape(2, 3, 4), theta[0]
     for got, want in zip(evaluate_compiled(approximator, grid, one), approximator.evaluate(grid, one)):
         assert got.shape == want.shape and np.array_equal(got, want)
+
+
+def test_a_product_replaces_the_division_by_sigma_only_where_the_bits_agree():
+    """reciprocal_if_exact(σ): a product by 1/σ only for powers of two with a finite
+    reciprocal, and then z·(1/σ) == z/σ for every z, normal, subnormal or huge (division is
+    the oracle); other σ (3, 1.7, 2's neighbour, 2^-1074 whose reciprocal overflows) divide."""
+    rng = np.random.default_rng(5)
+    z = np.concatenate([rng.standard_normal(2000) * 10.0 ** rng.uniform(-310, 308, 2000), [0.0, -0.0, 5e-324, 1e308]])
+    for width in (2.0, 0.5, 1.0, 2.0 ** -1022, 2.0 ** 1022, 2.0 ** 1023, 2.0 ** -1074, 3.0, 1.7, np.nextafter(2.0, 3.0)):
+        scale, multiply = kernels.reciprocal_if_exact(width)
+        assert multiply == (width in (2.0, 0.5, 1.0, 2.0 ** -1022, 2.0 ** 1022, 2.0 ** 1023)), width
+        if multiply:
+            with np.errstate(over="ignore"):  # both sides overflow alike for the largest z
+                assert np.array_equal(z * scale, z / width), width
+        else:
+            assert scale == width
 
 
 def test_evaluate_compiled_validates_as_evaluate_does():

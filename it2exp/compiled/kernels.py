@@ -21,7 +21,7 @@ each cached function, not on those of the functions it calls.
    through their addresses (`numpy_unary`, `numpy_cube`): they differ from the C library's
    in the last bit for a few per cent of arguments. sin, cos, log and sqrt are the C
    library's, as numpy's float64 loops are.
-   Their lane forms (`lane_total`, `lane_dot`, `lane_sum`) do the same in every lane.
+   Their lane forms (`lane_total`, `lane_dot`, `lane_sum_of_products`) do the same in every lane.
 2. The fuzzy approximators of it2exp.fuzzy, (17)-(28), at the states of a block of lanes
    (`evaluate`), or at each state of a batch (`evaluate_batch`, behind
    engine.evaluate_compiled); and EIASC for a batch of interval weighted averages
@@ -34,8 +34,8 @@ each cached function, not on those of the functions it calls.
    and recording. Lanes do not interact, so a run gets the bits it gets alone, in any lane
    of a block of any width. The plant and the gain solve run lane by lane (libm calls and
    pivoting), everything else in loops over the lanes. No numba threads: parallelism over
-   runs comes from the runner's processes (a prange over runs on 2 threads gave the runs/s
-   of 2 processes), so NUMBA_NUM_THREADS needs no setting.
+   runs comes from the runner, which calls run_block (it releases the GIL) from its own
+   threads, one block each, so NUMBA_NUM_THREADS needs no setting.
 
 Lanes. Every per-run array has a trailing lane axis; `lanes` is a tuple whose length is the
 block's width (numba folds len() of a tuple to a constant, so each width is compiled
@@ -64,9 +64,11 @@ from numba.extending import intrinsic
 # counting (the internal option _nrt=False, inherited by every kernel they call that does
 # not set it): with it, the atomic increments and decrements of array references took
 # over half the run time. They therefore never allocate; `allocating` kernels (the
-# per-block set-up, and sums of more than 128 terms) switch it back on.
+# per-block set-up, and sums of more than 128 terms) switch it back on; those that Python
+# calls (run_block, evaluate_batch, eiasc_batch, …) release the GIL, so the runner can run
+# blocks in threads.
 kernel = njit(cache=True, error_model="numpy", _nrt=False)
-allocating = njit(cache=True, error_model="numpy", _nrt=True)
+allocating = njit(cache=True, error_model="numpy", _nrt=True, nogil=True)
 # The kernels that take the Model or a Workspace, and the small helpers of the step, are
 # inlined into their callers (numba's IR inlining; the arithmetic is unchanged): numba
 # passes a tuple argument member by member, and those hundreds of scalars per call cost
@@ -376,14 +378,16 @@ def _lane_einsum(lanes, a, a_start, b, b_start, n, out, row, acc, dot):
 
 
 @inlined
-def lane_sum(lanes, a, count, out, row, acc, column):
-    """np_sum in every lane: out[row, l] = np.sum(a[:count, l]) (acc: (8, L) scratch). Above
-    128 terms (numpy's halving) each lane is summed alone through `column` (count,)."""
+def lane_sum_of_products(lanes, a, a_start, b, b_start, count, out, row, acc, column):
+    """np.sum(a * b) in every lane: out[row, l] = np.sum(a[a_start:a_start + count, l] *
+    b[b_start:b_start + count, l]), numpy's pairwise order over the rounded products (each
+    product formed where numpy's temporary would hold it; acc: (8, L) scratch). Above 128
+    terms (numpy's halving) each lane is summed alone through `column` (count,)."""
     L = len(lanes)  # the lane width, a compile-time constant
     if count > 128:
         for l in range(L):
             for i in range(count):
-                column[i] = a[i, l]
+                column[i] = a[a_start + i, l] * b[b_start + i, l]
             out[row, l] = np_sum(column, count)
         return
     if count < 8:
@@ -391,22 +395,22 @@ def lane_sum(lanes, a, count, out, row, acc, column):
             acc[0, l] = -0.0
         for i in range(count):
             for l in range(L):
-                acc[0, l] = acc[0, l] + a[i, l]
+                acc[0, l] = acc[0, l] + a[a_start + i, l] * b[b_start + i, l]
     else:
         for q in range(8):
             for l in range(L):
-                acc[q, l] = a[q, l]
+                acc[q, l] = a[a_start + q, l] * b[b_start + q, l]
         i = 8
         while i < count - count % 8:
             for q in range(8):
                 for l in range(L):
-                    acc[q, l] = acc[q, l] + a[i + q, l]
+                    acc[q, l] = acc[q, l] + a[a_start + i + q, l] * b[b_start + i + q, l]
             i += 8
         for l in range(L):
             acc[0, l] = ((acc[0, l] + acc[1, l]) + (acc[2, l] + acc[3, l])) + ((acc[4, l] + acc[5, l]) + (acc[6, l] + acc[7, l]))
         while i < count:
             for l in range(L):
-                acc[0, l] = acc[0, l] + a[i, l]
+                acc[0, l] = acc[0, l] + a[a_start + i, l] * b[b_start + i, l]
             i += 1
     for l in range(L):
         out[row, l] = 0.0 + acc[0, l]
@@ -420,21 +424,45 @@ IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 
 
 @inlined
+def reciprocal_if_exact(width):
+    """(1/σ, True) when σ is a power of two whose reciprocal is finite (then exact, even if
+    subnormal), so that z·(1/σ) is z/σ to the bit: both round the same real number once.
+    Else (σ, False): divide."""
+    inverse = 1.0 / width
+    exact = math.isfinite(inverse) and math.frexp(width)[0] == 0.5 and math.frexp(inverse)[0] == 0.5
+    return (inverse, True) if exact else (width, False)
+
+
+@inlined
+def _log_memberships(lanes, x, row, centre, spread, scale, multiply, terms_lower, terms_upper, k):
+    """terms_lower[k], terms_upper[k] = the logs of the lower and upper Gaussians of (16) at
+    x[row, l]: −½z² with z the distance to the farther (resp. nearer, 0 inside) mean, over σ
+    (a product with scale = 1/σ if multiply, else a division by scale = σ)."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        distance = abs(x[row, l] - centre)
+        z_lower = (distance + spread) * scale if multiply else (distance + spread) / scale  # the farther Gaussian (Fig. 2)
+        terms_lower[k, l] = -0.5 * (z_lower * z_lower)
+        gap = distance - spread
+        gap = 0.0 if gap < 0.0 else gap  # np.maximum(gap, 0): 1 inside [c − δ, c + δ]
+        z_upper = gap * scale if multiply else gap / scale
+        terms_upper[k, l] = -0.5 * (z_upper * z_upper)
+
+
+@inlined
 def firing_interval(lanes, x, x_start, centres, delta, sigma, lower, upper, terms_lower, terms_upper, acc, loops, scratch):
     """RuleBase._firing_interval at the states x[x_start:x_start + n, l] into lower, upper
-    (M, L), (17)-(19): product t-norm as exp of a sum of log MFs."""
-    L = len(lanes)  # the lane width, a compile-time constant
+    (M, L), (17)-(19): product t-norm as exp of a sum of log MFs. The division by σ is a
+    product when that gives the same bits (σ = 2 in Section 5.1): lanes share the divider."""
     n_rules, n = centres.shape
     for r in range(n_rules):
         for k in range(n):
-            centre, spread, width = centres[r, k], delta[r, k], sigma[r, k]
-            for l in range(L):
-                distance = abs(x[x_start + k, l] - centre)
-                z_lower = (distance + spread) / width  # the farther Gaussian (Fig. 2)
-                terms_lower[k, l] = -0.5 * (z_lower * z_lower)
-                gap = distance - spread
-                z_upper = (0.0 if gap < 0.0 else gap) / width  # np.maximum(gap, 0): 1 inside [c − δ, c + δ]
-                terms_upper[k, l] = -0.5 * (z_upper * z_upper)
+            centre, spread = centres[r, k], delta[r, k]
+            scale, multiply = reciprocal_if_exact(sigma[r, k])
+            if multiply:  # two call sites, each with a constant: no select in the lane loop
+                _log_memberships(lanes, x, x_start + k, centre, spread, scale, True, terms_lower, terms_upper, k)
+            else:
+                _log_memberships(lanes, x, x_start + k, centre, spread, scale, False, terms_lower, terms_upper, k)
         lane_total(lanes, terms_lower, 0, n, lower, r, acc)  # log of (18)
         lane_total(lanes, terms_upper, 0, n, upper, r, acc)  # log of (19)
     numpy_unary(loops, EXP, lower, 0, lower.size, scratch)
@@ -472,49 +500,80 @@ def uniform_if_unfired(lanes, lower, upper, fired):
             upper[r, l] = 1.0 if unfired else upper[r, l]
 
 
+@allocating
+def sorting_network(count):
+    """Batcher's odd-even merge sort of `count` items: (C, 2) compare-exchange pairs (i < j),
+    in order. Built for the next power of two; a pair reaching past `count` is dropped (it
+    would compare with a padding +inf and never swap). 7 rules: 16 pairs (the fewest
+    possible), where odd-even transposition takes 21."""
+    size = 1
+    while size < count:
+        size *= 2
+    pairs = np.empty((size * size, 2), np.int64)  # more than the (log²s − log s + 4)s/4 pairs
+    found = 0
+    span = 1
+    while span < size:
+        gap = span
+        while gap >= 1:
+            for j in range(gap % span, size - gap, 2 * gap):
+                for i in range(min(gap, size - j - gap)):
+                    a, b = i + j, i + j + gap
+                    if a // (2 * span) == b // (2 * span) and b < count:
+                        pairs[found, 0], pairs[found, 1] = a, b
+                        found += 1
+            gap //= 2
+        span *= 2
+    return pairs[:found].copy()
+
+
 @inlined
-def sort_pairs(lanes, ys, widths):
-    """Sort every lane's rules by (y, width), numpy's complex order, in place: an odd-even
-    transposition network (M rounds of compare-exchanges), the same steps in every lane.
-    Rules with equal (y, width) are interchangeable, so any correct sort gives the
-    reference's sorted values. (Non-finite values, which numpy orders last, occur only in
-    a stage whose step is then discarded as diverged.)"""
+def sort_pairs(lanes, network, ys, widths):
+    """Sort every lane's rules by (y, width), numpy's complex order, in place: the
+    compare-exchanges of `network` (sorting_network), the same steps in every lane. Rules
+    with equal (y, width) are interchangeable, so any correct sort gives the reference's
+    sorted values. (Non-finite values, which numpy orders last, occur only in a stage whose
+    step is then discarded as diverged.)"""
     L = len(lanes)  # the lane width, a compile-time constant
-    M = ys.shape[0]
-    for sweep in range(M):
-        for j in range(sweep & 1, M - 1, 2):
-            for l in range(L):
-                y0, w0, y1, w1 = ys[j, l], widths[j, l], ys[j + 1, l], widths[j + 1, l]
-                swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
-                ys[j, l] = y1 if swap else y0
-                ys[j + 1, l] = y0 if swap else y1
-                widths[j, l] = w1 if swap else w0
-                widths[j + 1, l] = w0 if swap else w1
+    for c in range(network.shape[0]):
+        j, k = network[c, 0], network[c, 1]
+        for l in range(L):
+            y0, w0, y1, w1 = ys[j, l], widths[j, l], ys[k, l], widths[k, l]
+            swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
+            ys[j, l] = y1 if swap else y0
+            ys[k, l] = y0 if swap else y1
+            widths[j, l] = w1 if swap else w0
+            widths[k, l] = w0 if swap else w1
 
 
 @inlined
-def exact_side(lanes, y, lower, upper, width, totals, ys, widths, side, acc, xi):
+def exact_side(lanes, theta, start, sign, lower, upper, width, totals, network, y, ys, widths, side, acc, xi):
     """One side of typereduce._basis(exact=True) in every lane, (20)/(22): ξ of the minimising corner.
+
+    The side's consequents are y = sign · theta[start:start + M] (θ_l, or −θ_r for the right
+    side: a product with ±1 is exact), copied into y and, with the widths, into the sorting
+    scratch ys, widths in one pass.
 
     typereduce._exhaustive_min: running sums over the rules in ascending y from the
     all-lower corner (Σ f_lower: totals[0]); a switch point is a candidate only where a
     group of tied y ends, the first strict minimum wins. Then _corner: f_upper where y ≤ the
-    threshold, f_lower elsewhere, divided by that corner's Σf. ys, widths: sorting scratch;
-    side (5, L): numerator, denominator, best value, its threshold and its Σf.
+    threshold, f_lower elsewhere, divided by that corner's Σf. side (5, L): numerator,
+    denominator, best value, its threshold and its Σf.
     """
     L = len(lanes)  # the lane width, a compile-time constant
     n_rules = y.shape[0]
-    lane_dot(lanes, y, 0, lower, 0, n_rules, side, 0, acc)
     for r in range(n_rules):
         for l in range(L):
-            ys[r, l] = y[r, l]
+            value = sign * theta[start + r, l]
+            y[r, l] = value
+            ys[r, l] = value
             widths[r, l] = width[r, l]
+    lane_dot(lanes, y, 0, lower, 0, n_rules, side, 0, acc)
     for l in range(L):
         side[1, l] = totals[0, l]
         side[2, l] = math.inf
         side[3, l] = math.nan
         side[4, l] = math.nan
-    sort_pairs(lanes, ys, widths)
+    sort_pairs(lanes, network, ys, widths)
     for k in range(n_rules):
         last = k + 1 == n_rules
         following = k if last else k + 1
@@ -584,13 +643,10 @@ def evaluate(kind, weight, x, x_start, theta, theta_start, centres, delta, sigma
         left, right = theta_start + i * p, theta_start + i * p + n_rules
         if kind == IT2_EXACT:
             for side in range(2):  # one call site: the inlined exact_side is not duplicated
-                start, sign = (left, 1.0) if side == 0 else (right, -1.0)
-                for r in range(n_rules):
-                    for l in range(L):
-                        ws.y[r, l] = sign * theta[start + r, l]  # θ_l, then −θ_r (exact: a product with ±1)
+                start, sign = (left, 1.0) if side == 0 else (right, -1.0)  # θ_l, then −θ_r
                 # (20), (22) for θ_l; (21), (23) for θ_r
-                exact_side(lanes, ws.y, ws.lower, ws.upper, ws.width, totals, ws.ys, ws.widths, ws.side, acc,
-                           ws.xi_left if side == 0 else ws.xi_right)
+                exact_side(lanes, theta, start, sign, ws.lower, ws.upper, ws.width, totals, ws.network, ws.y, ws.ys,
+                           ws.widths, ws.side, acc, ws.xi_left if side == 0 else ws.xi_right)
         # (24): y = w (θ_lᵀ ξ_l + θ_rᵀ ξ_r), regressor w [ξ_l; ξ_r]
         lane_dot(lanes, theta, left, ws.xi_left, 0, n_rules, totals, 1, acc)
         lane_dot(lanes, theta, right, ws.xi_right, 0, n_rules, totals, 2, acc)
@@ -611,18 +667,18 @@ def eiasc_batch(y, lower, upper, out):
     as typereduce._sides stacks them), lower, upper (N·M,) the firing rows, row i of y using
     firing row i mod N; into out (R,)."""
     M, L = y.size // out.size, len(EIASC_LANES)
-    _eiasc_rows(EIASC_LANES, y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L), np.empty(L),
-                np.empty(L), np.empty(L))
+    _eiasc_rows(EIASC_LANES, sorting_network(M), y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L),
+                np.empty(L), np.empty(L), np.empty(L))
 
 
 @kernel
-def _eiasc_rows(width_token, y, lower, upper, out, ys, width, a, b, value, found):
+def _eiasc_rows(width_token, network, y, lower, upper, out, ys, width, a, b, value, found):
     """EIASC (Wu & Nie 2011) on blocks of L rows in lockstep, lane index innermost, so that
     no step branches on a row's data (random rows would mispredict every branch).
 
     Per row, as typereduce._eiasc_min: a = Σ y f_lower and b = Σ f_lower (numpy's einsum
-    order), the rules sorted by (y, width) (numpy's complex order: an odd-even transposition
-    network of compare-exchanges; equal pairs are interchangeable), then a += y_k w_k,
+    order), the rules sorted by (y, width) (numpy's complex order: the compare-exchanges of
+    `network`; equal pairs are interchangeable), then a += y_k w_k,
     b += w_k in that order, and the result is a/b at the first k where b > 0 and a/b is at
     or below the next rule's y (or k is the last rule). The later k are computed and not
     used. Padding lanes of the last block repeat its first row."""
@@ -640,7 +696,7 @@ def _eiasc_rows(width_token, y, lower, upper, out, ys, width, a, b, value, found
             b[lane] = einsum_total(lower, firing, M)
             value[lane] = 0.0
             found[lane] = 0.0
-        sort_pairs(width_token, ys, width)
+        sort_pairs(width_token, network, ys, width)
         for k in range(M):
             last = k + 1 == M
             following = k if last else k + 1
@@ -754,13 +810,13 @@ Outputs = namedtuple("Outputs", (
     "diverged_time", "Theta_final"))
 FuzzyWorkspace = namedtuple("FuzzyWorkspace", (
     "lower", "upper", "width", "xi_left", "xi_right", "y", "ys", "widths", "terms_lower", "terms_upper", "fired",
-    "totals", "side", "acc", "loop_scratch", "lanes"))
+    "totals", "side", "acc", "loop_scratch", "network", "lanes"))
 # Arrays with a trailing lane axis hold one value per lane; x_d, y_m_r (the reference) are
 # shared; the *_one arrays hold one lane's operands for the scalar kernels (plant, solve).
 Workspace = namedtuple("Workspace", (
     "fuzzy", "values", "regressor", "y", "y_measured", "output_error", "tracking_error", "x_d", "y_m_r",
     "F_hat", "G_hat", "robust", "theta0_term", "v", "u", "u_hold", "applied",
-    "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "terms", "norms", "acc",
+    "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "norms", "acc",
     "history_x", "history_x_dot", "history_count", "grow", "alive", "runs",
     "x_one", "F_one", "G_one", "v_one", "u_one", "matrix", "rhs", "pivots", "terms_one", "loop_scratch",
     "loop_values", "lanes"))
@@ -776,7 +832,7 @@ def _fuzzy_workspace(n, M, lanes):
                           np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # xi_right … widths
                           np.empty((n, L)), np.empty((n, L)), np.empty(L),  # terms, fired
                           np.empty((4, L)), np.empty((5, L)), np.empty((8, L)),  # totals, side, acc
-                          np.empty(8, dtype=np.int64), lanes)  # loop_scratch, the lane width
+                          np.empty(8, dtype=np.int64), sorting_network(M), lanes)  # loop_scratch, network, width
 
 
 @allocating
@@ -819,7 +875,7 @@ def _workspace(md, lanes):
         np.empty((m, L)), np.empty((m, L)), np.empty((m, L)),  # u, u_hold, applied
         np.empty((m, L)), np.empty((m, m, L)), np.empty((m, L)), np.empty((m, m, L)), np.empty((n, L)),  # F_plant …
         np.empty((m, L)), np.empty((m, L)), np.empty((m, L)),  # w, v_last, w_last
-        np.empty((terms, L)), np.empty((2, L)), np.empty((8, L)),  # terms of a sum, θ norms, sum scratch
+        np.empty((2, L)), np.empty((8, L)),  # θ norms, sum scratch
         np.empty((H, n, L)), np.empty((H, n, L)), np.zeros(1, dtype=np.int64),  # history
         np.empty((m, L)), np.ones(L), np.zeros(L, dtype=np.int64),  # grow (backlash), alive, runs
         np.empty(n), np.empty(m), np.empty((m, m)), np.empty(m), np.empty(m),  # x_one … u_one
@@ -933,17 +989,7 @@ def _plant_lanes(md, ws, kind, parameters, x, F, G):
 @inlined
 def _sum_of_products(a, a_start, b, b_start, count, ws, row):
     """np.sum(a * b) over count contiguous entries in every lane, into ws.norms[row]."""
-    lanes = ws.lanes
-    _products_sum(lanes, a, a_start, b, b_start, count, ws.terms, ws.norms, row, ws.acc, ws.terms_one)
-
-
-@inlined
-def _products_sum(lanes, a, a_start, b, b_start, count, terms, out, row, acc, column):
-    L = len(lanes)  # the lane width, a compile-time constant
-    for j in range(count):
-        for l in range(L):
-            terms[j, l] = a[a_start + j, l] * b[b_start + j, l]
-    lane_sum(lanes, terms, count, out, row, acc, column)
+    lane_sum_of_products(ws.lanes, a, a_start, b, b_start, count, ws.norms, row, ws.acc, ws.terms_one)
 
 
 @inlined
