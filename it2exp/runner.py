@@ -197,16 +197,22 @@ def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
     return [seeds[i:i + batch_size] for i in range(0, len(seeds), batch_size)]
 
 
+def worker_kind(container: dict) -> str:
+    """"threads" for the compiled engine (its kernels release the GIL), "processes" for the
+    numpy reference (its small array operations hold it)."""
+    return "threads" if container["sim"]["engine"] == "numba" else "processes"
+
+
 def simulate_batches(container: dict, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
     """Yield (batch, results) as batches finish: in this process when one worker suffices,
-    else on min(n_jobs, batches) threads for the compiled engine (`_threaded_batches`) or
-    spawned processes for the numpy reference (its small array operations hold the GIL)."""
+    else on min(n_jobs, batches) workers of `worker_kind`: threads (`_threaded_batches`) or
+    spawned processes."""
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:
             yield batch, _run_batch_worker(container, batch)
         return
-    if container["sim"]["engine"] == "numba":
+    if worker_kind(container) == "threads":
         yield from _threaded_batches(container, work, workers)
         return
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
@@ -365,8 +371,9 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
             h5.flush()
             work = batches(todo, int(cfg.batch_size))
             if work:
-                log.info("simulating %d runs in %d batches on %d process(es) into %s",
-                         len(todo), len(work), min(int(cfg.n_jobs), len(work)), out_dir)
+                workers = min(int(cfg.n_jobs), len(work))
+                log.info("simulating %d runs in %d batches on %s into %s", len(todo), len(work),
+                         f"{workers} {worker_kind(container)}" if workers > 1 else "this process", out_dir)
             bar = tqdm(total=len(todo), unit="run", desc=str(cfg.name), file=sys.stderr,
                        disable=not sys.stderr.isatty())
             written = 0

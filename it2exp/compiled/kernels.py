@@ -347,34 +347,46 @@ def lane_dot(lanes, a, a_start, b, b_start, n, out, row, acc):
 
 @inlined
 def _lane_einsum(lanes, a, a_start, b, b_start, n, out, row, acc, dot):
-    """einsum_dot (dot) or einsum_total (b unused) in every lane: even and odd terms in acc[0]
-    and acc[1], eight terms a step (a dot nests its products; a total adds pairs)."""
+    """einsum_dot (dot) or einsum_total (b unused) in every lane: even and odd terms in two
+    accumulators (acc[0], acc[1] between passes; the first pass starts from a literal 0.0),
+    eight terms a pass (a dot nests its products; a total adds pairs), then two a pass
+    (one if a single term is left), then their sum."""
     L = len(lanes)  # the lane width, a compile-time constant
-    for l in range(L):
-        acc[0, l] = 0.0
-        acc[1, l] = 0.0
+    first = True
     i = 0
     while n - i >= 8:
         a0, b0 = a_start + i, b_start + i
         for l in range(L):
+            even = 0.0 if first else acc[0, l]
+            odd = 0.0 if first else acc[1, l]
             if dot:
                 acc[0, l] = a[a0, l] * b[b0, l] + (a[a0 + 2, l] * b[b0 + 2, l] + (
-                    a[a0 + 4, l] * b[b0 + 4, l] + (a[a0 + 6, l] * b[b0 + 6, l] + acc[0, l])))
+                    a[a0 + 4, l] * b[b0 + 4, l] + (a[a0 + 6, l] * b[b0 + 6, l] + even)))
                 acc[1, l] = a[a0 + 1, l] * b[b0 + 1, l] + (a[a0 + 3, l] * b[b0 + 3, l] + (
-                    a[a0 + 5, l] * b[b0 + 5, l] + (a[a0 + 7, l] * b[b0 + 7, l] + acc[1, l])))
+                    a[a0 + 5, l] * b[b0 + 5, l] + (a[a0 + 7, l] * b[b0 + 7, l] + odd)))
             else:
-                acc[0, l] = ((a[a0, l] + a[a0 + 2, l]) + (a[a0 + 4, l] + a[a0 + 6, l])) + acc[0, l]
-                acc[1, l] = ((a[a0 + 1, l] + a[a0 + 3, l]) + (a[a0 + 5, l] + a[a0 + 7, l])) + acc[1, l]
+                acc[0, l] = ((a[a0, l] + a[a0 + 2, l]) + (a[a0 + 4, l] + a[a0 + 6, l])) + even
+                acc[1, l] = ((a[a0 + 1, l] + a[a0 + 3, l]) + (a[a0 + 5, l] + a[a0 + 7, l])) + odd
+        first = False
         i += 8
-    while i < n:
-        for parity in range(2):
-            if parity == 0 or i + 1 < n:
-                j, k = a_start + i + parity, b_start + i + parity
-                for l in range(L):
-                    acc[parity, l] = (a[j, l] * b[k, l] if dot else a[j, l]) + acc[parity, l]
+    while n - i >= 2:
+        j, k = a_start + i, b_start + i
+        for l in range(L):
+            even = 0.0 if first else acc[0, l]
+            odd = 0.0 if first else acc[1, l]
+            acc[0, l] = (a[j, l] * b[k, l] if dot else a[j, l]) + even
+            acc[1, l] = (a[j + 1, l] * b[k + 1, l] if dot else a[j + 1, l]) + odd
+        first = False
         i += 2
+    if i < n:
+        j, k = a_start + i, b_start + i
+        for l in range(L):
+            even = 0.0 if first else acc[0, l]
+            acc[0, l] = (a[j, l] * b[k, l] if dot else a[j, l]) + even
+            acc[1, l] = 0.0 if first else acc[1, l]
+        first = False
     for l in range(L):
-        out[row, l] = 0.0 + (acc[0, l] + acc[1, l])
+        out[row, l] = 0.0 + ((0.0 if first else acc[0, l]) + (0.0 if first else acc[1, l]))
 
 
 @inlined
@@ -1001,12 +1013,13 @@ def _project(X, start, dX, count, threshold, ws):
     _sum_of_products(X, start, X, start, count, ws, 0)
     _sum_of_products(X, start, dX, start, count, ws, 1)
     norms = ws.norms
+    for l in range(L):  # once per lane, not per entry: the compiler cannot hoist it (dX may alias norms)
+        norm_sq, outward = norms[0, l], norms[1, l]
+        norms[0, l] = 1.0 if (norm_sq >= threshold) & (outward > 0) else 0.0  # active
+        norms[1, l] = outward / norm_sq  # the radial part's scale
     for j in range(start, start + count):
         for l in range(L):
-            norm_sq, outward = norms[0, l], norms[1, l]
-            scale = outward / norm_sq
-            active = (norm_sq >= threshold) & (outward > 0)
-            dX[j, l] = dX[j, l] - scale * X[j, l] if active else dX[j, l]
+            dX[j, l] = dX[j, l] - norms[1, l] * X[j, l] if norms[0, l] != 0.0 else dX[j, l]
 
 
 @inlined
@@ -1016,10 +1029,13 @@ def _clip_to_ball(X, start, count, radius, ws):
     L = len(lanes)  # the lane width, a compile-time constant
     _sum_of_products(X, start, X, start, count, ws, 0)
     norms = ws.norms
+    for l in range(L):  # once per lane (see _project)
+        norm = math.sqrt(norms[0, l])
+        norms[0, l] = 1.0 if norm > radius else 0.0  # outside the ball
+        norms[1, l] = radius / norm
     for j in range(start, start + count):
         for l in range(L):
-            norm = math.sqrt(norms[0, l])
-            X[j, l] = X[j, l] * (radius / norm) if norm > radius else X[j, l]
+            X[j, l] = X[j, l] * norms[1, l] if norms[0, l] != 0.0 else X[j, l]
 
 
 # ----------------------------------------------------------------------------- control laws
