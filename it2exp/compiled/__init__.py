@@ -18,7 +18,9 @@ A CPU whose OpenBLAS kernels round the solve differently would leave last-bit
 differences, which loops near divergence amplify (see tests/test_compiled.py).
 
 Runs are simulated in blocks of 64 lanes (about 2.2x faster a run than one at a time),
-fewer than 16 left over one at a time; a run's bits do not depend on its block. The
+fewer than 16 left over one at a time; a run's bits do not depend on its block. The block
+kernel releases the GIL, so calls from several threads run in parallel (the runner's
+workers are threads of one process for this engine). The
 kernels are compiled on first use, once per width (a few minutes each; about 1 s to load
 after that) and cached on disk (numba's cache, in it2exp/compiled/__pycache__ or
 NUMBA_CACHE_DIR).
