@@ -568,8 +568,11 @@ def exact_side(lanes, theta, start, sign, lower, upper, width, totals, network, 
     typereduce._exhaustive_min: running sums over the rules in ascending y from the
     all-lower corner (Σ f_lower: totals[0]); a switch point is a candidate only where a
     group of tied y ends, the first strict minimum wins. Then _corner: f_upper where y ≤ the
-    threshold, f_lower elsewhere, divided by that corner's Σf. side (5, L): numerator,
-    denominator, best value, its threshold and its Σf.
+    threshold, f_lower elsewhere, divided by that corner's Σf. side (5 L,): numerator,
+    denominator, best value, its threshold and its Σf, row q at q L. One flat array, so its
+    rows lie a compile-time distance apart: as five rows of a (5, L) array (a stride known
+    only at run time) the scan's lane loop needed more run-time overlap checks than the
+    vectoriser allows and ran in scalar code, a fifth of the engine's time.
     """
     L = len(lanes)  # the lane width, a compile-time constant
     n_rules = y.shape[0]
@@ -579,28 +582,29 @@ def exact_side(lanes, theta, start, sign, lower, upper, width, totals, network, 
             y[r, l] = value
             ys[r, l] = value
             widths[r, l] = width[r, l]
-    lane_dot(lanes, y, 0, lower, 0, n_rules, side, 0, acc)
+    lane_dot(lanes, y, 0, lower, 0, n_rules, totals, 1, acc)  # totals[1] is free until the sides are done
     for l in range(L):
-        side[1, l] = totals[0, l]
-        side[2, l] = math.inf
-        side[3, l] = math.nan
-        side[4, l] = math.nan
+        side[l] = totals[1, l]
+        side[L + l] = totals[0, l]
+        side[2 * L + l] = math.inf
+        side[3 * L + l] = math.nan
+        side[4 * L + l] = math.nan
     sort_pairs(lanes, network, ys, widths)
     for k in range(n_rules):
         last = k + 1 == n_rules
         following = k if last else k + 1
         for l in range(L):
-            numerator = side[0, l] + ys[k, l] * widths[k, l]
-            denominator = side[1, l] + widths[k, l]
-            side[0, l], side[1, l] = numerator, denominator
+            numerator = side[l] + ys[k, l] * widths[k, l]
+            denominator = side[L + l] + widths[k, l]
+            side[l], side[L + l] = numerator, denominator
             candidate = numerator / denominator
-            better = (last | (ys[k, l] < ys[following, l])) & (candidate < side[2, l])  # a group's end, a new minimum
-            side[2, l] = candidate if better else side[2, l]
-            side[3, l] = ys[k, l] if better else side[3, l]
-            side[4, l] = denominator if better else side[4, l]
+            better = (last | (ys[k, l] < ys[following, l])) & (candidate < side[2 * L + l])  # a group's end, a new minimum
+            side[2 * L + l] = candidate if better else side[2 * L + l]
+            side[3 * L + l] = ys[k, l] if better else side[3 * L + l]
+            side[4 * L + l] = denominator if better else side[4 * L + l]
     for r in range(n_rules):
         for l in range(L):
-            xi[r, l] = (upper[r, l] if y[r, l] <= side[3, l] else lower[r, l]) / side[4, l]  # (22)-(23)
+            xi[r, l] = (upper[r, l] if y[r, l] <= side[3 * L + l] else lower[r, l]) / side[4 * L + l]  # (22)-(23)
 
 
 @inlined
@@ -843,7 +847,7 @@ def _fuzzy_workspace(n, M, lanes):
     return FuzzyWorkspace(np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # lower … xi_left
                           np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # xi_right … widths
                           np.empty((n, L)), np.empty((n, L)), np.empty(L),  # terms, fired
-                          np.empty((4, L)), np.empty((5, L)), np.empty((8, L)),  # totals, side, acc
+                          np.empty((4, L)), np.empty(5 * L), np.empty((8, L)),  # totals, side, acc
                           np.empty(8, dtype=np.int64), sorting_network(M), lanes)  # loop_scratch, network, width
 
 
