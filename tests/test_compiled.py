@@ -257,6 +257,19 @@ def test_sorting_network_sorts_every_zero_one_sequence(count):
     assert len(network) == {2: 1, 4: 5, 7: 16, 8: 19}.get(count, len(network))
 
 
+def test_the_register_sort_is_batchers_network_for_its_eight_rows():
+    """_sorted_scan_in_registers spells its compare-exchanges out (registers take literal
+    indices): they are sorting_network(8), pair for pair and in order, so the 0-1 test above
+    covers them; each exchanges y and w of the same two rows."""
+    import inspect
+    import re
+
+    source = inspect.getsource(kernels._sorted_scan_in_registers.py_func)
+    calls = re.findall(r"y(\d), w(\d), y(\d), w(\d) = _exchange\(y(\d), w(\d), y(\d), w(\d)\)", source)
+    assert all(len({call[i] for i in (0, 1, 4, 5)}) == 1 and len({call[i] for i in (2, 3, 6, 7)}) == 1 for call in calls)
+    assert [[int(call[0]), int(call[2])] for call in calls] == kernels.sorting_network(kernels.REGISTER_RULES).tolist()
+
+
 def numba_solve(matrix, rhs):
     lu, pivots, x = matrix.copy(), np.empty(len(rhs), dtype=np.int64), rhs.copy()
     regular = kernels.lu_factor(lu, pivots)
@@ -297,11 +310,21 @@ def approximators():
             IT2Approximator(other)]
 
 
-@pytest.mark.parametrize("index", [0, 1, 2, 3], ids=["it2-exact", "it2-nie-tan-w1", "type1", "it2-sigma-1.7"])
+def exact_approximator(rules: int):
+    from it2exp.fuzzy import IT2Approximator, RuleBase
+
+    return IT2Approximator(RuleBase.from_layout(4, np.linspace(-3.0, 3.0, rules), "diagonal", sigma=2.0, delta=0.5))
+
+
+@pytest.mark.parametrize("index", [0, 1, 2, 3, 4, 5, 6, 7],
+                         ids=["it2-exact", "it2-nie-tan-w1", "type1", "it2-sigma-1.7",
+                              "it2-exact-1-rule", "it2-exact-3-rules", "it2-exact-8-rules", "it2-exact-11-rules"])
 def test_evaluate_compiled_is_the_approximators_evaluate_bit_for_bit(index):
+    """Also the exact reducer's two paths: up to kernels.REGISTER_RULES rules sorted in
+    registers (1 and 3 rules: padded rows; 7 and 8), more (11) sorted in the arrays."""
     from it2exp.compiled import evaluate_compiled
 
-    approximator = approximators()[index]
+    approximator = approximators()[index] if index < 4 else exact_approximator((1, 3, 8, 11)[index - 4])
     rng = np.random.default_rng(index)
     x = rng.normal(0.0, 2.0, (500, 4))
     x[:5] = 60.0  # every rule's firing underflows to 0: the uniform basis

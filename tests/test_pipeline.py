@@ -177,8 +177,10 @@ def test_overwrite_replaces_a_different_config(cli, small_run, tmp_path):
 
 @pytest.mark.slow
 def test_resume_after_kill_9(cli, cli_env, tmp_path):
-    # 6 batches of one run over 2 workers: the first flush comes a few batches before the end
-    args = ["experiment=case3", "seeds=6", "sim.horizon=2.0", "batch_size=1", "n_jobs=2"]
+    # 6 batches of one run over 2 workers: the first flush comes a few batches before the end.
+    # Full 20 s runs (tens of ms each, alone): at 2 s the last five flushed within the 20 ms
+    # the log poll takes, and the kill came after every run was written.
+    args = ["experiment=case3", "seeds=6", "sim.horizon=20.0", "batch_size=1", "n_jobs=2"]
     ref = tmp_path / "ref"  # uninterrupted, in two batches of 3 (a run does not depend on its batch)
     proc = cli(*args, "batch_size=3", f"hydra.run.dir={ref}")
     assert proc.returncode == 0, proc.stderr

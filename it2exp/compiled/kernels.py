@@ -541,20 +541,86 @@ def sorting_network(count):
 @inlined
 def sort_pairs(lanes, network, ys, widths):
     """Sort every lane's rules by (y, width), numpy's complex order, in place: the
-    compare-exchanges of `network` (sorting_network), the same steps in every lane. Rules
-    with equal (y, width) are interchangeable, so any correct sort gives the reference's
-    sorted values. (Non-finite values, which numpy orders last, occur only in a stage whose
-    step is then discarded as diverged.)"""
+    compare-exchanges of `network` (sorting_network), the same steps in every lane; ys,
+    widths flat (M L,), rule r at r L. Rules with equal (y, width) are interchangeable, so
+    any correct sort gives the reference's sorted values. (Non-finite values, which numpy
+    orders last, occur only in a stage whose step is then discarded as diverged.)"""
     L = len(lanes)  # the lane width, a compile-time constant
     for c in range(network.shape[0]):
-        j, k = network[c, 0], network[c, 1]
+        j, k = network[c, 0] * L, network[c, 1] * L
         for l in range(L):
-            y0, w0, y1, w1 = ys[j, l], widths[j, l], ys[k, l], widths[k, l]
+            y0, w0, y1, w1 = ys[j + l], widths[j + l], ys[k + l], widths[k + l]
             swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
-            ys[j, l] = y1 if swap else y0
-            ys[k, l] = y0 if swap else y1
-            widths[j, l] = w1 if swap else w0
-            widths[k, l] = w0 if swap else w1
+            ys[j + l] = y1 if swap else y0
+            ys[k + l] = y0 if swap else y1
+            widths[j + l] = w1 if swap else w0
+            widths[k + l] = w0 if swap else w1
+
+
+@inlined
+def _exchange(y0, w0, y1, w1):
+    """One compare-exchange of sort_pairs on values: the pair in (y, width) order."""
+    swap = (y1 < y0) | ((y1 == y0) & (w1 < w0))
+    return (y1 if swap else y0), (w1 if swap else w0), (y0 if swap else y1), (w0 if swap else w1)
+
+
+@inlined
+def _scan_step(numerator, denominator, best, threshold, total, y, w, y_next, real, last):
+    """One rule of exact_side's scan: the running sums past the rule (y, w), and the best
+    switch point so far (a candidate only at a real rule ending a group of tied y)."""
+    numerator = numerator + y * w
+    denominator = denominator + w
+    candidate = numerator / denominator
+    better = real & (last | (y < y_next)) & (candidate < best)
+    return (numerator, denominator, (candidate if better else best), (y if better else threshold),
+            (denominator if better else total))
+
+
+REGISTER_RULES = 8  # up to this many rules, exact_side sorts and scans each lane in registers
+
+
+@inlined
+def _sorted_scan_in_registers(lanes, n_rules, ys, widths, side):
+    """sort_pairs and the scan of exact_side at once, for n_rules ≤ REGISTER_RULES: each lane's
+    rules are loaded once, sorted by Batcher's network for 8 (19 compare-exchanges; rows
+    n_rules … 7 of ys are +inf, set by _fuzzy_workspace, so they sort last and never count),
+    and scanned, with no sorted copy stored. The same sums in the same order as the scan over
+    the sorted arrays, so the same bits."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        y0, y1, y2, y3 = ys[l], ys[L + l], ys[2 * L + l], ys[3 * L + l]
+        y4, y5, y6, y7 = ys[4 * L + l], ys[5 * L + l], ys[6 * L + l], ys[7 * L + l]
+        w0, w1, w2, w3 = widths[l], widths[L + l], widths[2 * L + l], widths[3 * L + l]
+        w4, w5, w6, w7 = widths[4 * L + l], widths[5 * L + l], widths[6 * L + l], widths[7 * L + l]
+        y0, w0, y1, w1 = _exchange(y0, w0, y1, w1)  # sorting_network(8), pair by pair
+        y2, w2, y3, w3 = _exchange(y2, w2, y3, w3)
+        y4, w4, y5, w5 = _exchange(y4, w4, y5, w5)
+        y6, w6, y7, w7 = _exchange(y6, w6, y7, w7)
+        y0, w0, y2, w2 = _exchange(y0, w0, y2, w2)
+        y1, w1, y3, w3 = _exchange(y1, w1, y3, w3)
+        y4, w4, y6, w6 = _exchange(y4, w4, y6, w6)
+        y5, w5, y7, w7 = _exchange(y5, w5, y7, w7)
+        y1, w1, y2, w2 = _exchange(y1, w1, y2, w2)
+        y5, w5, y6, w6 = _exchange(y5, w5, y6, w6)
+        y0, w0, y4, w4 = _exchange(y0, w0, y4, w4)
+        y1, w1, y5, w5 = _exchange(y1, w1, y5, w5)
+        y2, w2, y6, w6 = _exchange(y2, w2, y6, w6)
+        y3, w3, y7, w7 = _exchange(y3, w3, y7, w7)
+        y2, w2, y4, w4 = _exchange(y2, w2, y4, w4)
+        y3, w3, y5, w5 = _exchange(y3, w3, y5, w5)
+        y1, w1, y2, w2 = _exchange(y1, w1, y2, w2)
+        y3, w3, y4, w4 = _exchange(y3, w3, y4, w4)
+        y5, w5, y6, w6 = _exchange(y5, w5, y6, w6)
+        a, b, best, threshold, total = side[l], side[L + l], math.inf, math.nan, math.nan
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y0, w0, y1, 0 < n_rules, 1 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y1, w1, y2, 1 < n_rules, 2 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y2, w2, y3, 2 < n_rules, 3 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y3, w3, y4, 3 < n_rules, 4 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y4, w4, y5, 4 < n_rules, 5 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y5, w5, y6, 5 < n_rules, 6 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y6, w6, y7, 6 < n_rules, 7 == n_rules)
+        a, b, best, threshold, total = _scan_step(a, b, best, threshold, total, y7, w7, y7, 7 < n_rules, 8 == n_rules)
+        side[3 * L + l], side[4 * L + l] = threshold, total
 
 
 @inlined
@@ -563,16 +629,17 @@ def exact_side(lanes, theta, start, sign, lower, upper, width, totals, network, 
 
     The side's consequents are y = sign · theta[start:start + M] (θ_l, or −θ_r for the right
     side: a product with ±1 is exact), copied into y and, with the widths, into the sorting
-    scratch ys, widths in one pass.
+    scratch ys, widths (flat, rule r at r L) in one pass.
 
     typereduce._exhaustive_min: running sums over the rules in ascending y from the
     all-lower corner (Σ f_lower: totals[0]); a switch point is a candidate only where a
     group of tied y ends, the first strict minimum wins. Then _corner: f_upper where y ≤ the
     threshold, f_lower elsewhere, divided by that corner's Σf. side (5 L,): numerator,
-    denominator, best value, its threshold and its Σf, row q at q L. One flat array, so its
-    rows lie a compile-time distance apart: as five rows of a (5, L) array (a stride known
-    only at run time) the scan's lane loop needed more run-time overlap checks than the
-    vectoriser allows and ran in scalar code, a fifth of the engine's time.
+    denominator, best value, its threshold and its Σf, row q at q L. Flat arrays, so that
+    rows lie a compile-time distance apart: as rows of (·, L) arrays (a stride known only
+    at run time) the lane loops needed more run-time overlap checks than the vectoriser
+    allows and ran in scalar code. Up to REGISTER_RULES rules the sort and the scan run in
+    registers (_sorted_scan_in_registers), else over the arrays.
     """
     L = len(lanes)  # the lane width, a compile-time constant
     n_rules = y.shape[0]
@@ -580,28 +647,32 @@ def exact_side(lanes, theta, start, sign, lower, upper, width, totals, network, 
         for l in range(L):
             value = sign * theta[start + r, l]
             y[r, l] = value
-            ys[r, l] = value
-            widths[r, l] = width[r, l]
+            ys[r * L + l] = value
+            widths[r * L + l] = width[r, l]
     lane_dot(lanes, y, 0, lower, 0, n_rules, totals, 1, acc)  # totals[1] is free until the sides are done
     for l in range(L):
         side[l] = totals[1, l]
         side[L + l] = totals[0, l]
-        side[2 * L + l] = math.inf
-        side[3 * L + l] = math.nan
-        side[4 * L + l] = math.nan
-    sort_pairs(lanes, network, ys, widths)
-    for k in range(n_rules):
-        last = k + 1 == n_rules
-        following = k if last else k + 1
+    if n_rules <= REGISTER_RULES:
+        _sorted_scan_in_registers(lanes, n_rules, ys, widths, side)
+    else:
         for l in range(L):
-            numerator = side[l] + ys[k, l] * widths[k, l]
-            denominator = side[L + l] + widths[k, l]
-            side[l], side[L + l] = numerator, denominator
-            candidate = numerator / denominator
-            better = (last | (ys[k, l] < ys[following, l])) & (candidate < side[2 * L + l])  # a group's end, a new minimum
-            side[2 * L + l] = candidate if better else side[2 * L + l]
-            side[3 * L + l] = ys[k, l] if better else side[3 * L + l]
-            side[4 * L + l] = denominator if better else side[4 * L + l]
+            side[2 * L + l] = math.inf
+            side[3 * L + l] = math.nan
+            side[4 * L + l] = math.nan
+        sort_pairs(lanes, network, ys, widths)
+        for k in range(n_rules):
+            last = k + 1 == n_rules
+            following = (k if last else k + 1) * L
+            for l in range(L):
+                numerator = side[l] + ys[k * L + l] * widths[k * L + l]
+                denominator = side[L + l] + widths[k * L + l]
+                side[l], side[L + l] = numerator, denominator
+                candidate = numerator / denominator
+                better = (last | (ys[k * L + l] < ys[following + l])) & (candidate < side[2 * L + l])  # a group's end, a new minimum
+                side[2 * L + l] = candidate if better else side[2 * L + l]
+                side[3 * L + l] = ys[k * L + l] if better else side[3 * L + l]
+                side[4 * L + l] = denominator if better else side[4 * L + l]
     for r in range(n_rules):
         for l in range(L):
             xi[r, l] = (upper[r, l] if y[r, l] <= side[3 * L + l] else lower[r, l]) / side[4 * L + l]  # (22)-(23)
@@ -683,7 +754,7 @@ def eiasc_batch(y, lower, upper, out):
     as typereduce._sides stacks them), lower, upper (N·M,) the firing rows, row i of y using
     firing row i mod N; into out (R,)."""
     M, L = y.size // out.size, len(EIASC_LANES)
-    _eiasc_rows(EIASC_LANES, sorting_network(M), y, lower, upper, out, np.empty((M, L)), np.empty((M, L)), np.empty(L),
+    _eiasc_rows(EIASC_LANES, sorting_network(M), y, lower, upper, out, np.empty(M * L), np.empty(M * L), np.empty(L),
                 np.empty(L), np.empty(L), np.empty(L))
 
 
@@ -697,8 +768,9 @@ def _eiasc_rows(width_token, network, y, lower, upper, out, ys, width, a, b, val
     `network`; equal pairs are interchangeable), then a += y_k w_k,
     b += w_k in that order, and the result is a/b at the first k where b > 0 and a/b is at
     or below the next rule's y (or k is the last rule). The later k are computed and not
-    used. Padding lanes of the last block repeat its first row."""
-    M, L = ys.shape[0], len(width_token)
+    used. Padding lanes of the last block repeat its first row. ys, width: flat (M L,), rule r at r L."""
+    L = len(width_token)
+    M = ys.size // L
     R, N = out.size, lower.size // M
     for base in range(0, R, L):
         lanes = min(L, R - base)
@@ -706,8 +778,8 @@ def _eiasc_rows(width_token, network, y, lower, upper, out, ys, width, a, b, val
             row = base + lane if lane < lanes else base
             start, firing = row * M, (row % N) * M
             for r in range(M):
-                ys[r, lane] = y[start + r]
-                width[r, lane] = upper[firing + r] - lower[firing + r]
+                ys[r * L + lane] = y[start + r]
+                width[r * L + lane] = upper[firing + r] - lower[firing + r]
             a[lane] = einsum_dot(y, start, lower, firing, M)
             b[lane] = einsum_total(lower, firing, M)
             value[lane] = 0.0
@@ -715,12 +787,12 @@ def _eiasc_rows(width_token, network, y, lower, upper, out, ys, width, a, b, val
         sort_pairs(width_token, network, ys, width)
         for k in range(M):
             last = k + 1 == M
-            following = k if last else k + 1
+            row, following = k * L, (k if last else k + 1) * L
             for lane in range(L):
-                a_k, b_k = a[lane] + ys[k, lane] * width[k, lane], b[lane] + width[k, lane]
+                a_k, b_k = a[lane] + ys[row + lane] * width[row + lane], b[lane] + width[row + lane]
                 a[lane], b[lane] = a_k, b_k
                 average = a_k / b_k
-                stop = (b_k > 0) & ((average <= ys[following, lane]) | last) & (found[lane] == 0.0)
+                stop = (b_k > 0) & ((average <= ys[following + lane]) | last) & (found[lane] == 0.0)
                 value[lane] = average if stop else value[lane]
                 found[lane] = 1.0 if stop else found[lane]
         for lane in range(lanes):
@@ -841,11 +913,19 @@ NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
 
 @allocating
+def _sort_rows(M, L, pad):
+    """A flat (max(M, REGISTER_RULES) L,) sorting row set of exact_side: rows M and up hold `pad`."""
+    rows = np.empty(max(M, REGISTER_RULES) * L)
+    rows[M * L:] = pad
+    return rows
+
+
+@allocating
 def _fuzzy_workspace(n, M, lanes):
     """Scratch of `evaluate` for n inputs, M rules and len(lanes) lanes."""
     L = len(lanes)
     return FuzzyWorkspace(np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # lower … xi_left
-                          np.empty((M, L)), np.empty((M, L)), np.empty((M, L)), np.empty((M, L)),  # xi_right … widths
+                          np.empty((M, L)), np.empty((M, L)), _sort_rows(M, L, math.inf), _sort_rows(M, L, 0.0),  # xi_right … widths
                           np.empty((n, L)), np.empty((n, L)), np.empty(L),  # terms, fired
                           np.empty((4, L)), np.empty(5 * L), np.empty((8, L)),  # totals, side, acc
                           np.empty(8, dtype=np.int64), sorting_network(M), lanes)  # loop_scratch, network, width
