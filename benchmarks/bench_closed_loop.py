@@ -35,6 +35,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from it2exp.compiled import simulate_compiled
+from it2exp.compiled._target import vector_width
 from it2exp.compose import compose
 from it2exp.experiment import _scenario, design
 from it2exp.runner import _run_batch_worker, batches
@@ -200,6 +201,7 @@ def _bench_pyit2fls(args, compiled):
 def main():
     """Run the three benchmarks, print the figures and return them as a dict."""
     print(load_line())
+    print(f"kernels compiled for {vector_width()}")
     start = time.perf_counter()
     args = _single_run()
     single, compiled = _bench_single(args)

@@ -17,6 +17,7 @@ anywhere could not agree there for long.
 The arithmetic helpers are also checked bit for bit against numpy on random data.
 """
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -289,6 +290,72 @@ def test_gain_solve_is_numpys_linalg_solve_bit_for_bit(m):
             assert np.array_equal(x, np.linalg.solve(matrix, rhs[:, None])[:, 0]), (matrix, rhs)
             assert invertible == (abs(np.linalg.det(matrix)) > 1e-300)
     assert not numba_solve(np.zeros((m, m)), np.ones(m))[1]
+
+
+def _awkward_gains():
+    """2×2 matrices where the solve's branches and the |det| > 1e-300 test are decided by
+    the last bits: tied pivots, zero pivots, singular, det just above and below 1e-300,
+    one tiny pivot with a large one, subnormal, non-finite, signed zeros."""
+    nan, inf, tiny = np.nan, np.inf, 5e-324
+    return np.array([
+        [[1.0, 2.0], [-1.0, 3.0]], [[2.0, 1.0], [2.0, 5.0]], [[0.0, 1.0], [1.0, 0.0]], [[0.0, 1.0], [0.0, 2.0]],
+        [[1.0, 2.0], [2.0, 4.0]], [[0.0, 0.0], [0.0, 0.0]], [[1e-150, 0.0], [0.0, 0.5e-150]],
+        [[1e-150, 0.0], [0.0, 2e-150]], [[1e-160, 0.0], [0.0, 1e-160]], [[1e-200, 0.0], [0.0, 1e150]],
+        [[tiny, 0.0], [0.0, 1.0]], [[inf, 1.0], [1.0, 1.0]], [[nan, 1.0], [1.0, 1.0]], [[1.0, 1.0], [1.0, -inf]],
+        [[-0.0, 1.0], [1.0, -0.0]], [[1e300, 1e300], [1e-300, 1.0]], [[3.0, 1e-17], [3.0, -1e-17]],
+    ])
+
+
+@pytest.mark.parametrize("epsilon", [None, 1e-2, 1e-8])
+@pytest.mark.parametrize("lanes", ["narrow", "wide"])
+def test_lane_gain_solve_is_the_controllers_solve_gain_bit_for_bit(epsilon, lanes):
+    """The 2×2 solve of the engine's lanes (selects, not branches) against the numpy reference
+    Controller.solve_gain (np.linalg.solve and det): the same u, NaN where it refuses."""
+    from it2exp.compiled.engine import NARROW, WIDE
+
+    controller = dataclasses.replace(design(compose([])).controller, epsilon=epsilon)
+    rng = np.random.default_rng(7)
+    random = rng.standard_normal((3000, 2, 2)) * 10.0 ** rng.uniform(-3, 3, (3000, 1, 1))
+    G = np.concatenate([_awkward_gains(), random])
+    v = rng.standard_normal((len(G), 2)) * 10.0 ** rng.uniform(-3, 3, (len(G), 1))
+    v[:3] = [[np.nan, 1.0], [0.0, -0.0], [1e300, -1e300]]
+    with np.errstate(over="ignore", invalid="ignore"):  # GᵀG of the 1e300 rows overflows, as it may
+        expected = controller.solve_gain(G, v)
+    u = np.empty((2, len(G)))
+    kernels.solve_gain_batch(np.ascontiguousarray(G.transpose(1, 2, 0)), np.ascontiguousarray(v.T),
+                             epsilon is not None, 0.0 if epsilon is None else epsilon, u,
+                             NARROW if lanes == "narrow" else WIDE)
+    assert np.array_equal(u.T, expected, equal_nan=True)
+    assert np.isnan(expected).any() and np.isfinite(expected).any()  # both outcomes are exercised
+    if epsilon is None:
+        refused = np.isnan(expected[:len(_awkward_gains())]).any(axis=1)
+        # row 0 by its NaN right-hand side; then singular, |det| ≤ 1e-300, subnormal and non-finite matrices
+        assert refused.tolist() == [True, False, False, True, True, True, True, False, True, False, True, True, True,
+                                    True, False, False, False]
+
+
+def test_the_vector_width_setting(monkeypatch):
+    """IT2EXP_VECTOR_BITS: 512 (default) asks numba for 512-bit vectors where the CPU has
+    AVX-512F, 256 leaves LLVM's default, a user's NUMBA_CPU_FEATURES wins, anything else
+    is refused naming the variable (monkeypatch restores the environment afterwards)."""
+    import llvmlite.binding as llvm
+
+    from it2exp.compiled._target import VECTOR_BITS, configure_vector_width
+
+    monkeypatch.setenv(VECTOR_BITS, "128")
+    with pytest.raises(ValueError, match="IT2EXP_VECTOR_BITS='128'.*256 or 512"):
+        configure_vector_width()
+    monkeypatch.delenv("NUMBA_CPU_FEATURES", raising=False)
+    monkeypatch.setenv(VECTOR_BITS, "256")
+    configure_vector_width()
+    assert "NUMBA_CPU_FEATURES" not in os.environ
+    monkeypatch.delenv(VECTOR_BITS)
+    configure_vector_width()
+    wide = bool(llvm.get_host_cpu_features().get("avx512f"))
+    assert os.environ.get("NUMBA_CPU_FEATURES", "").endswith(",-prefer-256-bit") == wide
+    monkeypatch.setenv("NUMBA_CPU_FEATURES", "+sse2")
+    configure_vector_width()
+    assert os.environ["NUMBA_CPU_FEATURES"] == "+sse2"
 
 
 def test_arrays_that_do_not_fit_the_plant_raise_value_error():

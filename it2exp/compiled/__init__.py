@@ -17,17 +17,22 @@ numpy's own exp, expm1 and power loops, and reproduce OpenBLAS's 2×2 solve (ker
 A CPU whose OpenBLAS kernels round the solve differently would leave last-bit
 differences, which loops near divergence amplify (see tests/test_compiled.py).
 
-Runs are simulated in blocks of 64 lanes (about 2.2x faster a run than one at a time),
+Runs are simulated in blocks of 64 lanes (several times faster a run than one at a time),
 fewer than 16 left over one at a time; a run's bits do not depend on its block. The block
 kernel releases the GIL, so calls from several threads run in parallel (the runner's
 workers are threads of one process for this engine). The
 kernels are compiled on first use, once per width (a few minutes each; about 1 s to load
 after that) and cached on disk (numba's cache, in it2exp/compiled/__pycache__ or
-NUMBA_CACHE_DIR).
+NUMBA_CACHE_DIR). Where the CPU has AVX-512 they are compiled for 512-bit vectors
+(`_target`; IT2EXP_VECTOR_BITS=256 keeps LLVM's default of 256), which changes no bit.
 
 A non-finite stage state propagates NaN and the run is marked diverged at the end of
 that step, as in `simulate` (whose hot loop uses the unvalidated forms).
 """
-from .engine import eiasc_compiled, evaluate_compiled, simulate_compiled
+from ._target import configure_vector_width
+
+configure_vector_width()  # before numba's code generator exists: see _target
+
+from .engine import eiasc_compiled, evaluate_compiled, simulate_compiled  # noqa: E402
 
 __all__ = ["eiasc_compiled", "evaluate_compiled", "simulate_compiled"]

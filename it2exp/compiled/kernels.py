@@ -32,8 +32,10 @@ each cached function, not on those of the functions it calls.
    (or held over the step, zoh), the backlash accepted at each grid sample, the history
    buffer pushed at stage 1, the projection clipping after each step, divergence freezing
    and recording. Lanes do not interact, so a run gets the bits it gets alone, in any lane
-   of a block of any width. The plant and the gain solve run lane by lane (libm calls and
-   pivoting), everything else in loops over the lanes. No numba threads: parallelism over
+   of a block of any width. Everything runs in loops over the lanes, in vector
+   instructions, except the C library calls (sin, cos, log, exp) and the plants other than
+   the arms, which go lane by lane, and gain solves above 2×2 (pivoting branches on the
+   data; at 2×2 a select picks the pivot row). No numba threads: parallelism over
    runs comes from the runner, which calls run_block (it releases the GIL) from its own
    threads, one block each, so NUMBA_NUM_THREADS needs no setting.
 
@@ -807,27 +809,67 @@ ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
 
 
 @inlined
-def _arm(p, x, F, G, vertical):
-    """Robot2Dof (64)-(66) (vertical: plus gravity): G = M⁻¹, F = sign · M⁻¹ (C q̇ [+ g(q)]).
+def _arm_angles(q1, q2, offset, vertical):
+    """The C library calls of _arm: cos q_2, sin q_2 and, with gravity, cos q_1 and
+    cos(q_1 + q_2 − offset) (offset = p[7]); zeros for the unused two."""
+    if vertical:
+        return math.cos(q2), math.sin(q2), math.cos(q1), math.cos(q1 + q2 - offset)
+    return math.cos(q2), math.sin(q2), 0.0, 0.0
 
-    p: the parameter row, x: (q_1, q̇_1, q_2, q̇_2)."""
-    a1, a2, a3, a4, drift_sign = p[0], p[1], p[2], p[3], p[4]
-    cos2, sin2 = math.cos(x[2]), math.sin(x[2])
+
+@inlined
+def _arm_values(a1, a2, a3, a4, drift_sign, gravity1, gravity2, dq1, dq2, cos2, sin2, cos1, cos_load, vertical):
+    """Robot2Dof (64)-(66) from the angles of _arm_angles (vertical: plus gravity, with
+    gravity1 = p[5], gravity2 = p[6]): (F_1, F_2, G_11, G_12, G_21, G_22), G = M⁻¹,
+    F = sign · M⁻¹ (C q̇ [+ g(q)])."""
     m11 = a1 + 2.0 * a3 * cos2 + 2.0 * a4 * sin2  # (64): M_11
     m12 = a2 + a3 * cos2 + a4 * sin2  # M_12 = M_21
     det = m11 * a2 - m12 * m12  # plants.base.inverse_2x2
-    G[0, 0], G[0, 1] = a2 / det, -m12 / det  # (65): G = M⁻¹
-    G[1, 0], G[1, 1] = -m12 / det, m11 / det
+    g11, g12, g21, g22 = a2 / det, -m12 / det, -m12 / det, m11 / det  # (65): G = M⁻¹
     h = a3 * sin2 - a4 * cos2
-    dq1, dq2 = x[1], x[3]
     force0 = -h * dq2 * dq1 + -h * (dq1 + dq2) * dq2  # C(q, q̇) q̇ of (64)
     force1 = h * dq1 * dq1 + 0.0 * dq2
     if vertical:  # g(q) of Robot2DofVertical._gravity
-        load = p[6] * math.cos(x[0] + x[2] - p[7])
-        force0 = force0 + (p[5] * math.cos(x[0]) + load)
+        load = gravity2 * cos_load
+        force0 = force0 + (gravity1 * cos1 + load)
         force1 = force1 + load
-    F[0] = drift_sign * (G[0, 0] * force0 + G[0, 1] * force1)  # (64): F = −M⁻¹ C q̇
-    F[1] = drift_sign * (G[1, 0] * force0 + G[1, 1] * force1)
+    return (drift_sign * (g11 * force0 + g12 * force1), drift_sign * (g21 * force0 + g22 * force1),  # (64): F = −M⁻¹ C q̇
+            g11, g12, g21, g22)
+
+
+@inlined
+def _arm(p, x, F, G, vertical):
+    """Robot2Dof for one state: p the parameter row, x = (q_1, q̇_1, q_2, q̇_2), into F (2,), G (2, 2)."""
+    offset, gravity1, gravity2 = (p[7], p[5], p[6]) if vertical else (0.0, 0.0, 0.0)
+    cos2, sin2, cos1, cos_load = _arm_angles(x[0], x[2], offset, vertical)
+    F[0], F[1], G[0, 0], G[0, 1], G[1, 0], G[1, 1] = _arm_values(
+        p[0], p[1], p[2], p[3], p[4], gravity1, gravity2, x[1], x[3], cos2, sin2, cos1, cos_load, vertical)
+
+
+@inlined
+def _arm_lanes(lanes, P, x, F, G, stage, vertical):
+    """_arm in every lane: P the lanes' parameter rows (flat, entry q of lane l at q L),
+    x (≥ 4, L) the states, into F (2, L), G (2, 2, L); stage (14 L,) scratch. The C library
+    calls go lane by lane; the arithmetic, on flat rows a compile-time distance apart (no
+    run-time overlap checks among them), in vector instructions."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        q1, dq1, q2, dq2 = x[0, l], x[1, l], x[2, l], x[3, l]
+        cos2, sin2, cos1, cos_load = _arm_angles(q1, q2, P[7 * L + l] if vertical else 0.0, vertical)
+        stage[l], stage[L + l], stage[2 * L + l], stage[3 * L + l] = cos2, sin2, cos1, cos_load
+        stage[4 * L + l], stage[5 * L + l] = dq1, dq2
+    for l in range(L):
+        gravity1, gravity2 = (P[5 * L + l], P[6 * L + l]) if vertical else (0.0, 0.0)
+        (stage[8 * L + l], stage[9 * L + l], stage[10 * L + l], stage[11 * L + l], stage[12 * L + l],
+         stage[13 * L + l]) = _arm_values(P[l], P[L + l], P[2 * L + l], P[3 * L + l], P[4 * L + l], gravity1, gravity2,
+                                          stage[4 * L + l], stage[5 * L + l], stage[l], stage[L + l], stage[2 * L + l],
+                                          stage[3 * L + l], vertical)
+    for i in range(2):  # a row at a time: one overlap check each
+        for l in range(L):
+            F[i, l] = stage[(8 + i) * L + l]
+        for j in range(2):
+            for l in range(L):
+                G[i, j, l] = stage[(10 + 2 * i + j) * L + l]
 
 
 @kernel
@@ -907,7 +949,7 @@ Workspace = namedtuple("Workspace", (
     "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "norms", "acc",
     "history_x", "history_x_dot", "history_count", "grow", "alive", "runs",
     "x_one", "F_one", "G_one", "v_one", "u_one", "matrix", "rhs", "pivots", "terms_one", "loop_scratch",
-    "loop_values", "lanes"))
+    "loop_values", "lane_plant", "lane_nominal", "stage", "lanes"))
 
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
@@ -960,6 +1002,30 @@ def evaluate_batch(kind, weight, x, theta, centres, delta, sigma, loops, values,
 
 
 @allocating
+def solve_gain_batch(G, v, regularised, epsilon, u, lanes):
+    """_solve_gain_2x2_lanes on every column of a batch, len(lanes) at a time: G (2, 2, N),
+    v (2, N) into u (2, N) (Controller.solve_gain, transposed). Padding lanes of the last
+    block repeat its first column."""
+    N, L = v.shape[1], len(lanes)
+    matrices, rhs, solution, stage = np.empty((2, 2, L)), np.empty((2, L)), np.empty((2, L)), np.empty(14 * L)
+    for base in range(0, N, L):
+        live = min(L, N - base)
+        for l in range(L):
+            column = base + l if l < live else base
+            for i in range(2):
+                rhs[i, l] = v[i, column]
+                for j in range(2):
+                    matrices[i, j, l] = G[i, j, column]
+        if regularised:
+            _solve_gain_2x2_lanes(lanes, True, epsilon, matrices, rhs, solution, stage)
+        else:
+            _solve_gain_2x2_lanes(lanes, False, epsilon, matrices, rhs, solution, stage)
+        for l in range(live):
+            for i in range(2):
+                u[i, base + l] = solution[i, l]
+
+
+@allocating
 def _workspace(md, lanes):
     """Scratch arrays of a block of len(lanes) runs (allocated once per block, never in the step loop)."""
     n, m, K, p, L = md.n, md.m, md.K, md.p, len(lanes)
@@ -976,7 +1042,9 @@ def _workspace(md, lanes):
         np.empty((m, L)), np.ones(L), np.zeros(L, dtype=np.int64),  # grow (backlash), alive, runs
         np.empty(n), np.empty(m), np.empty((m, m)), np.empty(m), np.empty(m),  # x_one … u_one
         np.empty((m, m)), np.empty(m), np.empty(m, dtype=np.int64),  # matrix, rhs, pivots
-        np.empty(terms), np.empty(8, dtype=np.int64), np.empty(3), lanes)  # terms_one … loop_values, the width
+        np.empty(terms), np.empty(8, dtype=np.int64), np.empty(3),  # terms_one … loop_values
+        np.empty(md.plant_parameters.shape[1] * L), np.empty(md.nominal_parameters.shape[1] * L),  # lane_plant, lane_nominal
+        np.empty(14 * L), lanes)  # stage (_arm_lanes, _solve_gain_2x2_lanes), the width
 
 
 @inlined
@@ -1048,11 +1116,67 @@ def _solve_gain(md, G, v, matrix, rhs, pivots, u):
 
 
 @inlined
+def _solve_gain_2x2_lanes(lanes, regularised, epsilon, G, v, u, stage):
+    """_solve_gain for m = 2 in every lane: the same operations on values (the pivot row
+    picked by a select, as lu_factor picks it), in vector instructions; u (2, L) from G
+    (2, 2, L), v (2, L); stage (11 L,) flat scratch (rows a compile-time distance apart).
+
+    The |det| > 1e-300 test calls the C library's log and exp only in lanes where a pivot
+    is below 1e-100 in magnitude: elsewhere log|u_11| + log|u_22| ≥ −460.6 and the exp is
+    above 1e-200 whatever the rounding, so the test passes."""
+    L = len(lanes)  # the lane width, a compile-time constant
+    for l in range(L):
+        g00, g01, g10, g11, v0, v1 = G[0, 0, l], G[0, 1, l], G[1, 0, l], G[1, 1, l], v[0, l], v[1, l]
+        if regularised:  # (GᵀG + εI)⁻¹ Gᵀ v, summed as _solve_gain sums
+            a00 = (0.0 + g00 * g00 + g10 * g10) + epsilon * 1.0
+            a01 = (0.0 + g00 * g01 + g10 * g11) + epsilon * 0.0
+            a10 = (0.0 + g01 * g00 + g11 * g10) + epsilon * 0.0
+            a11 = (0.0 + g01 * g01 + g11 * g11) + epsilon * 1.0
+            r0, r1 = 0.0 + g00 * v0 + g10 * v1, 0.0 + g01 * v0 + g11 * v1
+        else:
+            a00, a01, a10, a11, r0, r1 = g00, g01, g10, g11, v0, v1
+        stage[l], stage[L + l], stage[2 * L + l], stage[3 * L + l] = a00, a01, a10, a11
+        stage[4 * L + l], stage[5 * L + l] = r0, r1
+    for l in range(L):  # lu_factor, then lu_solve
+        a00, a01, a10, a11 = stage[l], stage[L + l], stage[2 * L + l], stage[3 * L + l]
+        r0, r1 = stage[4 * L + l], stage[5 * L + l]
+        finite = (math.isfinite(a00) & math.isfinite(a01) & math.isfinite(a10) & math.isfinite(a11)
+                  & math.isfinite(r0) & math.isfinite(r1))
+        swap = abs(a10) > abs(a00)  # the first largest |a_i1| pivots
+        u00, u01 = (a10, a11) if swap else (a00, a01)
+        other0, other1 = (a00, a01) if swap else (a10, a11)
+        b0, b1 = (r1, r0) if swap else (r0, r1)
+        l10 = other0 * (1.0 / u00)  # the multiplier, by the pivot's reciprocal
+        dot = 0.0 + l10 * u01
+        u11 = other1 - dot
+        b1 = fma(-b0, l10, b1)
+        b1 = b1 / u11
+        b0 = fma(-b1, u01, b0)
+        b0 = b0 / u00
+        stage[6 * L + l], stage[7 * L + l], stage[8 * L + l], stage[9 * L + l] = u00, u11, b0, b1
+        stage[10 * L + l] = 1.0 if finite & (u00 != 0.0) & (u11 != 0.0) else 0.0
+    for l in range(L):  # gain_is_invertible, where the pivots alone do not settle it
+        u00, u11 = abs(stage[6 * L + l]), abs(stage[7 * L + l])
+        if stage[10 * L + l] != 0.0 and not ((u00 >= 1e-100) & (u11 >= 1e-100)):
+            stage[10 * L + l] = 1.0 if math.exp(0.0 + math.log(u00) + math.log(u11)) > 1e-300 else 0.0
+    for i in range(2):
+        for l in range(L):
+            u[i, l] = stage[(8 + i) * L + l] if stage[10 * L + l] != 0.0 else math.nan
+
+
+@inlined
 def _solve_gain_lanes(md, ws):
-    """ws.u = [Ĝ + G₀]⁻¹ ws.v lane by lane (pivoting branches on the data: no vectors here)."""
+    """ws.u = [Ĝ + G₀]⁻¹ ws.v in every lane: for m = 2 in vector instructions, else lane by
+    lane (pivoting branches on the data)."""
     lanes = ws.lanes
     L = len(lanes)  # the lane width, a compile-time constant
     m = md.m
+    if m == 2:
+        if md.regularised:  # two call sites, each with a constant
+            _solve_gain_2x2_lanes(lanes, True, md.epsilon, ws.G_hat, ws.v, ws.u, ws.stage)
+        else:
+            _solve_gain_2x2_lanes(lanes, False, md.epsilon, ws.G_hat, ws.v, ws.u, ws.stage)
+        return
     for l in range(L):
         for i in range(m):
             ws.v_one[i] = ws.v[i, l]
@@ -1064,12 +1188,20 @@ def _solve_gain_lanes(md, ws):
 
 
 @inlined
-def _plant_lanes(md, ws, kind, parameters, x, F, G):
-    """drift_and_gain lane by lane: F (m, L), G (m, m, L) at the states x[:n, l], with
-    each lane's run's parameter row."""
+def _plant_lanes(md, ws, kind, parameters, lane_parameters, x, F, G):
+    """drift_and_gain in every lane: F (m, L), G (m, m, L) at the states x[:n, l], with
+    each lane's run's parameter row (parameters (N, P); lane_parameters: the same rows
+    gathered per lane, flat). The arms in vector instructions (_arm_lanes), the other
+    plants lane by lane."""
     lanes = ws.lanes
     L = len(lanes)  # the lane width, a compile-time constant
     n, m = md.n, md.m
+    if kind == ROBOT2DOF:
+        _arm_lanes(lanes, lane_parameters, x, F, G, ws.stage, False)
+        return
+    if kind == ROBOT2DOF_VERTICAL:
+        _arm_lanes(lanes, lane_parameters, x, F, G, ws.stage, True)
+        return
     for l in range(L):
         for a in range(n):
             ws.x_one[a] = x[a, l]
@@ -1146,7 +1278,7 @@ def _laws(md, ws, X, use_hold, dX):
              ws.fuzzy, md.loops)
     F_hat, G_hat = ws.F_hat, ws.G_hat
     if md.nominal:
-        _plant_lanes(md, ws, md.nominal_kind, md.nominal_parameters, X[n:], ws.F_plant, ws.G_plant)
+        _plant_lanes(md, ws, md.nominal_kind, md.nominal_parameters, ws.lane_nominal, X[n:], ws.F_plant, ws.G_plant)
     for i in range(m):  # (27)-(28), plus F₀₁, G₀ for a nominal model
         for l in range(L):
             F_hat[i, l] = ws.values[i, l] + ws.F_plant[i, l] if md.nominal else ws.values[i, l]
@@ -1363,10 +1495,10 @@ def _derivative(md, ws, x0, t, k, X, d_index, use_hold, accept, dX):
     _actuator(md, ws, k, accept)
 
     F, G, w = ws.F_plant, ws.G_plant, ws.w
-    _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, X, F, G)
+    _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, ws.lane_plant, X, F, G)
     if md.delayed_any:
         _history_query(md, ws, x0, t - _tau(md, t), ws.x_delayed)
-        _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, ws.x_delayed, ws.F_delayed, ws.G_delayed)
+        _plant_lanes(md, ws, md.plant_kind, md.plant_parameters, ws.lane_plant, ws.x_delayed, ws.F_delayed, ws.G_delayed)
         for i in range(m):
             if md.delayed[i]:
                 for l in range(L):
@@ -1412,6 +1544,15 @@ def _record(md, ws, base, live, j, X, out):
         out.theta2_norm[run, j] = math.sqrt(ws.norms[0, l])
 
 
+@inlined
+def _gather_rows(parameters, runs, rows):
+    """rows[q L + l] = parameters[runs[l], q]: each lane's run's parameter row, flat."""
+    L = runs.size
+    for q in range(parameters.shape[1]):
+        for l in range(L):
+            rows[q * L + l] = parameters[runs[l], q]
+
+
 @allocating
 def run_block(md, X0, out, base, live, lanes):
     """Runs base … base + live − 1 of the batch (X0: (N, size) packed initial states) in one
@@ -1423,6 +1564,8 @@ def run_block(md, X0, out, base, live, lanes):
         ws.runs[l] = base + l if l < live else base
         for a in range(size):
             X[a, l] = X0[ws.runs[l], a]
+    _gather_rows(md.plant_parameters, ws.runs, ws.lane_plant)
+    _gather_rows(md.nominal_parameters, ws.runs, ws.lane_nominal)
     x0 = np.empty((md.n, L))
     _copy_lanes(lanes, X, 0, x0, 0, md.n)
     _integrate(md, ws, base, live, X, np.empty((size, L)), np.empty((size, L)), np.empty((4, size, L)), x0, out)
