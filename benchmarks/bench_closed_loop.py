@@ -9,7 +9,10 @@
    batches of `batch_size` seeds (runner.batches) through runner.simulate_batches with
    n_jobs = 2, i.e. on 2 threads (the compiled kernels release the GIL), metrics and full
    traces, every result kept. runs/s over the wall clock (the kernels' first load from
-   numba's cache included) and over the CPU time; peak memory = that process's peak RSS.
+   numba's cache included) and over the CPU time, of the median of 3 such jobs (each
+   job's rate printed too); then the same job again in each process, warm (the kernels
+   loaded: the engine's throughput without numba's start-up); peak memory = the largest
+   of the jobs' processes' peak RSS (before the warm job).
    Goals: >= 200 runs/s and <= 2 GiB. Baseline in the same run: the same batches on 2
    spawned worker processes (the runner's path before threads; still the numpy engine's).
 3. The run of 1 with pyit2fls's KM_algorithm as the type reducer: the reference loop (one
@@ -43,7 +46,7 @@ from it2exp.sim import Result, simulate
 from timing import load_line, median_seconds
 
 CASE3 = ["experiment=case3", "approximator=it2", "controller=iait2f", "sim.horizon=20", "sim.dt=0.01"]
-N_RUNS, N_WORKERS, BLOCK = 1000, 2, 64
+N_RUNS, N_WORKERS, BLOCK, JOB_REPEATS = 1000, 2, 64, 3
 NUMPY_REPEATS, COMPILED_REPEATS = 3, 7
 SINGLE_GOAL_MS, RATE_GOAL, MEMORY_GOAL_GIB, AGREE_TOL = 100.0, 200.0, 2.0, 1e-9
 
@@ -104,7 +107,8 @@ def _batch_job(mode, report):
     batches (the compiled engine's path: threads of this process); "processes": the same
     batches on a spawned ProcessPoolExecutor of runner._run_batch_worker, the runner's path
     for the numpy reference. Reports seconds, CPU seconds (this process and its workers),
-    this process's peak RSS (the threads' job holds everything) and the results' seeds."""
+    this process's peak RSS (the threads' job holds everything) and the results' seeds.
+    Threads only: then the same job again in this process, warm (its seconds: "warm")."""
     from it2exp.runner import simulate_batches
 
     cfg = compose(CASE3 + ["sim.engine=numba"])
@@ -123,8 +127,15 @@ def _batch_job(mode, report):
     seconds = time.perf_counter() - start
     own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
-    report.put({"seconds": seconds, "cpu": cpu, "peak": own.ru_maxrss * 1024, "cfg_batch": int(cfg.batch_size),
-                "seeds": sorted(r["seed"] for r in results), "diverged": sum(r["status"] != "ok" for r in results)})
+    figures = {"seconds": seconds, "cpu": cpu, "peak": own.ru_maxrss * 1024, "cfg_batch": int(cfg.batch_size),
+               "seeds": sorted(r["seed"] for r in results), "diverged": sum(r["status"] != "ok" for r in results)}
+    if mode == "threads":
+        del results  # the warm job holds its own results, as the first did
+        start = time.perf_counter()
+        seeds = [r["seed"] for _, batch_results in simulate_batches(container, work, N_WORKERS) for r in batch_results]
+        figures["warm"] = time.perf_counter() - start
+        assert sorted(seeds) == figures["seeds"], "the warm job lost or duplicated runs"
+    report.put(figures)
 
 
 def _timed_job(mode):
@@ -139,20 +150,30 @@ def _timed_job(mode):
 
 
 def _bench_batch():
-    threads, processes = _timed_job("threads"), _timed_job("processes")
+    jobs = [_timed_job("threads") for _ in range(JOB_REPEATS)]
+    threads = sorted(jobs, key=lambda job: job["seconds"])[JOB_REPEATS // 2]  # the median job
+    processes = _timed_job("processes")
     rate, cpu_rate = N_RUNS / threads["seconds"], N_RUNS / threads["cpu"] * N_WORKERS
-    memory_gib = threads["peak"] / 2**30
+    memory_gib = max(job["peak"] for job in jobs) / 2**30
+    each = [job["seconds"] for job in jobs]
+    warm_each = [job["warm"] for job in jobs]
+    warm = sorted(warm_each)[JOB_REPEATS // 2]
     print(f"\n2. {N_RUNS:,} runs of case 3 (seeds 0..{N_RUNS - 1}), batches of {threads['cfg_batch']} on "
           f"{N_WORKERS} workers, sim.engine=numba, metrics and full traces kept ({threads['diverged']} diverged)")
     print(f"  runner (threads, a fresh process, the kernels' cache load included)  wall clock "
-          f"{threads['seconds']:.1f} s = {rate:.0f} runs/s   goal >= {RATE_GOAL:g}: {'met' if rate >= RATE_GOAL else 'NOT met'}")
+          f"{threads['seconds']:.1f} s = {rate:.0f} runs/s (median of {JOB_REPEATS} jobs: "
+          f"{', '.join(f'{N_RUNS / seconds:.0f}' for seconds in each)})   "
+          f"goal >= {RATE_GOAL:g}: {'met' if rate >= RATE_GOAL else 'NOT met'}")
+    print(f"  the same job again in each process, warm (kernels loaded): median {warm:.1f} s = {N_RUNS / warm:.0f} runs/s "
+          f"({', '.join(f'{N_RUNS / seconds:.0f}' for seconds in warm_each)})")
     print(f"  its CPU time {threads['cpu']:.1f} s (imports included) = {cpu_rate:.0f} runs/s had the {N_WORKERS} "
           f"cores been ours (the machine is shared)")
     print(f"  baseline, the same batches on {N_WORKERS} spawned worker processes: {processes['seconds']:.1f} s = "
           f"{N_RUNS / processes['seconds']:.0f} runs/s; threads / processes {processes['seconds'] / threads['seconds']:.2f}x")
-    print(f"  peak memory {memory_gib:.2f} GiB (the process, holding every result)   goal <= "
+    print(f"  peak memory {memory_gib:.2f} GiB (the largest of the jobs' processes, each holding every result)   goal <= "
           f"{MEMORY_GOAL_GIB:g} GiB: {'met' if memory_gib <= MEMORY_GOAL_GIB else 'NOT met'}")
-    return {"seconds": threads["seconds"], "runs_per_s": rate, "runs_per_cpu_s": cpu_rate / N_WORKERS,
+    return {"seconds": threads["seconds"], "runs_per_s": rate, "runs_per_s_each": [N_RUNS / seconds for seconds in each],
+            "warm_runs_per_s": N_RUNS / warm, "runs_per_cpu_s": cpu_rate / N_WORKERS,
             "processes_seconds": processes["seconds"], "peak_memory_gib": memory_gib, "diverged": threads["diverged"]}
 
 

@@ -949,8 +949,9 @@ Workspace = namedtuple("Workspace", (
     "F_plant", "G_plant", "F_delayed", "G_delayed", "x_delayed", "w", "v_last", "w_last", "norms", "acc",
     "history_x", "history_x_dot", "history_count", "grow", "alive", "runs",
     "x_one", "F_one", "G_one", "v_one", "u_one", "matrix", "rhs", "pivots", "terms_one", "loop_scratch",
-    "loop_values", "lane_plant", "lane_nominal", "stage", "lanes"))
+    "loop_values", "lane_plant", "lane_nominal", "stage", "trace", "lanes"))
 
+TRACE_CHUNK = 32  # records staged in Workspace.trace, lane by lane, before _flush writes them run by run
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
 
@@ -1044,7 +1045,7 @@ def _workspace(md, lanes):
         np.empty((m, m)), np.empty(m), np.empty(m, dtype=np.int64),  # matrix, rhs, pivots
         np.empty(terms), np.empty(8, dtype=np.int64), np.empty(3),  # terms_one … loop_values
         np.empty(md.plant_parameters.shape[1] * L), np.empty(md.nominal_parameters.shape[1] * L),  # lane_plant, lane_nominal
-        np.empty(14 * L), lanes)  # stage (_arm_lanes, _solve_gain_2x2_lanes), the width
+        np.empty(14 * L), np.empty((TRACE_CHUNK, 3 * m + 2 * n + 4, L)), lanes)  # stage (_arm_lanes, _solve_gain_2x2_lanes), trace, the width
 
 
 @inlined
@@ -1520,28 +1521,57 @@ def _derivative(md, ws, x0, t, k, X, d_index, use_hold, accept, dX):
 
 # ----------------------------------------------------------------------------- one block of runs
 @inlined
-def _record(md, ws, base, live, j, X, out):
-    """The traces at record j of the block's runs (lanes 0 … live − 1; the rest pad the block)."""
+def _record(md, ws, j, X):
+    """The traces at record j of every lane, staged in ws.trace[j mod TRACE_CHUNK] (rows: y,
+    u, ω, x, x̂, θ̂₀, ‖Θ₁‖, ‖Θ₂‖, then whether the lane's run is alive). Staged because the
+    outputs are run-major: written at once, record j of 64 runs touches 64 × 8 pages."""
     L = len(ws.lanes)  # the lane width, a compile-time constant
     n, m, p, Theta = md.n, md.m, md.p, 2 * md.n + 1
+    slot, trace = j % TRACE_CHUNK, ws.trace
     _sum_of_products(X, Theta, X, Theta, m * p, ws, 0)
     for l in range(L):
         ws.norms[1, l] = math.sqrt(ws.norms[0, l])
     _sum_of_products(X, Theta + m * p, X, Theta + m * p, m * m * p, ws, 0)
+    for i in range(m):
+        for l in range(L):
+            trace[slot, i, l] = ws.y[i, l]
+            trace[slot, m + i, l] = ws.u[i, l]
+            trace[slot, 2 * m + i, l] = ws.w[i, l]
+    for a in range(n):
+        for l in range(L):
+            trace[slot, 3 * m + a, l] = X[a, l]
+            trace[slot, 3 * m + n + a, l] = X[n + a, l]
+    row = 3 * m + 2 * n
+    for l in range(L):
+        trace[slot, row, l] = X[2 * n, l]
+        trace[slot, row + 1, l] = ws.norms[1, l]
+        trace[slot, row + 2, l] = math.sqrt(ws.norms[0, l])
+        trace[slot, row + 3, l] = ws.alive[l]
+
+
+@inlined
+def _flush(md, ws, base, live, start, count, out):
+    """Records start … start + count − 1 (staged in slots 0 … count − 1) of the block's runs
+    (lanes 0 … live − 1; the rest pad the block) into the outputs, run by run; a run not
+    alive at a record keeps its NaN there."""
+    n, m, trace = md.n, md.m, ws.trace
+    row = 3 * m + 2 * n
     for l in range(live):
-        if ws.alive[l] == 0.0:
-            continue
         run = base + l
-        for i in range(m):
-            out.y[run, j, i] = ws.y[i, l]
-            out.u[run, j, i] = ws.u[i, l]
-            out.u_applied[run, j, i] = ws.w[i, l]
-        for a in range(n):
-            out.x[run, j, a] = X[a, l]
-            out.x_hat[run, j, a] = X[n + a, l]
-        out.theta0_hat[run, j] = X[2 * n, l]
-        out.theta1_norm[run, j] = ws.norms[1, l]
-        out.theta2_norm[run, j] = math.sqrt(ws.norms[0, l])
+        for q in range(count):
+            if trace[q, row + 3, l] == 0.0:
+                continue
+            j = start + q
+            for i in range(m):
+                out.y[run, j, i] = trace[q, i, l]
+                out.u[run, j, i] = trace[q, m + i, l]
+                out.u_applied[run, j, i] = trace[q, 2 * m + i, l]
+            for a in range(n):
+                out.x[run, j, a] = trace[q, 3 * m + a, l]
+                out.x_hat[run, j, a] = trace[q, 3 * m + n + a, l]
+            out.theta0_hat[run, j] = trace[q, row, l]
+            out.theta1_norm[run, j] = trace[q, row + 1, l]
+            out.theta2_norm[run, j] = trace[q, row + 2, l]
 
 
 @inlined
@@ -1582,6 +1612,7 @@ def _integrate(md, ws, base, live, X, X_new, X_stage, F, x0, out):
     m, p, dt, Theta = md.m, md.p, md.dt, 2 * md.n + 1
     size = X.shape[0]
     alive = ws.alive
+    recorded = flushed = 0  # records staged so far; the first not yet written
     for k in range(md.n_steps + 1):
         t = k * dt
         last = k == md.n_steps
@@ -1601,7 +1632,11 @@ def _integrate(md, ws, base, live, X, X_new, X_stage, F, x0, out):
                 if md.delayed_any:
                     _history_push(md, ws, X, F[0])
                 if k % md.record_every == 0:
-                    _record(md, ws, base, live, k // md.record_every, X, out)
+                    _record(md, ws, recorded, X)
+                    recorded += 1
+                    if recorded - flushed == TRACE_CHUNK:
+                        _flush(md, ws, base, live, flushed, TRACE_CHUNK, out)
+                        flushed = recorded
                 if last:
                     break
                 _copy_lanes(lanes, ws.u, 0, ws.u_hold, 0, m)
@@ -1618,7 +1653,7 @@ def _integrate(md, ws, base, live, X, X_new, X_stage, F, x0, out):
             for l in range(L):
                 value = X_new[a, l]
                 ws.norms[0, l] = ws.norms[0, l] if (math.isfinite(value) and abs(value) <= md.divergence_bound) else 1.0
-        running = 0
+        running = dead = 0
         for l in range(L):
             if alive[l] != 0.0 and ws.norms[0, l] != 0.0:
                 alive[l] = 0.0
@@ -1627,11 +1662,19 @@ def _integrate(md, ws, base, live, X, X_new, X_stage, F, x0, out):
                     out.diverged_time[base + l] = t + dt
             if l < live and alive[l] != 0.0:
                 running += 1
-        for a in range(size):
+            if alive[l] == 0.0:
+                dead += 1
+        if dead == 0:  # a copy: choosing X_new or X per entry ran in scalar code (a load from a chosen address)
+            _copy_lanes(lanes, X_new, 0, X, 0, size)
+        else:
             for l in range(L):
-                X[a, l] = X_new[a, l] if alive[l] != 0.0 else X[a, l]
+                if alive[l] != 0.0:
+                    for a in range(size):
+                        X[a, l] = X_new[a, l]
         if running == 0:
             break
+    if recorded > flushed:
+        _flush(md, ws, base, live, flushed, recorded - flushed, out)
     for l in range(live):
         for i in range(md.K):
             for q in range(p):
