@@ -100,6 +100,15 @@ def _bench_single(args):
             "block_ms_per_run": 1e3 * block_s, "max_relative_difference": difference, "warm_up_s": warm_up}, compiled
 
 
+def _peak_rss():
+    """This process's peak resident memory in bytes: VmHWM of /proc/self/status, which starts
+    anew at exec. (ru_maxrss does not: a spawned child inherits the peak of the parent it was
+    forked from, e.g. one that had just compiled the kernels, several GiB.)"""
+    with open("/proc/self/status") as status:
+        kib = next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
+    return kib * 1024
+
+
 def _batch_job(mode, report):
     """In a fresh spawned process: the 1,000 runs as it2exp-run computes them, timed from the
     first batch submitted to the last result held (imports and config outside the timer;
@@ -117,7 +126,7 @@ def _batch_job(mode, report):
     results = []
     start = time.perf_counter()
     if mode == "threads":
-        for _, batch_results in simulate_batches(container, work, N_WORKERS):
+        for _, batch_results in simulate_batches(cfg, work, N_WORKERS):
             results.extend(batch_results)
     else:
         context = multiprocessing.get_context("spawn")
@@ -127,12 +136,12 @@ def _batch_job(mode, report):
     seconds = time.perf_counter() - start
     own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
-    figures = {"seconds": seconds, "cpu": cpu, "peak": own.ru_maxrss * 1024, "cfg_batch": int(cfg.batch_size),
+    figures = {"seconds": seconds, "cpu": cpu, "peak": _peak_rss(), "cfg_batch": int(cfg.batch_size),
                "seeds": sorted(r["seed"] for r in results), "diverged": sum(r["status"] != "ok" for r in results)}
     if mode == "threads":
         del results  # the warm job holds its own results, as the first did
         start = time.perf_counter()
-        seeds = [r["seed"] for _, batch_results in simulate_batches(container, work, N_WORKERS) for r in batch_results]
+        seeds = [r["seed"] for _, batch_results in simulate_batches(cfg, work, N_WORKERS) for r in batch_results]
         figures["warm"] = time.perf_counter() - start
         assert sorted(seeds) == figures["seeds"], "the warm job lost or duplicated runs"
     report.put(figures)

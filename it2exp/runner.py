@@ -203,17 +203,21 @@ def worker_kind(container: dict) -> str:
     return "threads" if container["sim"]["engine"] == "numba" else "processes"
 
 
-def simulate_batches(container: dict, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
+def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
     """Yield (batch, results) as batches finish: in this process when one worker suffices,
-    else on min(n_jobs, batches) workers of `worker_kind`: threads (`_threaded_batches`) or
-    spawned processes."""
+    else on min(n_jobs, batches) workers of `worker_kind`: threads (`_threaded_batches`,
+    which read `cfg` itself) or spawned processes (each rebuilds it from its resolved
+    container, `_worker_config`). cfg: the job's typed config (as Hydra composes it)."""
+    from .experiment import run_batch
+
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:
-            yield batch, _run_batch_worker(container, batch)
+            yield batch, run_batch(cfg, list(batch))
         return
+    container = OmegaConf.to_container(cfg, resolve=True)
     if worker_kind(container) == "threads":
-        yield from _threaded_batches(container, work, workers)
+        yield from _threaded_batches(cfg, work, workers)
         return
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
@@ -226,20 +230,20 @@ def simulate_batches(container: dict, work: list[list[int]], n_jobs: int) -> Ite
     pool.shutdown(wait=True)
 
 
-def _threaded_batches(container: dict, work: list[list[int]], workers: int) -> Iterator[tuple[list[int], list[dict]]]:
+def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> Iterator[tuple[list[int], list[dict]]]:
     """The compiled engine's batches on `workers` threads of this process.
 
     Its kernels release the GIL, so threads use the cores as processes would, without a
-    process start-up (imports, loading the kernels: ~2 s of a 1,000-run job) or pickling
-    the traces back. Only `simulate_compiled` runs in the threads; this thread reads the
-    config (OmegaConf is not thread-safe) to build each batch's inputs and turns each
-    Result into the batch's results. At most 2·workers batches are in flight, so the
-    inputs and traces held stay bounded however many seeds the job has.
+    process start-up (imports, loading the kernels: ~2 s of a 1,000-run job), a second
+    merge of the config into its schema (~0.2 s) or pickling the traces back. Only
+    `simulate_compiled` runs in the threads; this thread reads the config (OmegaConf is
+    not thread-safe) to build each batch's inputs and turns each Result into the batch's
+    results. At most 2·workers batches are in flight, so the inputs and traces held stay
+    bounded however many seeds the job has.
     """
     from .compiled import simulate_compiled
     from .experiment import batch_inputs, batch_results, design
 
-    cfg = _worker_config(json.dumps(container, sort_keys=True))
     d = design(cfg)
     pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="it2exp-sim")
     queued, pending = iter(work), {}
@@ -378,7 +382,7 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
                        disable=not sys.stderr.isatty())
             written = 0
             try:
-                for batch, results in simulate_batches(container, work, int(cfg.n_jobs)):
+                for batch, results in simulate_batches(cfg, work, int(cfg.n_jobs)):
                     for result in _checked(batch, results):
                         traces.write_run(h5, result, {"code_fingerprint": fingerprint})
                     written += len(results)
