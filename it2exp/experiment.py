@@ -171,8 +171,8 @@ def design(cfg) -> Design:
         compensators=c.kind == "iait2f",
         epsilon=c.epsilon if c.regularization == "tikhonov" else None,
         approximator=approximator,
-        nominal_drift=plant.drift if nominal else None,
-        nominal_gain=plant.input_gain if nominal else None,
+        nominal_drift=plant.drift_unchecked if nominal else None,
+        nominal_gain=plant.input_gain_unchecked if nominal else None,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
     if controller.epsilon is None:

@@ -302,6 +302,27 @@ def test_per_run_parameter_arrays_equal_per_run_plants(name):
 
 
 @pytest.mark.parametrize("name", ALL)
+def test_unchecked_model_is_the_checked_one_and_lets_non_finite_states_through(name):
+    """The nominal model's hot-loop forms (F₀₁ = F, G₀ = G): drift and input_gain on finite
+    states, per-run parameters included; a non-finite state (a diverging run's stage) gives
+    a non-finite drift where the checked forms refuse it, and leaves the other runs alone."""
+    plant = make_plant(name)
+    batch = plant.with_params(**{k: v * np.linspace(0.7, 1.3, 5) for k, v in plant.params.items()})
+    x = random_states(plant, 5)
+    for model in (plant, batch):
+        assert np.array_equal(model.drift_unchecked(x), model.drift(x))
+        assert np.array_equal(model.input_gain_unchecked(x), model.input_gain(x))
+    bad = x.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        plant.drift(bad)
+    drift, gain = batch.drift_unchecked(bad), batch.input_gain_unchecked(bad)
+    assert np.isnan(drift[2]).any()  # (G of the belt-mass plant does not depend on x)
+    finite = [0, 1, 3, 4]  # the other runs' values are untouched
+    assert np.array_equal(drift[finite], batch.drift(x)[finite]) and np.array_equal(gain[finite], batch.input_gain(x)[finite])
+
+
+@pytest.mark.parametrize("name", ALL)
 def test_names_units_and_shapes(name):
     plant = make_plant(name)
     assert plant.name == name

@@ -136,12 +136,14 @@ def eiasc_compiled(f_lower, f_upper, y_left, y_right) -> tuple[np.ndarray, np.nd
 
 
 def _nominal_fields(controller, N: int) -> dict:
-    """F₀₁, G₀ (Remark 2): none, or the drift and input_gain of one plant with a kernel."""
+    """F₀₁, G₀ (Remark 2): none, or the drift and input_gain of one plant with a kernel (their
+    checked or unchecked forms: the same functions)."""
     drift, gain = controller.nominal_drift, controller.nominal_gain
     if drift is None and gain is None:
         return dict(nominal=False, nominal_kind=0, nominal_parameters=np.zeros((N, 1)))
     owner = getattr(drift, "__self__", None)
-    if not (getattr(drift, "__func__", None) is Plant.drift and getattr(gain, "__func__", None) is Plant.input_gain
+    if not (getattr(drift, "__func__", None) in (Plant.drift, Plant.drift_unchecked)
+            and getattr(gain, "__func__", None) in (Plant.input_gain, Plant.input_gain_unchecked)
             and getattr(gain, "__self__", None) is owner):
         raise _unsupported("a nominal model other than one plant's drift and input_gain")
     return dict(nominal=True, nominal_kind=plant_kernel(owner, "nominal model"),

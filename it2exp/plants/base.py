@@ -211,9 +211,13 @@ class Plant(abc.ABC):
         length = self._batch_length()
         if length is not None and arr.ndim >= 2 and arr.shape[0] not in (1, length):
             raise self._error(field, f"leading axis must be 1 or N = {length} (per-run parameters), got {arr.shape}")
+        return arr, self._shaped(arr)
+
+    def _shaped(self, arr: np.ndarray) -> types.SimpleNamespace:
+        """The parameters shaped to broadcast against the batch axes of a state (..., n)."""
         trailing = (1,) * max(arr.ndim - 2, 0)
-        shaped = {k: v.reshape(v.shape + trailing) if isinstance(v, np.ndarray) else v for k, v in self._params.items()}
-        return arr, types.SimpleNamespace(**shaped)
+        return types.SimpleNamespace(**{k: v.reshape(v.shape + trailing) if isinstance(v, np.ndarray) else v
+                                        for k, v in self._params.items()})
 
     # ----- model -----------------------------------------------------------------
     @abc.abstractmethod
@@ -235,6 +239,16 @@ class Plant(abc.ABC):
     def input_gain(self, x) -> np.ndarray:
         """G(x), shape (..., m, m): the g_ij of (1)."""
         return self._input_gain(*self._prepare(x))
+
+    def drift_unchecked(self, x: np.ndarray) -> np.ndarray:
+        """`drift` for the controller's hot loop (F₀₁ = F, Remark 2): x (N, n) is the
+        simulator's own array, not re-checked, so a non-finite stage state of a diverging
+        run propagates (the simulator then marks the run diverged) instead of raising."""
+        return self._drift(x, self._shaped(x))
+
+    def input_gain_unchecked(self, x: np.ndarray) -> np.ndarray:
+        """`input_gain` for the controller's hot loop (G₀ = G), as `drift_unchecked`."""
+        return self._input_gain(x, self._shaped(x))
 
     def output(self, x) -> np.ndarray:
         """y = Cᵀx (10), shape (..., m)."""
