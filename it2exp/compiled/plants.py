@@ -1,4 +1,4 @@
-"""The plant table of the compiled engine: which kernel computes a plant's F(x), G(x), and
+"""The plant table of the engine: which kernel computes a plant's F(x), G(x), and
 its parameters packed for that kernel.
 
 `PLANT_KERNELS` maps a plant class to its kernel id (kernels.py) and its packer;
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..plants import BeltMass, InvertedPendulum, Robot2Dof, Robot2DofVertical
-from .kernels import BELT_MASS, INVERTED_PENDULUM, ROBOT2DOF, ROBOT2DOF_VERTICAL
+from .loop import BELT_MASS, INVERTED_PENDULUM, ROBOT2DOF, ROBOT2DOF_VERTICAL
 
 
 def _arm_parameters(plant, p):
@@ -44,13 +44,21 @@ PLANT_KERNELS = {
 }
 
 
-def plant_kernel(plant, role: str = "plant") -> int:
-    """The kernel id of `plant`; NotImplementedError naming the class if there is none."""
+class UnsupportedError(ValueError):
+    """A part of the loop the engine does not implement; `key` names the config key."""
+
+    def __init__(self, key: str, what: str):
+        super().__init__(f"{what} is not supported by the engine")
+        self.key = key
+
+
+def plant_kernel(plant, key: str = "plant") -> int:
+    """The kernel id of `plant`; UnsupportedError naming the class if there is none (an
+    unknown plant is never run as another)."""
     entry = PLANT_KERNELS.get(type(plant))
     if entry is None:
         known = ", ".join(cls.__name__ for cls in PLANT_KERNELS)
-        raise NotImplementedError(f"compiled engine: no numba kernel for the {role} {type(plant).__name__} "
-                                  f"(kernels exist for {known}); use it2exp.sim.simulate")
+        raise UnsupportedError(key, f"the plant {type(plant).__name__} (the loop has {known})")
     return entry[0]
 
 

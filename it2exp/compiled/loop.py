@@ -1,0 +1,559 @@
+"""The closed loop, written once: plant, fuzzy approximator, observer, adaptive laws, actuator,
+delay and the RK4 integrator, for a block of runs advanced together.
+
+Read top-down: `run_block` (the step loop) → `derivative` (one RK4 stage) → `laws` (the
+controller, (29)–(31), (40)–(47)) → `approximate` (the fuzzy systems, (17)–(28)) and
+`drift_and_gain` (the plant, (10), (64)–(66)) → the actuator (`backlash`, (5)–(6)) and
+the delay (`history_query`).
+
+Every function is plain Python that numba compiles (`NUMBA_DISABLE_JIT=1` runs it as it is,
+for a debugger). Layout: each per-run quantity is a row of a 2-D array whose last axis is
+the lane (one run of the block per lane), and every loop over lanes is innermost, so the
+compiler turns it into vector instructions across runs; the lane count L is a run-time
+value (one compiled specialisation for every block size). A run's flat state is
+X = [x (n), x̂ (n), θ̂₀ (1), Θ (K·p)] (rows of X, Θ row-major: fuzzy system q at
+2n + 1 + q·p), as in the building blocks (it2exp.fuzzy, it2exp.plants, it2exp.delay,
+it2exp.hysteresis), against which each function here is tested to a stated tolerance
+(tests/test_engine.py). Lanes never interact: a run's numbers do not depend on its block.
+
+Sums are accumulated in plain left-to-right order; no numpy rounding order is imitated.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# cached on disk (compiled once per machine and code version; see engine.warm_up), IEEE
+# division (inf/NaN, not ZeroDivisionError: a diverging run must not stop its block), and
+# the GIL released, so the runner's threads run blocks in parallel.
+jit = njit(cache=True, nogil=True, error_model="numpy")
+
+# Kernel ids, chosen by engine.py from the Python objects (an unknown one is refused there).
+ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
+IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
+NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
+
+
+# ===================================================================== the fuzzy systems
+
+
+@jit
+def firing(kind, x, row, centres, delta, sigma, lower, upper):
+    """Firing interval (17)–(19) of the M rules at x[row:row + n] (product t-norm), into
+    lower, upper (M, L); type-1 firing (delta unused) into both. All-zero firing becomes
+    unit firing (ξ = 1/M, it2exp.fuzzy.typereduce's convention)."""
+    M, n = centres.shape
+    L = x.shape[1]
+    for i in range(M):
+        for l in range(L):
+            lower[i, l] = 0.0
+            upper[i, l] = 0.0
+        for k in range(n):
+            c, d, s = centres[i, k], delta[i, k], 1.0 / sigma[i, k]
+            for l in range(L):
+                distance = abs(x[row + k, l] - c)
+                far = (distance + d) * s  # lower MF: the farther of the two Gaussians (Fig. 2)
+                near = distance * s if kind == TYPE1 else max(distance - d, 0.0) * s  # upper MF: 1 on [c − δ, c + δ]
+                lower[i, l] += far * far
+                upper[i, l] += near * near
+        for l in range(L):
+            upper[i, l] = math.exp(-0.5 * upper[i, l])  # (19)
+            lower[i, l] = upper[i, l] if kind == TYPE1 else math.exp(-0.5 * lower[i, l])  # (18)
+    for l in range(L):
+        total = 0.0
+        for i in range(M):
+            total += upper[i, l]
+        if total == 0.0:
+            for i in range(M):
+                lower[i, l] = 1.0
+                upper[i, l] = 1.0
+
+
+@jit
+def exact_basis(theta, start, sign, lower, upper, xi, out_row):
+    """The fuzzy basis of one side of (20)–(23) for one fuzzy system, in every lane.
+
+    y_k = sign·θ_k (θ at rows start … start + M − 1 of `theta`); minimises Σ y f / Σ f over
+    the corners f ∈ {f_lower, f_upper}^M. The optimum is a switch point: rules with
+    y_k ≤ t take f_upper, the others f_lower, with t one of the y_j (tied rules switch
+    together). All M candidates are evaluated (no sort: O(M²) select-and-add, which
+    vectorises across lanes); ξ = the winning corner / its Σ f, into xi[out_row + k]."""
+    M = lower.shape[0]
+    L = lower.shape[1]
+    for l in range(L):
+        best, threshold, best_total = math.inf, 0.0, 1.0
+        for j in range(M):
+            t = sign * theta[start + j, l]
+            numerator, total = 0.0, 0.0
+            for k in range(M):
+                y = sign * theta[start + k, l]
+                f = upper[k, l] if y <= t else lower[k, l]
+                numerator += y * f
+                total += f
+            value = numerator / total  # NaN when Σ f = 0: never compares smaller
+            if value < best:
+                best, threshold, best_total = value, t, total
+        for k in range(M):
+            y = sign * theta[start + k, l]
+            xi[out_row + k, l] = (upper[k, l] if y <= threshold else lower[k, l]) / best_total  # (22)–(23)
+
+
+@jit
+def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, lower, upper,
+                values, regressor):
+    """The K fuzzy systems y_q = θ_qᵀ ξ_q(x̂) at x̂ = X[x_row:], θ_q = X[theta_row + q·p:]:
+    values (K, L) and regressor ξ (K·p, L), (22)–(28).
+
+    IT2 (p = 2M): ξ_q = w [ξ_l; ξ_r] with w = `weight` (1/2 in (24)); an exact reducer gives
+    each system its own switch points, Nie–Tan the shared mid-firing basis. Type-1 (p = M):
+    ξ = f / Σ f, shared."""
+    M = lower.shape[0]
+    L = X.shape[1]
+    firing(kind, X, x_row, centres, delta, sigma, lower, upper)
+    for q in range(K):
+        base, rows = theta_row + q * p, q * p
+        if kind == IT2_EXACT:
+            exact_basis(X, base, 1.0, lower, upper, regressor, rows)  # (20), (22): left end
+            exact_basis(X, base + M, -1.0, lower, upper, regressor, rows + M)  # (21), (23): −min of −y_r
+        else:
+            for l in range(L):
+                total = 0.0
+                for k in range(M):
+                    total += upper[k, l] + lower[k, l]
+                for k in range(M):
+                    regressor[rows + k, l] = (upper[k, l] + lower[k, l]) / total
+            if kind == IT2_NIE_TAN:
+                for k in range(M):
+                    for l in range(L):
+                        regressor[rows + M + k, l] = regressor[rows + k, l]
+        for e in range(p):
+            if kind != TYPE1:
+                for l in range(L):
+                    regressor[rows + e, l] *= weight  # (24): w [ξ_l; ξ_r]
+        for l in range(L):
+            value = 0.0
+            for e in range(p):
+                value += X[base + e, l] * regressor[rows + e, l]
+            values[q, l] = value  # (22)–(24): θᵀ ξ
+
+
+# ===================================================================== the plants
+
+
+@jit
+def drift_and_gain(kind, P, x, row, F, G):
+    """F(x) (m, L) and G(x) (m, m, L) of (10) at the states x[row:row + n], P the lanes'
+    parameter rows (P, L) packed by the plant's `kernel_parameters`."""
+    L = x.shape[1]
+    if kind == ROBOT2DOF or kind == ROBOT2DOF_VERTICAL:
+        for l in range(L):
+            a1, a2, a3, a4, sign = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l]
+            q1, dq1, q2, dq2 = x[row, l], x[row + 1, l], x[row + 2, l], x[row + 3, l]
+            c2, s2 = math.cos(q2), math.sin(q2)
+            m11 = a1 + 2.0 * a3 * c2 + 2.0 * a4 * s2  # (64): M(q)
+            m12 = a2 + a3 * c2 + a4 * s2
+            det = m11 * a2 - m12 * m12
+            g11, g12, g22 = a2 / det, -m12 / det, m11 / det  # (65): G = M⁻¹
+            h = a3 * s2 - a4 * c2
+            force0 = -h * dq2 * dq1 - h * (dq1 + dq2) * dq2  # C(q, q̇) q̇ of (64)
+            force1 = h * dq1 * dq1
+            if kind == ROBOT2DOF_VERTICAL:  # + g(q)
+                load = P[6, l] * math.cos(q1 + q2 - P[7, l])
+                force0 += P[5, l] * math.cos(q1) + load
+                force1 += load
+            F[0, l] = sign * (g11 * force0 + g12 * force1)  # (64): F = −M⁻¹ (C q̇ + g)
+            F[1, l] = sign * (g12 * force0 + g22 * force1)
+            G[0, 0, l], G[0, 1, l], G[1, 0, l], G[1, 1, l] = g11, g12, g12, g22
+    elif kind == INVERTED_PENDULUM:
+        for l in range(L):
+            g, m, length, total_mass, ml = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l]
+            c0, s0, omega = math.cos(x[row, l]), math.sin(x[row, l]), x[row + 1, l]
+            denominator = length * (4.0 / 3.0 - m * c0 * c0 / total_mass)
+            F[0, l] = (g * s0 - ml * omega * omega * c0 * s0 / total_mass) / denominator
+            G[0, 0, l] = c0 / total_mass / denominator
+    elif kind == BELT_MASS:
+        for l in range(L):
+            b_c, b_b, m_b, k, k3, m_s = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l]
+            v, position, velocity = x[row, l], x[row + 1, l], x[row + 2, l]
+            coupling = b_c * (v - velocity)
+            F[0, l] = (-b_b * v - coupling) / m_b
+            F[1, l] = (-k * position - k3 * position * position * position + coupling) / m_s
+            G[0, 0, l], G[0, 1, l], G[1, 0, l], G[1, 1, l] = 1.0 / m_b, -1.0 / m_b, 0.0, 1.0 / m_s
+
+
+# ===================================================================== the controller
+
+
+@jit
+def solve_gain(G, v, regularised, epsilon, u, work):
+    """u = [Ĝ + G₀]⁻¹ v per lane, regularised as (ĜᵀĜ + εI)⁻¹ Ĝᵀ v when asked (Remark 3).
+
+    Gaussian elimination with partial pivoting on the (m, m + 1) system in work; a lane
+    whose matrix is non-finite or has |det| ≤ 1e-300 gets u = NaN (the run is then marked
+    diverged) rather than stopping the block."""
+    m = v.shape[0]
+    L = v.shape[1]
+    for l in range(L):
+        for i in range(m):
+            for j in range(m):
+                if regularised:
+                    s = epsilon if i == j else 0.0
+                    for r in range(m):
+                        s += G[r, i, l] * G[r, j, l]
+                    work[i, j] = s
+                else:
+                    work[i, j] = G[i, j, l]
+            if regularised:
+                s = 0.0
+                for r in range(m):
+                    s += G[r, i, l] * v[r, l]
+                work[i, m] = s
+            else:
+                work[i, m] = v[i, l]
+        det = 1.0
+        for c in range(m):
+            pivot = c
+            for r in range(c + 1, m):
+                if abs(work[r, c]) > abs(work[pivot, c]):
+                    pivot = r
+            if pivot != c:
+                for j in range(m + 1):
+                    work[c, j], work[pivot, j] = work[pivot, j], work[c, j]
+            det *= work[c, c]
+            for r in range(c + 1, m):
+                factor = work[r, c] / work[c, c]
+                for j in range(c, m + 1):
+                    work[r, j] -= factor * work[c, j]
+        if not (abs(det) > 1e-300 and math.isfinite(det)):
+            for i in range(m):
+                u[i, l] = math.nan
+            continue
+        for i in range(m - 1, -1, -1):
+            s = work[i, m]
+            for j in range(i + 1, m):
+                s -= work[i, j] * u[j, l]
+            u[i, l] = s / work[i, i]
+
+
+@jit
+def project(X, dX, start, count, radius, L):
+    """Projection (46)–(47) of the update dX[start:start + count] onto the ball ‖Θ‖ ≤ D
+    (Frobenius norm over the block of rows, per lane): on the sphere (up to rounding) an
+    outward update loses its radial part, Θ̇ − ⟨Θ, Θ̇⟩ Θ / ‖Θ‖²; inside it is unchanged."""
+    for l in range(L):
+        norm_sq, outward = 0.0, 0.0
+        for e in range(start, start + count):
+            norm_sq += X[e, l] * X[e, l]
+            outward += X[e, l] * dX[e, l]
+        if norm_sq >= radius * radius * (1.0 - 1e-9) and outward > 0.0:
+            scale = outward / norm_sq
+            for e in range(start, start + count):
+                dX[e, l] -= scale * X[e, l]
+
+
+@jit
+def clip_to_ball(X, start, count, radius, L):
+    """Rescale lanes with ‖Θ‖ > D onto the sphere: the projected flow keeps ‖Θ‖ ≤ D in
+    continuous time, a fixed RK4 step can overshoot it by O(dt²)."""
+    for l in range(L):
+        norm_sq = 0.0
+        for e in range(start, start + count):
+            norm_sq += X[e, l] * X[e, l]
+        norm = math.sqrt(norm_sq)
+        if norm > radius:
+            factor = radius / norm
+            for e in range(start, start + count):
+                X[e, l] *= factor
+
+
+@jit
+def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
+    """The controller at one stage, in every lane: u (40) into u (or u_hold when `hold`),
+    and the rates of x̂ (29), θ̂₀ (31) and Θ (44)–(47) into dX (rows n … size − 1).
+
+    c: the controller's constants (engine.Controller); y_measured (m, L); x_d (n,),
+    y_m_r (m,): the reference; ws: the stage's scratch (engine.Scratch)."""
+    n, m, K, p = c.n, c.m, c.K, c.p
+    L = X.shape[1]
+    x_hat, theta0_row, Theta = n, 2 * n, 2 * n + 1
+    values, regressor = ws.values, ws.regressor
+    approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma,
+                ws.lower, ws.upper, values, regressor)
+    F_hat, G_hat = ws.F_hat, ws.G_hat
+    if c.nominal >= 0:  # F₀₁, G₀ (Remark 2): a plant's drift and gain at x̂
+        drift_and_gain(c.nominal, nominal_P, X, x_hat, F_hat, G_hat)
+    for i in range(m):
+        for l in range(L):
+            F_hat[i, l] = values[i, l] + (F_hat[i, l] if c.nominal >= 0 else 0.0)  # (27)
+            for j in range(m):
+                G_hat[i, j, l] = values[m + i * m + j, l] + (G_hat[i, j, l] if c.nominal >= 0 else 0.0)  # (28)
+    e_y, robust, theta0_term, v = ws.e_y, ws.robust, ws.theta0_term, ws.v
+    for i in range(m):
+        for l in range(L):
+            estimate = 0.0
+            for a in range(n):
+                estimate += c.C[a, i] * X[x_hat + a, l]
+            e_y[i, l] = y_measured[i, l] - estimate  # y − Cᵀx̂ = Cᵀe, measurable
+    for l in range(L):
+        norm_sq = 0.0  # ‖Y_m‖ = ‖x_d‖ as used in (57)
+        for a in range(n):
+            norm_sq += x_d[a] * x_d[a]
+        y_m_norm = math.sqrt(norm_sq)
+        for i in range(m):
+            u_inf = 0.0
+            for j in range(m):
+                u_inf -= c.R_inv[i, j] * e_y[j, l]  # (41)
+            u_a = -e_y[i, l] * y_m_norm  # (42)
+            u_s, feedback = 0.0, 0.0
+            for a in range(n):
+                e_hat = x_d[a] - X[x_hat + a, l]  # ê = x_d − x̂
+                u_s += c.P1_K_O[a, i] * e_hat  # (43): K_Oᵀ P₁ ê
+                feedback += c.K_C[a, i] * e_hat  # K_Cᵀ ê
+            if c.compensators:
+                robust[i, l] = u_inf + u_a + u_s
+                theta0_term[i, l] = 0.5 * X[theta0_row, l] * e_y[i, l]
+            else:  # the baseline of [24] (errata 9): no u_a, u_s, θ̂₀
+                robust[i, l] = u_inf
+                theta0_term[i, l] = 0.0
+            v[i, l] = -F_hat[i, l] + y_m_r[i] + feedback + robust[i, l] - theta0_term[i, l]  # (40)
+    if hold:
+        for i in range(m):
+            for l in range(L):
+                u[i, l] = u_hold[i, l]
+    else:
+        solve_gain(G_hat, v, c.regularised, c.epsilon, u, ws.solve)  # (40): u = [Ĝ + G₀]⁻¹ (…)
+    applied = ws.applied
+    for i in range(m):
+        for l in range(L):
+            s = F_hat[i, l] - robust[i, l] + theta0_term[i, l]
+            for j in range(m):
+                s += G_hat[i, j, l] * u[j, l]
+            applied[i, l] = s
+    for a in range(n):  # (29): x̂̇ = A x̂ + B (F̂ + Ĝ u − u_r + ½ θ̂₀ Cᵀe) + K_O Cᵀe
+        for l in range(L):
+            s = 0.0
+            for b in range(n):
+                s += c.A[a, b] * X[x_hat + b, l]
+            for i in range(m):
+                s += c.B[a, i] * applied[i, l] + c.K_O[a, i] * e_y[i, l]
+            dX[x_hat + a, l] = s
+    for l in range(L):
+        s = 0.0
+        for i in range(m):
+            s += e_y[i, l] * e_y[i, l]
+        dX[theta0_row, l] = c.gamma0 * s if c.compensators else 0.0  # (31)
+    for i in range(m):  # (44): θ̇_fi = γ₁ Γ Cᵀe, and (45): θ̇_gij = γ₂ Φ Cᵀe u_j (errata 2: adapt_sign)
+        for e in range(p):
+            for l in range(L):
+                dX[Theta + i * p + e, l] = c.gain1 * regressor[i * p + e, l] * e_y[i, l]
+        for j in range(m):
+            row = (m + i * m + j) * p
+            for e in range(p):
+                for l in range(L):
+                    dX[Theta + row + e, l] = c.gain2 * regressor[row + e, l] * e_y[i, l] * u[j, l]
+    project(X, dX, Theta, m * p, c.D1, L)  # (46)
+    project(X, dX, Theta + m * p, m * m * p, c.D2, L)  # (47)
+
+
+# ===================================================================== actuator and delay
+
+
+@jit
+def backlash(alpha, c, b1, v0, w0, v1, out):
+    """(5)–(6) along the monotone path v0 → v1 from the accepted sample (v0, ω0), in
+    increment form (exactly ω0 when v1 = v0): ω1 = ω0 + c Δ + E ((B₁ − c) sgn Δ / α − (ω0 − c v0)),
+    E = 1 − e^{−α|Δ|}, Δ = v1 − v0 (it2exp.hysteresis.step_unchecked)."""
+    m, L = v1.shape
+    for j in range(m):
+        for l in range(L):
+            delta = v1[j, l] - v0[j, l]
+            grow = -math.expm1(-alpha * abs(delta))
+            sign = 1.0 if delta > 0.0 else (-1.0 if delta < 0.0 else (0.0 if delta == 0.0 else math.nan))
+            out[j, l] = w0[j, l] + c * delta + grow * ((b1 - c) * sign / alpha - (w0[j, l] - c * v0[j, l]))
+
+
+@jit
+def delay_tau(kind, amplitude, omega, t):
+    """τ(t) of it2exp.delay: 0, a constant, or |A sin ωt| / max(A sin ωt, 0) (errata: τ < 0)."""
+    if kind == NO_DELAY:
+        return 0.0
+    if kind == CONSTANT_DELAY:
+        return amplitude
+    raw = amplitude * math.sin(omega * t)
+    if kind == SINUSOIDAL_ABS:
+        return abs(raw)
+    return max(raw, 0.0)
+
+
+@jit
+def history_query(hx, hv, count, dt, x0, t, out):
+    """x(t) from the ring of grid states hx, rates hv (slots, n, L) holding `count` points
+    (it2exp.delay.HistoryBuffer): x0 for t ≤ 0, the cubic Hermite interpolant between two
+    pushed points, first-order extrapolation past the last one."""
+    size, n, L = hx.shape
+    if t <= 0.0:
+        for a in range(n):
+            for l in range(L):
+                out[a, l] = x0[a, l]
+        return
+    last = count - 1
+    ahead = t - last * dt
+    if ahead >= 0.0:
+        slot = last % size
+        for a in range(n):
+            for l in range(L):
+                out[a, l] = hx[slot, a, l] + ahead * hv[slot, a, l]
+        return
+    k = min(int(t // dt), last - 1)
+    s = t / dt - k
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * dt, 3 * s2 - 2 * s3, (s3 - s2) * dt
+    a_slot, b_slot = k % size, (k + 1) % size
+    for a in range(n):
+        for l in range(L):
+            out[a, l] = h00 * hx[a_slot, a, l] + h10 * hv[a_slot, a, l] + h01 * hx[b_slot, a, l] + h11 * hv[b_slot, a, l]
+
+
+# ===================================================================== one RK4 stage
+
+
+@jit
+def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
+    """dX/dt at (t, X) in every lane: the laws, the actuator, then the plant (1), (10).
+
+    md: the run's constants (engine.Model); k: the step (its noise sample is held over it);
+    d_row: the row of the tabulated reference and d(t); stage 0 accepts the sample u(t_k)
+    into the backlash (ω(0) = w0, errata 7) and, with zoh, u is held at its value."""
+    n, m = c.n, c.m
+    L = X.shape[1]
+    y, y_measured = ws.y, ws.y_measured
+    for i in range(m):
+        for l in range(L):
+            s = 0.0
+            for a in range(n):
+                s += c.C[a, i] * X[a, l]
+            y[i, l] = s  # y = Cᵀx
+            y_measured[i, l] = s + (md.noise[k, lanes[l], i] if md.noise.shape[0] > 0 else 0.0)
+    x_d, y_m_r = md.reference[d_row, :n], md.reference[d_row, n:]
+    laws(c, X, y_measured, x_d, y_m_r, md.zoh and stage > 0, ws.u_hold, ws.nominal_P, ws, ws.u, dX)
+    u, w = ws.u, ws.w
+    if md.hysteresis:
+        if stage == 0 and k == 0:
+            for j in range(m):
+                for l in range(L):
+                    w[j, l] = md.w0
+        else:
+            backlash(md.alpha, md.c, md.b1, ws.v_last, ws.w_last, u, w)
+        if stage == 0:
+            ws.v_last[:, :] = u
+            ws.w_last[:, :] = w
+    else:
+        w[:, :] = u
+    F, G = ws.F, ws.G
+    drift_and_gain(md.plant, ws.plant_P, X, 0, F, G)
+    if md.delayed.any():  # (67): f_i at x(t − τ(t)) on the delayed channels, G at x(t)
+        history_query(ws.history_x, ws.history_v, ws.history_count[0], md.dt, ws.x0,
+                      t - delay_tau(md.delay_kind, md.delay_amplitude, md.delay_omega, t), ws.x_delayed)
+        drift_and_gain(md.plant, ws.plant_P, ws.x_delayed, 0, ws.F_delayed, ws.G_delayed)
+        for i in range(m):
+            if md.delayed[i]:
+                F[i, :] = ws.F_delayed[i, :]
+    for a in range(n - 1):  # chains of integrators; each block's last state is set below
+        for l in range(L):
+            dX[a, l] = X[a + 1, l]
+    for i in range(m):
+        end = md.block_ends[i]
+        for l in range(L):
+            s = F[i, l]
+            for j in range(m):
+                s += G[i, j, l] * w[j, l]  # (10): f_i + Σ_j g_ij ω_j
+            dX[end, l] = s - (md.disturbance[d_row, lanes[l], i] if md.disturbance.shape[0] > 0 else 0.0)  # (1): − d_i
+
+
+# ===================================================================== the step loop
+
+
+@jit
+def record(c, j, X, ws, trace):
+    """Record j of every lane into trace[j] (records, rows, L; rows y, u, ω, x, x̂, θ̂₀, ‖Θ₁‖, ‖Θ₂‖)."""
+    n, m, p = c.n, c.m, c.p
+    L = X.shape[1]
+    Theta = 2 * n + 1
+    for i in range(m):
+        for l in range(L):
+            trace[j, i, l] = ws.y[i, l]
+            trace[j, m + i, l] = ws.u[i, l]
+            trace[j, 2 * m + i, l] = ws.w[i, l]
+    for a in range(2 * n + 1):
+        for l in range(L):
+            trace[j, 3 * m + a, l] = X[a, l]
+    for l in range(L):
+        first, second = 0.0, 0.0
+        for e in range(m * p):
+            first += X[Theta + e, l] * X[Theta + e, l]
+        for e in range(m * p, c.K * p):
+            second += X[Theta + e, l] * X[Theta + e, l]
+        trace[j, 3 * m + 2 * n + 1, l] = math.sqrt(first)
+        trace[j, 3 * m + 2 * n + 2, l] = math.sqrt(second)
+
+
+@jit
+def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
+    """Integrate the block's runs (X: their packed initial states (size, L), updated in place)
+    for md.n_steps steps of classical RK4, the control law evaluated at every stage.
+
+    After each step Θ is clipped to the balls (46)–(47); a lane whose state turns
+    non-finite or leaves md.divergence_bound is frozen at its last state, marked diverged
+    at t + dt (alive[l] = False, diverged_time[l]) and no longer recorded (trace comes
+    filled with NaN). Returns when every lane has stopped or the horizon is reached."""
+    n, m, p = c.n, c.m, c.p
+    size, L = X.shape
+    dt = md.dt
+    Theta = 2 * n + 1
+    F, X_stage, X_new = ws.stages, ws.X_stage, ws.X_new
+    for k in range(md.n_steps + 1):
+        t = k * dt
+        derivative(md, c, lanes, k, t, 3 * k, 0, X, ws, F[0])
+        if md.delayed.any():  # the history's grid point t_k: (x, ẋ) of stage 0
+            slot = ws.history_count[0] % ws.history_x.shape[0]
+            ws.history_x[slot] = X[:n]
+            ws.history_v[slot] = F[0, :n]
+            ws.history_count[0] += 1
+        if k % md.record_every == 0:
+            j = k // md.record_every
+            record(c, j, X, ws, trace)
+            for l in range(L):
+                if not alive[l]:
+                    trace[j, :, l] = math.nan
+        if k == md.n_steps:
+            break
+        ws.u_hold[:, :] = ws.u
+        for stage in range(1, 4):  # classical RK4: t + dt/2, t + dt/2, t + dt
+            h = dt if stage == 3 else 0.5 * dt
+            for a in range(size):
+                for l in range(L):
+                    X_stage[a, l] = X[a, l] + h * F[stage - 1, a, l]
+            derivative(md, c, lanes, k, t + h, 3 * k + (2 if stage == 3 else 1), stage, X_stage, ws, F[stage])
+        for a in range(size):
+            for l in range(L):
+                X_new[a, l] = X[a, l] + dt / 6.0 * (F[0, a, l] + 2.0 * F[1, a, l] + 2.0 * F[2, a, l] + F[3, a, l])
+        clip_to_ball(X_new, Theta, m * p, c.D1, L)
+        clip_to_ball(X_new, Theta + m * p, m * m * p, c.D2, L)
+        running = 0
+        for l in range(L):
+            if alive[l]:
+                ok = True
+                for a in range(size):
+                    value = X_new[a, l]
+                    ok = ok and math.isfinite(value) and abs(value) <= md.divergence_bound
+                if ok:
+                    for a in range(size):
+                        X[a, l] = X_new[a, l]
+                    running += 1
+                else:
+                    alive[l] = False
+                    diverged_time[l] = t + dt
+        if running == 0:  # the records not reached keep their NaN
+            break
