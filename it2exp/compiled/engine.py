@@ -32,7 +32,7 @@ BLOCK = 64
 
 Model = namedtuple("Model", (
     "dt", "n_steps", "record_every", "zoh", "divergence_bound",
-    "plant", "block_ends", "delayed", "delay_kind", "delay_amplitude", "delay_omega",
+    "plant", "block_ends", "delayed", "delayed_any", "delay_kind", "delay_amplitude", "delay_omega",
     "hysteresis", "alpha", "c", "b1", "w0",
     "reference",  # [x_d, y_m^(r)] at t_k, t_k + dt/2, t_k + dt (rows 3k, 3k + 1, 3k + 2)
     "disturbance",  # d at the same rows, (rows, N, m), or (0, N, m)
@@ -42,7 +42,7 @@ Controller = namedtuple("Controller", (
     "D1", "D2", "compensators", "regularised", "epsilon", "nominal",
     "approximator", "weight", "centres", "delta", "sigma"))
 Scratch = namedtuple("Scratch", (
-    "lower", "upper", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
+    "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
     "u", "u_hold", "w", "v_last", "w_last", "y", "y_measured", "solve", "F", "G", "F_delayed", "G_delayed",
     "x_delayed", "x0", "plant_P", "nominal_P", "history_x", "history_v", "history_count",
     "stages", "X_stage", "X_new"))
@@ -104,7 +104,7 @@ def _delay_fields(plant, scenario) -> dict:
         raise UnsupportedError("delay.kind", f"the delay {type(delay).__name__}")
     delayed = np.zeros(plant.m, dtype=np.bool_)
     delayed[list(scenario.delayed_channels)] = True
-    return dict(delayed=delayed, delay_kind=kind, delay_amplitude=amplitude, delay_omega=omega)
+    return dict(delayed=delayed, delayed_any=bool(delayed.any()), delay_kind=kind, delay_amplitude=amplitude, delay_omega=omega)
 
 
 def _backlash_fields(backlash) -> dict:
@@ -163,7 +163,7 @@ def _scratch(md: Model, c: Controller, plant_P, nominal_P, x0, history_size: int
     L, n, m, M = x0.shape[1], c.n, c.m, c.centres.shape[0]
     z = lambda *shape: np.zeros(shape)  # noqa: E731
     return Scratch(
-        lower=z(M, L), upper=z(M, L), values=z(c.K, L), regressor=z(c.K * c.p, L), F_hat=z(m, L), G_hat=z(m, m, L),
+        lower=z(M, L), upper=z(M, L), ys=z(M, L), scan=z(5, L), switch=np.full((2 * c.K, L), np.nan), values=z(c.K, L), regressor=z(c.K * c.p, L), F_hat=z(m, L), G_hat=z(m, m, L),
         e_y=z(m, L), robust=z(m, L), theta0_term=z(m, L), v=z(m, L), applied=z(m, L), u=z(m, L), u_hold=z(m, L),
         w=z(m, L), v_last=z(m, L), w_last=z(m, L), y=z(m, L), y_measured=z(m, L), solve=z(m, m + 1),
         F=z(m, L), G=z(m, m, L), F_delayed=z(m, L), G_delayed=z(m, m, L), x_delayed=z(n, L), x0=x0,
@@ -207,7 +207,7 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     plant_P = pack_parameters(plant, N)
     owner = _nominal_owner(controller)
     nominal_P = pack_parameters(owner, N) if owner is not None else np.zeros((N, 1))
-    history_size = HistoryBuffer(x0, md.dt, scenario.delay.max_delay).capacity if md.delayed.any() else 1
+    history_size = HistoryBuffer(x0, md.dt, scenario.delay.max_delay).capacity if md.delayed_any else 1
     T = md.n_steps // md.record_every + 1
     rows = 3 * m + 2 * n + 3
     traces = np.empty((N, T, rows))
@@ -251,7 +251,8 @@ def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     values, regressor = np.empty((K, L)), np.empty((K * p, L))
     if L:
         loop.approximate(fields["approximator"], fields["weight"], X, 0, n, K, p, fields["centres"], fields["delta"],
-                         fields["sigma"], np.empty((M, L)), np.empty((M, L)), values, regressor)
+                         fields["sigma"], np.empty((M, L)), np.empty((M, L)), values, regressor, np.empty((M, L)), np.empty((5, L)),
+                         np.full((2 * K, L), np.nan))
     return values.T.reshape(leading + (K,)), regressor.T.reshape(leading + (K, p))
 
 

@@ -28,7 +28,7 @@ from numba import njit
 # cached on disk (compiled once per machine and code version; see engine.warm_up), IEEE
 # division (inf/NaN, not ZeroDivisionError: a diverging run must not stop its block), and
 # the GIL released, so the runner's threads run blocks in parallel.
-jit = njit(cache=True, nogil=True, error_model="numpy")
+jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
 # Kernel ids, chosen by engine.py from the Python objects (an unknown one is refused there).
 ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
@@ -72,37 +72,66 @@ def firing(kind, x, row, centres, delta, sigma, lower, upper):
 
 
 @jit
-def exact_basis(theta, start, sign, lower, upper, xi, out_row):
+def exact_basis(theta, start, sign, lower, upper, xi, out_row, ys, scan, switch):
     """The fuzzy basis of one side of (20)–(23) for one fuzzy system, in every lane.
 
     y_k = sign·θ_k (θ at rows start … start + M − 1 of `theta`); minimises Σ y f / Σ f over
-    the corners f ∈ {f_lower, f_upper}^M. The optimum is a switch point: rules with
-    y_k ≤ t take f_upper, the others f_lower, with t one of the y_j (tied rules switch
-    together). All M candidates are evaluated (no sort: O(M²) select-and-add, which
-    vectorises across lanes); ξ = the winning corner / its Σ f, into xi[out_row + k]."""
+    the corners f ∈ {f_lower, f_upper}^M. The corner of a threshold t gives f_upper to the
+    rules with y_k ≤ t and f_lower to the others; it minimises Σ (y_k − t) f_k, so the
+    iteration t ← Σ y f / Σ f over the corner of t (Karnik–Mendel's, i.e. Dinkelbach's for
+    this fractional program) reaches the exact minimum from any start, in finitely many
+    steps, and stops when t repeats. It starts from `switch` (the previous call's optimum
+    in this lane, NaN for none: then the mid-firing average), which is rarely more than one
+    step away. ξ = the final corner / its Σ f, into xi[out_row + k] (22)–(23); the optimum
+    back into switch. ys: (M, L) and scan: (5, L) scratch."""
     M = lower.shape[0]
     L = lower.shape[1]
+    numerator, total, threshold, fired_floor = scan[0], scan[1], scan[2], scan[3]
+    for k in range(M):
+        for l in range(L):
+            ys[k, l] = sign * theta[start + k, l]
     for l in range(L):
-        best, threshold, best_total = math.inf, 0.0, 1.0
-        for j in range(M):
-            t = sign * theta[start + j, l]
-            numerator, total = 0.0, 0.0
-            for k in range(M):
-                y = sign * theta[start + k, l]
-                f = upper[k, l] if y <= t else lower[k, l]
-                numerator += y * f
-                total += f
-            value = numerator / total  # NaN when Σ f = 0: never compares smaller
-            if value < best:
-                best, threshold, best_total = value, t, total
+        numerator[l] = 0.0
+        total[l] = 0.0
+        fired_floor[l] = math.inf
+    for k in range(M):
+        for l in range(L):
+            y, middle = ys[k, l], upper[k, l] + lower[k, l]
+            numerator[l] += y * middle
+            total[l] += middle
+            fired_floor[l] = min(fired_floor[l], y) if upper[k, l] > 0.0 else fired_floor[l]
+    for l in range(L):
+        start_value = switch[l] if switch[l] == switch[l] else numerator[l] / total[l]
+        threshold[l] = max(start_value, fired_floor[l])  # at or above a fired rule's y: Σ f > 0
+    for iteration in range(M + 2):  # at most M distinct corners improve on each other, plus the check
+        for l in range(L):
+            numerator[l] = 0.0
+            total[l] = 0.0
         for k in range(M):
-            y = sign * theta[start + k, l]
-            xi[out_row + k, l] = (upper[k, l] if y <= threshold else lower[k, l]) / best_total  # (22)–(23)
+            y_k, upper_k, lower_k = ys[k], upper[k], lower[k]
+            for l in range(L):
+                y, f_upper, f_lower = y_k[l], upper_k[l], lower_k[l]  # both loaded: a select, not a branch
+                f = f_upper if y <= threshold[l] else f_lower
+                numerator[l] += y * f
+                total[l] += f
+        repeated, final = True, iteration == M + 1
+        for l in range(L):
+            value = numerator[l] / total[l]  # (20), or −(21) for the right side
+            same = value == threshold[l] or value != value  # a NaN lane (a diverging run) is done
+            repeated = repeated and same
+            switch[l] = value
+            threshold[l] = threshold[l] if (same or final) else value  # the corner that `total` sums
+        if repeated:
+            break
+    for k in range(M):
+        for l in range(L):
+            f_upper, f_lower = upper[k, l], lower[k, l]
+            xi[out_row + k, l] = (f_upper if ys[k, l] <= threshold[l] else f_lower) / total[l]  # (22)–(23)
 
 
 @jit
 def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, lower, upper,
-                values, regressor):
+                values, regressor, ys, scan, switch):
     """The K fuzzy systems y_q = θ_qᵀ ξ_q(x̂) at x̂ = X[x_row:], θ_q = X[theta_row + q·p:]:
     values (K, L) and regressor ξ (K·p, L), (22)–(28).
 
@@ -115,8 +144,8 @@ def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, 
     for q in range(K):
         base, rows = theta_row + q * p, q * p
         if kind == IT2_EXACT:
-            exact_basis(X, base, 1.0, lower, upper, regressor, rows)  # (20), (22): left end
-            exact_basis(X, base + M, -1.0, lower, upper, regressor, rows + M)  # (21), (23): −min of −y_r
+            exact_basis(X, base, 1.0, lower, upper, regressor, rows, ys, scan, switch[2 * q])  # (20), (22): left end
+            exact_basis(X, base + M, -1.0, lower, upper, regressor, rows + M, ys, scan, switch[2 * q + 1])  # (21), (23): −min of −y_r
         else:
             for l in range(L):
                 total = 0.0
@@ -238,34 +267,46 @@ def solve_gain(G, v, regularised, epsilon, u, work):
 
 
 @jit
-def project(X, dX, start, count, radius, L):
+def project(X, dX, start, count, radius, sums):
     """Projection (46)–(47) of the update dX[start:start + count] onto the ball ‖Θ‖ ≤ D
     (Frobenius norm over the block of rows, per lane): on the sphere (up to rounding) an
-    outward update loses its radial part, Θ̇ − ⟨Θ, Θ̇⟩ Θ / ‖Θ‖²; inside it is unchanged."""
+    outward update loses its radial part, Θ̇ − ⟨Θ, Θ̇⟩ Θ / ‖Θ‖²; inside it is unchanged.
+    sums: (2, L) scratch."""
+    norm_sq, scale = sums[0], sums[1]
+    L = X.shape[1]
     for l in range(L):
-        norm_sq, outward = 0.0, 0.0
-        for e in range(start, start + count):
-            norm_sq += X[e, l] * X[e, l]
-            outward += X[e, l] * dX[e, l]
-        if norm_sq >= radius * radius * (1.0 - 1e-9) and outward > 0.0:
-            scale = outward / norm_sq
-            for e in range(start, start + count):
-                dX[e, l] -= scale * X[e, l]
+        norm_sq[l] = 0.0
+        scale[l] = 0.0
+    for e in range(start, start + count):
+        for l in range(L):
+            norm_sq[l] += X[e, l] * X[e, l]
+            scale[l] += X[e, l] * dX[e, l]  # ⟨Θ, Θ̇⟩
+    threshold = radius * radius * (1.0 - 1e-9)
+    for l in range(L):
+        outward = scale[l]
+        scale[l] = outward / norm_sq[l] if (norm_sq[l] >= threshold and outward > 0.0) else 0.0
+    for e in range(start, start + count):
+        for l in range(L):
+            dX[e, l] -= scale[l] * X[e, l]
 
 
 @jit
-def clip_to_ball(X, start, count, radius, L):
+def clip_to_ball(X, start, count, radius, sums):
     """Rescale lanes with ‖Θ‖ > D onto the sphere: the projected flow keeps ‖Θ‖ ≤ D in
-    continuous time, a fixed RK4 step can overshoot it by O(dt²)."""
+    continuous time, a fixed RK4 step can overshoot it by O(dt²). sums: (2, L) scratch."""
+    norm_sq, factor = sums[0], sums[1]
+    L = X.shape[1]
     for l in range(L):
-        norm_sq = 0.0
-        for e in range(start, start + count):
-            norm_sq += X[e, l] * X[e, l]
-        norm = math.sqrt(norm_sq)
-        if norm > radius:
-            factor = radius / norm
-            for e in range(start, start + count):
-                X[e, l] *= factor
+        norm_sq[l] = 0.0
+    for e in range(start, start + count):
+        for l in range(L):
+            norm_sq[l] += X[e, l] * X[e, l]
+    for l in range(L):
+        norm = math.sqrt(norm_sq[l])
+        factor[l] = radius / norm if norm > radius else 1.0
+    for e in range(start, start + count):
+        for l in range(L):
+            X[e, l] *= factor[l]
 
 
 @jit
@@ -280,7 +321,7 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
     x_hat, theta0_row, Theta = n, 2 * n, 2 * n + 1
     values, regressor = ws.values, ws.regressor
     approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma,
-                ws.lower, ws.upper, values, regressor)
+                ws.lower, ws.upper, values, regressor, ws.ys, ws.scan, ws.switch)
     F_hat, G_hat = ws.F_hat, ws.G_hat
     if c.nominal >= 0:  # F₀₁, G₀ (Remark 2): a plant's drift and gain at x̂
         drift_and_gain(c.nominal, nominal_P, X, x_hat, F_hat, G_hat)
@@ -292,58 +333,66 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
     e_y, robust, theta0_term, v = ws.e_y, ws.robust, ws.theta0_term, ws.v
     for i in range(m):
         for l in range(L):
-            estimate = 0.0
-            for a in range(n):
-                estimate += c.C[a, i] * X[x_hat + a, l]
-            e_y[i, l] = y_measured[i, l] - estimate  # y − Cᵀx̂ = Cᵀe, measurable
-    for l in range(L):
-        norm_sq = 0.0  # ‖Y_m‖ = ‖x_d‖ as used in (57)
+            e_y[i, l] = y_measured[i, l]
         for a in range(n):
-            norm_sq += x_d[a] * x_d[a]
-        y_m_norm = math.sqrt(norm_sq)
-        for i in range(m):
-            u_inf = 0.0
-            for j in range(m):
-                u_inf -= c.R_inv[i, j] * e_y[j, l]  # (41)
-            u_a = -e_y[i, l] * y_m_norm  # (42)
-            u_s, feedback = 0.0, 0.0
-            for a in range(n):
-                e_hat = x_d[a] - X[x_hat + a, l]  # ê = x_d − x̂
-                u_s += c.P1_K_O[a, i] * e_hat  # (43): K_Oᵀ P₁ ê
-                feedback += c.K_C[a, i] * e_hat  # K_Cᵀ ê
+            C_ai = c.C[a, i]
+            for l in range(L):
+                e_y[i, l] -= C_ai * X[x_hat + a, l]  # y − Cᵀx̂ = Cᵀe, measurable
+    norm_sq = 0.0
+    for a in range(n):
+        norm_sq += x_d[a] * x_d[a]
+    y_m_norm = math.sqrt(norm_sq)  # ‖Y_m‖ = ‖x_d‖ as used in (57)
+    for i in range(m):
+        for l in range(L):
+            robust[i, l] = 0.0
+            v[i, l] = y_m_r[i]
+        for j in range(m):
+            R_ij = c.R_inv[i, j]
+            for l in range(L):
+                robust[i, l] -= R_ij * e_y[j, l]  # (41): u_inf = −R⁻¹ Cᵀe
+        for a in range(n):
+            K_C_ai, P1_K_O_ai, x_d_a = c.K_C[a, i], c.P1_K_O[a, i], x_d[a]
+            for l in range(L):
+                e_hat = x_d_a - X[x_hat + a, l]  # ê = x_d − x̂
+                v[i, l] += K_C_ai * e_hat  # K_Cᵀ ê
+                if c.compensators:
+                    robust[i, l] += P1_K_O_ai * e_hat  # (43): u_s = K_Oᵀ P₁ ê
+        for l in range(L):
             if c.compensators:
-                robust[i, l] = u_inf + u_a + u_s
+                robust[i, l] -= e_y[i, l] * y_m_norm  # (42): u_a
                 theta0_term[i, l] = 0.5 * X[theta0_row, l] * e_y[i, l]
             else:  # the baseline of [24] (errata 9): no u_a, u_s, θ̂₀
-                robust[i, l] = u_inf
                 theta0_term[i, l] = 0.0
-            v[i, l] = -F_hat[i, l] + y_m_r[i] + feedback + robust[i, l] - theta0_term[i, l]  # (40)
+            v[i, l] += -F_hat[i, l] + robust[i, l] - theta0_term[i, l]  # (40)
     if hold:
-        for i in range(m):
-            for l in range(L):
-                u[i, l] = u_hold[i, l]
+        copy(u_hold, u)
     else:
         solve_gain(G_hat, v, c.regularised, c.epsilon, u, ws.solve)  # (40): u = [Ĝ + G₀]⁻¹ (…)
     applied = ws.applied
     for i in range(m):
         for l in range(L):
-            s = F_hat[i, l] - robust[i, l] + theta0_term[i, l]
-            for j in range(m):
-                s += G_hat[i, j, l] * u[j, l]
-            applied[i, l] = s
+            applied[i, l] = F_hat[i, l] - robust[i, l] + theta0_term[i, l]
+        for j in range(m):
+            for l in range(L):
+                applied[i, l] += G_hat[i, j, l] * u[j, l]
     for a in range(n):  # (29): x̂̇ = A x̂ + B (F̂ + Ĝ u − u_r + ½ θ̂₀ Cᵀe) + K_O Cᵀe
         for l in range(L):
-            s = 0.0
-            for b in range(n):
-                s += c.A[a, b] * X[x_hat + b, l]
-            for i in range(m):
-                s += c.B[a, i] * applied[i, l] + c.K_O[a, i] * e_y[i, l]
-            dX[x_hat + a, l] = s
-    for l in range(L):
-        s = 0.0
+            dX[x_hat + a, l] = 0.0
+        for b in range(n):
+            A_ab = c.A[a, b]
+            if A_ab != 0.0:  # A and B are the sparse canonical form (10)
+                for l in range(L):
+                    dX[x_hat + a, l] += A_ab * X[x_hat + b, l]
         for i in range(m):
-            s += e_y[i, l] * e_y[i, l]
-        dX[theta0_row, l] = c.gamma0 * s if c.compensators else 0.0  # (31)
+            B_ai, K_O_ai = c.B[a, i], c.K_O[a, i]
+            for l in range(L):
+                dX[x_hat + a, l] += B_ai * applied[i, l] + K_O_ai * e_y[i, l]
+    for l in range(L):
+        dX[theta0_row, l] = 0.0
+    if c.compensators:
+        for i in range(m):
+            for l in range(L):
+                dX[theta0_row, l] += c.gamma0 * e_y[i, l] * e_y[i, l]  # (31)
     for i in range(m):  # (44): θ̇_fi = γ₁ Γ Cᵀe, and (45): θ̇_gij = γ₂ Φ Cᵀe u_j (errata 2: adapt_sign)
         for e in range(p):
             for l in range(L):
@@ -353,8 +402,8 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
             for e in range(p):
                 for l in range(L):
                     dX[Theta + row + e, l] = c.gain2 * regressor[row + e, l] * e_y[i, l] * u[j, l]
-    project(X, dX, Theta, m * p, c.D1, L)  # (46)
-    project(X, dX, Theta + m * p, m * m * p, c.D2, L)  # (47)
+    project(X, dX, Theta, m * p, c.D1, ws.scan)  # (46)
+    project(X, dX, Theta + m * p, m * m * p, c.D2, ws.scan)  # (47)
 
 
 # ===================================================================== actuator and delay
@@ -420,6 +469,14 @@ def history_query(hx, hv, count, dt, x0, t, out):
 
 
 @jit
+def copy(source, target):
+    """target[:, :] = source, as a loop (a slice assignment may allocate)."""
+    for i in range(source.shape[0]):
+        for l in range(source.shape[1]):
+            target[i, l] = source[i, l]
+
+
+@jit
 def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
     """dX/dt at (t, X) in every lane: the laws, the actuator, then the plant (1), (10).
 
@@ -431,11 +488,13 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
     y, y_measured = ws.y, ws.y_measured
     for i in range(m):
         for l in range(L):
-            s = 0.0
-            for a in range(n):
-                s += c.C[a, i] * X[a, l]
-            y[i, l] = s  # y = Cᵀx
-            y_measured[i, l] = s + (md.noise[k, lanes[l], i] if md.noise.shape[0] > 0 else 0.0)
+            y[i, l] = 0.0
+        for a in range(n):
+            C_ai = c.C[a, i]
+            for l in range(L):
+                y[i, l] += C_ai * X[a, l]  # y = Cᵀx
+        for l in range(L):
+            y_measured[i, l] = y[i, l] + (md.noise[k, lanes[l], i] if md.noise.shape[0] > 0 else 0.0)
     x_d, y_m_r = md.reference[d_row, :n], md.reference[d_row, n:]
     laws(c, X, y_measured, x_d, y_m_r, md.zoh and stage > 0, ws.u_hold, ws.nominal_P, ws, ws.u, dX)
     u, w = ws.u, ws.w
@@ -447,19 +506,20 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
         else:
             backlash(md.alpha, md.c, md.b1, ws.v_last, ws.w_last, u, w)
         if stage == 0:
-            ws.v_last[:, :] = u
-            ws.w_last[:, :] = w
+            copy(u, ws.v_last)
+            copy(w, ws.w_last)
     else:
-        w[:, :] = u
+        copy(u, w)
     F, G = ws.F, ws.G
     drift_and_gain(md.plant, ws.plant_P, X, 0, F, G)
-    if md.delayed.any():  # (67): f_i at x(t − τ(t)) on the delayed channels, G at x(t)
+    if md.delayed_any:  # (67): f_i at x(t − τ(t)) on the delayed channels, G at x(t)
         history_query(ws.history_x, ws.history_v, ws.history_count[0], md.dt, ws.x0,
                       t - delay_tau(md.delay_kind, md.delay_amplitude, md.delay_omega, t), ws.x_delayed)
         drift_and_gain(md.plant, ws.plant_P, ws.x_delayed, 0, ws.F_delayed, ws.G_delayed)
         for i in range(m):
             if md.delayed[i]:
-                F[i, :] = ws.F_delayed[i, :]
+                for l in range(L):
+                    F[i, l] = ws.F_delayed[i, l]
     for a in range(n - 1):  # chains of integrators; each block's last state is set below
         for l in range(L):
             dX[a, l] = X[a + 1, l]
@@ -516,10 +576,12 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
     for k in range(md.n_steps + 1):
         t = k * dt
         derivative(md, c, lanes, k, t, 3 * k, 0, X, ws, F[0])
-        if md.delayed.any():  # the history's grid point t_k: (x, ẋ) of stage 0
+        if md.delayed_any:  # the history's grid point t_k: (x, ẋ) of stage 0
             slot = ws.history_count[0] % ws.history_x.shape[0]
-            ws.history_x[slot] = X[:n]
-            ws.history_v[slot] = F[0, :n]
+            for a in range(n):
+                for l in range(L):
+                    ws.history_x[slot, a, l] = X[a, l]
+                    ws.history_v[slot, a, l] = F[0, a, l]
             ws.history_count[0] += 1
         if k % md.record_every == 0:
             j = k // md.record_every
@@ -529,7 +591,7 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
                     trace[j, :, l] = math.nan
         if k == md.n_steps:
             break
-        ws.u_hold[:, :] = ws.u
+        copy(ws.u, ws.u_hold)
         for stage in range(1, 4):  # classical RK4: t + dt/2, t + dt/2, t + dt
             h = dt if stage == 3 else 0.5 * dt
             for a in range(size):
@@ -539,8 +601,8 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
         for a in range(size):
             for l in range(L):
                 X_new[a, l] = X[a, l] + dt / 6.0 * (F[0, a, l] + 2.0 * F[1, a, l] + 2.0 * F[2, a, l] + F[3, a, l])
-        clip_to_ball(X_new, Theta, m * p, c.D1, L)
-        clip_to_ball(X_new, Theta + m * p, m * m * p, c.D2, L)
+        clip_to_ball(X_new, Theta, m * p, c.D1, ws.scan)
+        clip_to_ball(X_new, Theta + m * p, m * m * p, c.D2, ws.scan)
         running = 0
         for l in range(L):
             if alive[l]:
