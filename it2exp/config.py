@@ -132,7 +132,6 @@ class SimConf:
     dt: float = 0.01
     horizon: float = 20.0
     method: str = "rk4"  # rk4 (control law at every stage) | zoh (control held over the step)
-    engine: str = "numpy"  # numpy (the reference) | numba (compiled, pinned to numpy by tests)
     divergence_bound: float = 1.0e6
     record_every: int = 1
 
@@ -175,7 +174,6 @@ CHOICES = {
     "controller.nominal": ("zero", "exact"),
     "disturbance.kind": ("none", "sinusoids", "bandlimited"),
     "sim.method": ("rk4", "zoh"),
-    "sim.engine": ("numpy", "numba"),
     "errata.kc": ("corrected", "printed"),
     "errata.adapt_sign": ("derived", "printed"),
     "errata.drift_sign": ("eq64", "eq65"),

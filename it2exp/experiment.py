@@ -23,7 +23,7 @@ from .fuzzy.approximator import IT2Approximator, Type1Approximator
 from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
 from .plants import PLANTS, canonical_form, make_plant
-from .sim import Backlash, Reference, Result, Scenario, Settings, simulate
+from .sim import Backlash, Reference, Result, Scenario, Settings
 
 # Streams spawned from each run's SeedSequence, by purpose (order fixed forever).
 _STREAMS = ("plant", "x0", "disturbance", "noise")
@@ -212,9 +212,16 @@ def design(cfg) -> Design:
 
 
 def check(cfg) -> None:
-    """Every check of `design` and of a one-seed scenario, without simulating."""
+    """Every check of `design`, of a one-seed scenario and of the engine's constants (an
+    unsupported plant, approximator, delay, ... is refused here), without simulating."""
+    from .compiled import UnsupportedError, build
+
     d = design(cfg)
-    _scenario(cfg, d, [0])
+    plant, controller, scenario, settings, _, _, Theta0 = batch_inputs(cfg, d, [0])
+    try:
+        build(plant, controller, scenario, settings, 1, *Theta0.shape[1:])
+    except UnsupportedError as exc:
+        raise ConfigError(exc.key, str(exc)) from None
 
 
 def describe(cfg) -> dict:
@@ -288,24 +295,17 @@ def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, 
     return scenario, x0, np.broadcast_to(d.x_hat0, (N, n)).copy(), plant
 
 
-def _engine(cfg):
-    """The simulator `sim.engine` names; both have the signature of `it2exp.sim.simulate`."""
-    if cfg.sim.engine == "numpy":
-        return simulate
-    from .compiled import simulate_compiled  # numba is imported only when asked for
-
-    return simulate_compiled
-
-
 def run_batch(cfg, seeds) -> list[dict]:
     """Simulate the runs of `seeds` in lockstep; one result dict per seed (see runner)."""
+    from .compiled import simulate
+
     seeds = [int(s) for s in seeds]
-    return batch_results(seeds, _engine(cfg)(*batch_inputs(cfg, design(cfg), seeds)))
+    return batch_results(seeds, simulate(*batch_inputs(cfg, design(cfg), seeds)))
 
 
 def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:
-    """The arguments of the simulator for the runs of `seeds`: (plant, controller, scenario,
-    settings, x0, x̂0, Θ0), as `it2exp.sim.simulate` takes them."""
+    """The arguments of the engine for the runs of `seeds`: (plant, controller, scenario,
+    settings, x0, x̂0, Θ0), as `it2exp.compiled.simulate` takes them."""
     scenario, x0, x_hat0, plant = _scenario(cfg, d, seeds)
     Theta0 = np.broadcast_to(d.Theta0, (len(seeds),) + d.Theta0.shape).copy()
     return plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0

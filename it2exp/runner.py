@@ -13,8 +13,8 @@ Flow of one job (`execute`):
    so is a run computed by other code (its ``code_fingerprint`` differs).
 3. The remaining seeds are cut into batches of `batch_size`, simulated by
    `experiment.run_batch` on min(`n_jobs`, number of batches) workers (in this process
-   when that is 1): threads for sim.engine=numba (its kernels release the GIL), spawned
-   processes for the numpy reference. This process is the only HDF5 writer and flushes
+   when that is 1): threads (the engine releases the GIL), after the engine is compiled
+   or loaded once in this process. This process is the only HDF5 writer and flushes
    every run as it arrives.
 4. `traces.h5.tmp` is renamed to `traces.h5`; `metrics.csv` (one row per run) is written.
 
@@ -24,11 +24,8 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import functools
 import hashlib
-import json
 import logging
-import multiprocessing
 import os
 import sys
 import tempfile
@@ -170,23 +167,6 @@ class Preflight(Callback):
 
 
 # ----- simulation -----------------------------------------------------------------------
-@functools.lru_cache(maxsize=4)
-def _worker_config(container_json: str) -> DictConfig:
-    """typed_config of a job's config, built once per worker process (the merge into the
-    schema costs ~0.2 s, several ms per run at the default batch size); read-only, since
-    every batch of the job shares it."""
-    config = typed_config(json.loads(container_json))
-    OmegaConf.set_readonly(config, True)
-    return config
-
-
-def _run_batch_worker(container: dict, seeds: list[int]) -> list[dict]:
-    """Worker-process entry: the job's typed config (cached) and one simulated batch."""
-    from .experiment import run_batch
-
-    return run_batch(_worker_config(json.dumps(container, sort_keys=True)), list(seeds))
-
-
 def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
     """Consecutive batches of `batch_size` seeds (the last one may be shorter).
 
@@ -197,51 +177,33 @@ def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
     return [seeds[i:i + batch_size] for i in range(0, len(seeds), batch_size)]
 
 
-def worker_kind(container: dict) -> str:
-    """"threads" for the compiled engine (its kernels release the GIL), "processes" for the
-    numpy reference (its small array operations hold it)."""
-    return "threads" if container["sim"]["engine"] == "numba" else "processes"
-
-
 def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
-    """Yield (batch, results) as batches finish: in this process when one worker suffices,
-    else on min(n_jobs, batches) workers of `worker_kind`: threads (`_threaded_batches`,
-    which read `cfg` itself) or spawned processes (each rebuilds it from its resolved
-    container, `_worker_config`). cfg: the job's typed config (as Hydra composes it)."""
+    """Yield (batch, results) as batches finish, on min(n_jobs, batches) threads of this
+    process (the engine releases the GIL), after the engine has been compiled or loaded
+    here once (`warm_up`), so that no two threads compile it. cfg: the job's typed config."""
+    from .compiled import warm_up
     from .experiment import run_batch
 
+    warm_up()
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:
             yield batch, run_batch(cfg, list(batch))
         return
-    container = OmegaConf.to_container(cfg, resolve=True)
-    if worker_kind(container) == "threads":
-        yield from _threaded_batches(cfg, work, workers)
-        return
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-    try:
-        futures = {pool.submit(_run_batch_worker, container, batch): batch for batch in work}
-        for future in cf.as_completed(futures):
-            yield futures[future], future.result()
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    yield from _threaded_batches(cfg, work, workers)
 
 
 def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> Iterator[tuple[list[int], list[dict]]]:
-    """The compiled engine's batches on `workers` threads of this process.
+    """The batches on `workers` threads of this process.
 
-    Its kernels release the GIL, so threads use the cores as processes would, without a
-    process start-up (imports, loading the kernels: ~2 s of a 1,000-run job), a second
-    merge of the config into its schema (~0.2 s) or pickling the traces back. Only
-    `simulate_compiled` runs in the threads; this thread reads the config (OmegaConf is
+    The engine releases the GIL, so threads use the cores as processes would, without a
+    process start-up, a second merge of the config into its schema (~0.2 s) or pickling
+    the traces back. Only `it2exp.compiled.simulate` runs in the threads; this thread reads the config (OmegaConf is
     not thread-safe) to build each batch's inputs and turns each Result into the batch's
     results. At most 2·workers batches are in flight, so the inputs and traces held stay
     bounded however many seeds the job has.
     """
-    from .compiled import simulate_compiled
+    from .compiled import simulate
     from .experiment import batch_inputs, batch_results, design
 
     d = design(cfg)
@@ -251,7 +213,7 @@ def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> I
     def submit_next():
         batch = next(queued, None)
         if batch is not None:
-            pending[pool.submit(simulate_compiled, *batch_inputs(cfg, d, batch))] = batch
+            pending[pool.submit(simulate, *batch_inputs(cfg, d, batch))] = batch
 
     try:
         for _ in range(2 * workers):
@@ -377,7 +339,7 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
             if work:
                 workers = min(int(cfg.n_jobs), len(work))
                 log.info("simulating %d runs in %d batches on %s into %s", len(todo), len(work),
-                         f"{workers} {worker_kind(container)}" if workers > 1 else "this process", out_dir)
+                         f"{workers} threads" if workers > 1 else "this process", out_dir)
             bar = tqdm(total=len(todo), unit="run", desc=str(cfg.name), file=sys.stderr,
                        disable=not sys.stderr.isatty())
             written = 0

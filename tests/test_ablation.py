@@ -85,7 +85,7 @@ def _get(cfg, dotted):
 
 def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0):
     config = {"name": "ablation_delta", "approximator": {"kind": approx, "delta": delta},
-              "controller": {"kind": ctrl}, "sim": {"horizon": horizon, "dt": 0.01, "engine": "numpy"}}
+              "controller": {"kind": ctrl}, "sim": {"horizon": horizon, "dt": 0.01}}
     path.mkdir(parents=True, exist_ok=True)
     with h5py.File(path / "traces.h5", "w") as h5:
         traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))

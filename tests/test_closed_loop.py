@@ -1,5 +1,7 @@
 """The closed loop: exact-model convergence and (53), batching, projection, printed readings.
 
+(The projection's own properties are tested on the loop's function in test_engine.py.)
+
 Oracles: the tracking-error dynamics (53) evaluated on the traces by central
 differences (independent of the simulator's stage arithmetic), convergence to zero,
 single runs against a batch, and the eigenvalues of the printed K_C.
@@ -9,9 +11,8 @@ import pytest
 
 from it2exp.compose import compose
 from it2exp.config import ConfigError
-from it2exp.control.iait2f import project
 from it2exp.experiment import _scenario, design, run_batch
-from it2exp.sim import simulate
+from it2exp.compiled import simulate
 
 EXACT = ["controller.nominal=exact", "controller.regularization=none",
          "controller.gamma1=0", "controller.gamma2=0"]
@@ -74,24 +75,6 @@ def test_projection_keeps_parameter_norms_inside_small_balls():
     assert free["theta1_norm"].max() > D1 and free["theta2_norm"].max() > D2
 
 
-def test_projection_removes_the_outward_part_only_on_the_sphere():
-    """(46)–(47): on ‖Θ‖ = D an outward update becomes tangent; inward or interior ones stay."""
-    rng = np.random.default_rng(1)
-    Theta = rng.standard_normal((5, 3, 4))
-    D = np.sqrt(np.sum(Theta**2, axis=(1, 2)))[0]
-    Theta = Theta / np.sqrt(np.sum(Theta**2, axis=(1, 2)))[:, None, None] * D  # all on the sphere
-    outward = Theta + 0.1 * rng.standard_normal(Theta.shape)
-    projected = project(Theta, outward, D)
-    np.testing.assert_allclose(np.sum(Theta * projected, axis=(1, 2)), 0, atol=1e-12)
-    np.testing.assert_allclose(project(Theta, -outward, D), -outward)  # inward: unchanged
-    np.testing.assert_allclose(project(0.5 * Theta, outward, D), outward)  # interior: unchanged
-    # integrating the projected flow alone (no clipping) stays on the sphere to O(dt)
-    X, dt = Theta.copy(), 1e-4
-    for _ in range(1000):
-        X = X + dt * project(X, outward, D)
-    assert np.abs(np.sqrt(np.sum(X**2, axis=(1, 2))) - D).max() < 1e-2 * D
-
-
 def test_printed_kc_is_refused_and_runs_unstable_on_request():
     with pytest.raises(ConfigError, match=r"plant.gains.*not Hurwitz"):
         design(compose(["plant.gains.K_C=[[0,20],[0,20],[5,0],[5,0]]"]))
@@ -102,7 +85,7 @@ def test_printed_kc_is_refused_and_runs_unstable_on_request():
 
 
 def test_zero_order_hold_destabilises_the_exact_model_loop():
-    """DESIGN.md: holding u over each 0.01 s step breaks this high-gain loop; RK4 stages do not."""
+    """Holding u over each 0.01 s step breaks this high-gain loop; RK4 stages do not."""
     continuous = run(EXACT + ["sim.horizon=5"])[0]
     held = run(EXACT + ["sim.horizon=5", "sim.method=zoh"])[0]
     assert continuous["status"] == "ok"

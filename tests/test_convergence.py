@@ -1,7 +1,6 @@
 """Convergence in the step: halving dt moves every IAE/IAU of the paper's controller < 2 %.
 
-Run for the three cases with both approximators under the IAIT2F controller (compiled
-engine, bit-identical to numpy). The baseline cells are left out on purpose: their loops
+Run for the three cases with both approximators under the IAIT2F controller. The baseline cells are left out on purpose: their loops
 amplify last-bit differences (halving dt moves their numbers by 2–380 %), which
 reports/FINDINGS.md states as a result.
 """
@@ -13,7 +12,7 @@ from it2exp.experiment import run_batch
 
 
 def metrics(overrides):
-    r = run_batch(compose(overrides + ["sim.engine=numba"]), [0])[0]
+    r = run_batch(compose(overrides), [0])[0]
     assert r["status"] == "ok"
     return np.concatenate([r["metrics"]["IAE"], r["metrics"]["IAU"]])
 

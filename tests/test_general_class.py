@@ -18,7 +18,6 @@ from it2exp.traces import config_hash, write_meta, write_run
 
 EXACT = ["controller.nominal=exact", "controller.regularization=none",
          "controller.gamma1=0", "controller.gamma2=0"]
-ENGINE = "sim.engine=numba"
 
 
 def delay_channel(name):
@@ -28,7 +27,7 @@ def delay_channel(name):
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_exact_model_tracking_converges_for_every_plant(name):
-    r = run_batch(compose([f"plant={name}", "sim.horizon=8", ENGINE] + EXACT), [0])[0]
+    r = run_batch(compose([f"plant={name}", "sim.horizon=8"] + EXACT), [0])[0]
     assert r["status"] == "ok"
     t, err = r["datasets"]["t"], np.abs(r["datasets"]["y"] - r["datasets"]["y_ref"])
     early, late = (t >= 0.5) & (t <= 1.5), t >= 7
@@ -37,7 +36,7 @@ def test_exact_model_tracking_converges_for_every_plant(name):
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_fuzzy_loops_run_to_the_end_and_the_report_draws_them(name, tmp_path):
-    common = [f"plant={name}", "sim.horizon=2", ENGINE, "delay=paper", delay_channel(name),
+    common = [f"plant={name}", "sim.horizon=2", "delay=paper", delay_channel(name),
               "hysteresis=case3", "name=case3"]
     for approximator, controller in (("it2", "iait2f"), ("type1", "baseline")):
         cfg = compose(common + [f"approximator={approximator}", f"controller={controller}"])

@@ -60,7 +60,7 @@ def test_a_seed_draws_the_same_randomness_in_every_cell():
 # --------------------------------------------------------------------------- report page
 def _write_cell(path, case, approx, ctrl, seeds, iae, iau, status=None, extra=None):
     config = {"name": case, "approximator": {"kind": approx}, "controller": {"kind": ctrl},
-              "sim": {"horizon": 1.0, "dt": 0.5, "method": "rk4", "engine": "numpy"},
+              "sim": {"horizon": 1.0, "dt": 0.5, "method": "rk4"},
               "disturbance": {"kind": "bandlimited", "amplitude": 0.1, "bandwidth": 5.0, "noise_std": 0.001},
               "plant": {"uncertainty": {"me": 0.1}, "x0_noise_std": 0.05}, **(extra or {})}
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -131,13 +131,7 @@ def test_bit_identical_across_invocations_n_jobs_and_batch_size(cli, tmp_path):
     _assert_identical(a, _datasets(dirs["c"] / "traces.h5"))
     hashes = {h5py.File(d / "traces.h5", "r").attrs["config_hash"] for d in dirs.values()}
     assert len(hashes) == 1
-    assert "on 2 threads" in proc.stdout  # "c": the compiled engine's workers
-    # the numpy reference's workers are spawned processes: the same bits again
-    reference = tmp_path / "numpy"
-    proc = cli(*common, "sim.engine=numpy", "n_jobs=2", "batch_size=2", f"hydra.run.dir={reference}")
-    assert proc.returncode == 0, proc.stderr
-    assert "on 2 processes" in proc.stdout
-    _assert_identical(a, _datasets(reference / "traces.h5"))
+    assert "on 2 threads" in proc.stdout  # "c": two worker threads
 
 
 def test_rerun_resumes_extends_and_recomputes_runs_of_other_code(cli, tmp_path):

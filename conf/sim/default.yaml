@@ -4,8 +4,5 @@
 dt: 0.01
 horizon: 20.0
 method: rk4
-# numba: the compiled engine, bit-identical to the numpy reference (tests/test_compiled.py)
-# and 60-80x faster; numpy: the reference itself (slow, readable, cites the equations).
-engine: numba
 divergence_bound: 1.0e6
 record_every: 1

@@ -200,8 +200,8 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     N, n = x0.shape
     _, K, p = Theta0.shape
     m = plant.m
-    _check_shapes(plant, controller, scenario, settings, x0, x_hat0, Theta0)
     md, c = build(plant, controller, scenario, settings, N, K, p)
+    _check_shapes(plant, controller, scenario, settings, x0, x_hat0, Theta0)
     theta0_hat0 = np.zeros(N) if theta0_hat0 is None else np.asarray(theta0_hat0, dtype=float)
     X0 = np.concatenate([x0, x_hat0, theta0_hat0[:, None], Theta0.reshape(N, -1)], axis=1).astype(float)
     plant_P = pack_parameters(plant, N)
@@ -263,20 +263,12 @@ def warm_up() -> None:
     """Compile the loop, or load it from numba's on-disk cache, once in this process and
     under a file lock beside that cache, before any worker calls it: two workers (threads,
     or the processes of a joblib sweep) never compile the same kernel at the same time. A
-    compile (not a cache load) announces itself with one line on stderr."""
+    compile (a cache load takes about a second) announces itself with one line on stderr."""
     if _WARM:
         return
     started = time.perf_counter()
-    notice = threading.Timer(2.0, lambda: print(
-        "it2exp: compiling the closed loop (it2exp/compiled/loop.py) for this CPU; once per machine and "
-        "code version, about 30 s", file=sys.stderr, flush=True))
-    notice.daemon = True
-    notice.start()
-    try:
-        with _compile_lock():
-            _smoke_run()
-    finally:
-        notice.cancel()
+    with _compile_lock():
+        _smoke_run()
     _WARM.append(time.perf_counter() - started)
 
 
@@ -304,11 +296,19 @@ def _smoke_run() -> None:
     from ..compose import compose
     from ..experiment import batch_inputs, design
 
+    cfg = compose(["sim.horizon=0.02", "delay=paper", "hysteresis=case3"])
+    d = design(cfg)
+    inputs = batch_inputs(cfg, d, [0])
+    notice = threading.Timer(3.0, lambda: print(
+        "it2exp: compiling the closed loop (it2exp/compiled/loop.py) for this CPU, once per machine and "
+        "code version: about 30 s", file=sys.stderr, flush=True))
+    notice.daemon = True
+    notice.start()
     _WARM.append(0.0)  # the simulate call below must not warm up again
     try:
-        cfg = compose(["sim.horizon=0.02", "delay=paper", "hysteresis=case3"])
-        simulate(*batch_inputs(cfg, design(cfg), [0]))
-        approximator = design(cfg).controller.approximator
+        simulate(*inputs)
+        approximator = d.controller.approximator
         evaluate(approximator, np.zeros(approximator.n_inputs), np.zeros((1, approximator.n_params)))
     finally:
         _WARM.pop()
+        notice.cancel()

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # cached on disk (compiled once per machine and code version; see engine.warm_up), IEEE
