@@ -96,12 +96,10 @@ CAL_EXPERIMENTS ?= conf/experiment
 CAL_HORIZON ?= 30
 CAL_LAUNCHER ?= basic
 CAL_ARGS ?=
-# the numpy reference engine by default (CAL_ENGINE=numba: bit-identical, faster; use another CAL_DIR)
-CAL_ENGINE ?= numpy
 CAL_CENTRES := '[-0.3,-0.2,-0.1,0,0.1,0.2,0.3]','[-0.75,-0.5,-0.25,0,0.25,0.5,0.75]','[-1.5,-1,-0.5,0,0.5,1,1.5]','[-2.25,-1.5,-0.75,0,0.75,1.5,2.25]','[-3,-2,-1,0,1,2,3]','[-4.5,-3,-1.5,0,1.5,3,4.5]','[-6,-4,-2,0,2,4,6]','[-9,-6,-3,0,3,6,9]'
 CAL_DELTAS ?= 0.25,0.5,1.0
 CAL_SWEEP = $(RUN) --multirun hydra/launcher=$(CAL_LAUNCHER) experiment=case1,case2,case3 \
-	    approximator.centres=$(CAL_CENTRES) approximator.sigma_is=std,variance sim.horizon=$(CAL_HORIZON) sim.engine=$(CAL_ENGINE) \
+	    approximator.centres=$(CAL_CENTRES) approximator.sigma_is=std,variance sim.horizon=$(CAL_HORIZON) \
 	    hydra.sweep.dir=$(CAL_DIR) 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}/$${hydra.job.override_dirname}' \
 	    'hydra.job.config.override_dirname.exclude_keys=[experiment,approximator,controller,sim.horizon,seeds,n_jobs,batch_size,overwrite]'
 

@@ -25,7 +25,7 @@ defaults:
 name: default
 # An int N means seeds 0..N-1; a list means exactly those seeds, e.g. seeds=[3,7].
 seeds: 1
-# Workers (threads for sim.engine=numba, spawned processes for numpy), and runs per batched
+# Workers (threads of the it2exp-run process: the engine releases the GIL), and runs per batched
 # simulator call; the batches are spread over the workers (a single batch, or n_jobs=1, runs
 # in this process).
 # Neither changes any result; nor do `seeds`, `overwrite` and `name` (they are left out

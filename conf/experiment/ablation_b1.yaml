@@ -8,10 +8,6 @@ defaults:
   - _self_
 
 name: ablation_b1
-# The numpy reference engine, pinned: the committed pages are numpy runs (the compiled engine is
-# bit-identical and ~5x faster: ABL_ARGS=sim.engine=numba with another ABL_ROOT).
-sim:
-  engine: numpy
 hydra:
   sweep:
     dir: experiments/ablations/b1

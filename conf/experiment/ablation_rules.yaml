@@ -11,10 +11,6 @@ defaults:
   - ablation_rules_m@_global_: m7
 
 name: ablation_rules
-# The numpy reference engine, pinned: the committed pages are numpy runs (the compiled engine is
-# bit-identical and ~5x faster: ABL_ARGS=sim.engine=numba with another ABL_ROOT).
-sim:
-  engine: numpy
 hydra:
   sweep:
     dir: experiments/ablations/rules

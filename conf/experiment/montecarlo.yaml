@@ -11,9 +11,5 @@ defaults:
   - override /perturbation: small
 
 seeds: 200
-# The numpy reference engine, pinned: the committed results are numpy runs. The compiled engine
-# gives bit-identical metrics for all 2400 runs, ~5x faster: MC_ARGS=sim.engine=numba MC_DIR=<another>.
-sim:
-  engine: numpy
 # two batches of 100 runs, one per worker process (n_jobs: 2)
 batch_size: 100
