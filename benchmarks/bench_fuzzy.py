@@ -1,15 +1,13 @@
 """Benchmark of it2exp.fuzzy: batched type reduction vs pyit2fls per case, and the approximators.
 
 1. The same random M = 7 interval weighted averages (batches of 1,000 and 10,000) reduced
-   by our batched km, ekm, eiasc, exhaustive and basis (numpy), by the compiled engine's
-   EIASC (it2exp.compiled.eiasc_compiled, checked bit-identical to eiasc first), and by
+   by our batched km, ekm, eiasc, exhaustive and basis (numpy), and by
    pyit2fls 0.9.0's KM and EIASC called once per case; results are checked to agree (to
    1e-12) and the per-evaluation medians and ratios are printed.  Goal: >= 100x faster
    per evaluation.
 2. Firing + type reduction of K = 6 outputs for 1,000 states (n = 4 inputs, M = 7
    diagonal rules): IT2Approximator.evaluate and Type1Approximator.evaluate (numpy), and
-   the same by the compiled engine's kernel (it2exp.compiled.evaluate_compiled, checked
-   bit-identical first).  Goal <= 5 ms.
+   the same by the engine's loop (it2exp.compiled.evaluate, checked to 1e-12 first).  Goal <= 5 ms.
 
 Run standalone: .venv/bin/python benchmarks/bench_fuzzy.py;  benchmarks/run_all.py calls main().
 """
@@ -50,11 +48,6 @@ def _per_case(algorithm, f_lower, f_upper, y_left, y_right):
 def _bench_reducers(n, peer):
     cases = _random_cases(n)
     ours = {"km": km, "ekm": ekm, "eiasc": eiasc, "exhaustive": exhaustive, "basis": lambda *c: basis(*c)[:2]}
-    compiled = _compiled("eiasc_compiled")
-    if compiled is not None:
-        ours["eiasc compiled"] = compiled
-        if not all(np.array_equal(g, w) for g, w in zip(compiled(*cases), eiasc(*cases))):  # also the warm-up
-            raise AssertionError("eiasc_compiled differs from eiasc")
     result = {"batch": n, "ours_us": {}, "peer_us": {}, "max_diff": {}}
     reference = exhaustive(*cases)
     for name, function in ours.items():
@@ -78,7 +71,7 @@ def _print_reducers(result):
         print(f"  ours {name:<15s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff'][name]:.1e}")
     for name, us in result["peer_us"].items():
         print(f"  pyit2fls {name:<11s} {us:9.3f} us   max |diff| vs exhaustive {result['max_diff']['pyit2fls ' + name]:.1e}")
-    for ours_name, peer_name in (("km", "KM"), ("eiasc", "EIASC"), ("eiasc compiled", "EIASC"), ("basis", "KM")):
+    for ours_name, peer_name in (("km", "KM"), ("eiasc", "EIASC"), ("basis", "KM")):
         if peer_name in result["peer_us"] and ours_name in result["ours_us"]:
             ratio = result["ours_us"][ours_name] / result["peer_us"][peer_name]
             met = "met" if 1 / ratio >= SPEEDUP_GOAL else "NOT met"
@@ -102,7 +95,7 @@ def _bench_approximators():
     rules = RuleBase.from_layout(N_INPUTS, np.linspace(-3.0, 3.0, M), "diagonal", sigma=2.0, delta=0.5)
     rng = np.random.default_rng(1)
     x = rng.normal(0.0, 2.0, (N_STATES, N_INPUTS))
-    compiled = _compiled("evaluate_compiled")
+    compiled = _compiled("evaluate")
     result = {}
     for name, approximator in (("IT2Approximator", IT2Approximator(rules)), ("Type1Approximator", Type1Approximator(rules))):
         theta = rng.normal(size=(N_STATES, K, approximator.n_params))
@@ -110,13 +103,13 @@ def _bench_approximators():
         result[name] = 1e3 * median_seconds(lambda: approximator.evaluate(x, theta), APPROXIMATOR_REPEATS)
         if compiled is not None:
             got = compiled(approximator, x, theta)  # warm-up: numba compile or cache load
-            if not all(np.array_equal(g, w) for g, w in zip(got, want)):
-                raise AssertionError(f"evaluate_compiled differs from {name}.evaluate")
+            if not all(np.allclose(g, w, rtol=0, atol=AGREE_TOL) for g, w in zip(got, want)):
+                raise AssertionError(f"it2exp.compiled.evaluate differs from {name}.evaluate")
             result[name + " compiled"] = 1e3 * median_seconds(lambda: compiled(approximator, x, theta),
                                                                APPROXIMATOR_REPEATS)
     print(f"\nApproximator.evaluate: {N_STATES:,} states, n = {N_INPUTS}, M = {M} diagonal rules, K = {K} outputs "
-          f"(median of {APPROXIMATOR_REPEATS} repeats; compiled = it2exp.compiled.evaluate_compiled, checked "
-          f"bit-identical to evaluate)")
+          f"(median of {APPROXIMATOR_REPEATS} repeats; compiled = it2exp.compiled.evaluate, checked "
+          f"to {AGREE_TOL:g} against evaluate)")
     for name, ms in result.items():
         met = "met" if ms <= APPROXIMATOR_GOAL_MS else "NOT met"
         print(f"  {name:<27s} {ms:7.3f} ms per call   (goal <= {APPROXIMATOR_GOAL_MS:g} ms: {met})")

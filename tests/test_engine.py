@@ -382,3 +382,22 @@ def test_evaluate_validates_as_the_approximators_evaluate_does():
         evaluate(approximator, np.zeros(4), theta[:, :-1])
     with pytest.raises(UnsupportedError, match="approximator"):
         evaluate(object(), np.zeros(4), theta)
+
+
+def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
+    """NUMBA_DISABLE_JIT=1 (for a debugger) runs loop.py's functions as the Python they are
+    written in: the same numbers to 1e-12 (interpreted arithmetic is not the compiled path,
+    so no bit-equality is asserted), three steps of case 3 with delay and backlash."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import sys, numpy as np\nfrom it2exp.compiled import simulate\nfrom it2exp.compose import compose\n"
+              "from it2exp.experiment import batch_inputs, design\n"
+              "cfg = compose(['experiment=case3', 'sim.horizon=0.03'])\n"
+              "np.save(sys.argv[1], simulate(*batch_inputs(cfg, design(cfg), [0, 1])).y)\n")
+    out = tmp_path / "plain.npy"
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    subprocess.run([sys.executable, "-c", script, str(out)], env=env, check=True, timeout=300)
+    compiled = simulate(*prepared(["experiment=case3"], seeds=(0, 1), horizon=0.03)).y
+    np.testing.assert_allclose(np.load(out), compiled, rtol=1e-12, atol=1e-12)
