@@ -401,3 +401,16 @@ def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
     subprocess.run([sys.executable, "-c", script, str(out)], env=env, check=True, timeout=300)
     compiled = simulate(*prepared(["experiment=case3"], seeds=(0, 1), horizon=0.03)).y
     np.testing.assert_allclose(np.load(out), compiled, rtol=1e-12, atol=1e-12)
+
+
+def test_preflight_refuses_a_plant_the_loop_has_no_code_for(monkeypatch, tmp_path):
+    """A plant registered without F, G in the loop (here the arm's name mapped to a subclass)
+    is refused by experiment.check, before anything is simulated, naming `plant`; the CLI
+    turns that ConfigError into one line and exit code 2 (tests/test_cli_bad_input.py)."""
+    from it2exp import experiment
+    from it2exp.config import ConfigError
+
+    monkeypatch.setitem(PLANTS, "robot2dof", CustomArm)
+    with pytest.raises(ConfigError, match="CustomArm.*not supported by the engine") as info:
+        experiment.check(compose(["experiment=case1"]))
+    assert info.value.key == "plant"
