@@ -324,11 +324,13 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
     F_hat, G_hat = ws.F_hat, ws.G_hat
     if c.nominal >= 0:  # F₀₁, G₀ (Remark 2): a plant's drift and gain at x̂
         drift_and_gain(c.nominal, nominal_P, X, x_hat, F_hat, G_hat)
+    nominal = c.nominal >= 0
     for i in range(m):
         for l in range(L):
-            F_hat[i, l] = values[i, l] + (F_hat[i, l] if c.nominal >= 0 else 0.0)  # (27)
-            for j in range(m):
-                G_hat[i, j, l] = values[m + i * m + j, l] + (G_hat[i, j, l] if c.nominal >= 0 else 0.0)  # (28)
+            F_hat[i, l] = values[i, l] + (F_hat[i, l] if nominal else 0.0)  # (27) (+ F₀₁)
+        for j in range(m):
+            for l in range(L):
+                G_hat[i, j, l] = values[m + i * m + j, l] + (G_hat[i, j, l] if nominal else 0.0)  # (28) (+ G₀)
     e_y, robust, theta0_term, v = ws.e_y, ws.robust, ws.theta0_term, ws.v
     for i in range(m):
         for l in range(L):
@@ -493,7 +495,10 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
             for l in range(L):
                 y[i, l] += C_ai * X[a, l]  # y = Cᵀx
         for l in range(L):
-            y_measured[i, l] = y[i, l] + (md.noise[k, lanes[l], i] if md.noise.shape[0] > 0 else 0.0)
+            y_measured[i, l] = y[i, l]
+        if md.noise.shape[0] > 0:  # held over the step (tabulated per step and run)
+            for l in range(L):
+                y_measured[i, l] += md.noise[k, lanes[l], i]
     x_d, y_m_r = md.reference[d_row, :n], md.reference[d_row, n:]
     laws(c, X, y_measured, x_d, y_m_r, md.zoh and stage > 0, ws.u_hold, ws.nominal_P, ws, ws.u, dX)
     u, w = ws.u, ws.w
@@ -525,10 +530,13 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
     for i in range(m):
         end = md.block_ends[i]
         for l in range(L):
-            s = F[i, l]
-            for j in range(m):
-                s += G[i, j, l] * w[j, l]  # (10): f_i + Σ_j g_ij ω_j
-            dX[end, l] = s - (md.disturbance[d_row, lanes[l], i] if md.disturbance.shape[0] > 0 else 0.0)  # (1): − d_i
+            dX[end, l] = F[i, l]
+        for j in range(m):
+            for l in range(L):
+                dX[end, l] += G[i, j, l] * w[j, l]  # (10): f_i + Σ_j g_ij ω_j
+        if md.disturbance.shape[0] > 0:
+            for l in range(L):
+                dX[end, l] -= md.disturbance[d_row, lanes[l], i]  # (1): − d_i
 
 
 # ===================================================================== the step loop
