@@ -1,6 +1,6 @@
 """The `traces.h5` schema: one file per run directory, written by the runner, read by the report.
 
-Layout (a contract, see DESIGN.md "Interfaces others rely on")::
+Layout (a contract, docs/design.md "The traces.h5 contract")::
 
     /                       attributes:
         config              the resolved config as YAML (str)

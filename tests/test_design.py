@@ -1,7 +1,7 @@
 """Gain design: Lyapunov (13), observer equation (38), Hurwitz checks, pole placement.
 
 Oracles: the Kronecker-product linear system for Lyapunov equations (independent of
-scipy's Bartels-Stewart), the printed/corrected K_C eigenvalues of DESIGN.md, and
+scipy's Bartels-Stewart), the printed/corrected K_C eigenvalues of reports/ERRATA.md (item 1), and
 characteristic polynomials written out by hand.
 """
 import numpy as np

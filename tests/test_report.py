@@ -1,4 +1,4 @@
-"""The report stage on synthetic traces written here with h5py (the traces.h5 contract, DESIGN.md).
+"""The report stage on synthetic traces written here with h5py (the traces.h5 contract, docs/design.md).
 
 Each synthetic run has a constant tracking error e_i and a constant control u_i on
 t in [0, H], so IAE_i = |e_i| H and IAU_i = |u_i| H in closed form; the tests compute

@@ -1,5 +1,5 @@
 """traces.h5 schema: write/read round trip, half-written runs, metrics table, config hash,
-and the layout of a real run against the contract in DESIGN.md."""
+and the layout of a real run against the contract in docs/design.md."""
 from __future__ import annotations
 
 import math
@@ -110,7 +110,7 @@ def test_config_hash_ignores_only_result_neutral_keys():
 
 
 def test_real_run_layout(small_run):
-    """The contract of DESIGN.md, on a file the runner wrote."""
+    """The contract of docs/design.md, on a file the runner wrote."""
     path = small_run / "traces.h5"
     with h5py.File(path, "r") as h5:
         cfg = OmegaConf.create(h5.attrs["config"])

@@ -321,7 +321,7 @@ def test_nie_tan_agrees_with_pyit2fls():
 
 
 def test_enumeration_oracle_catches_pyit2fls_ekm():
-    """DESIGN.md: pyit2fls's EKM is wrong in ~42 % of random M = 7 cases.  The same oracle and
+    """pyit2fls's EKM is wrong in ~42 % of random M = 7 cases.  The same oracle and
     tolerance that pass our ekm must flag a substantial fraction of pyit2fls's results."""
     pyit2fls = pytest.importorskip("pyit2fls")
     case = _cases(np.random.default_rng(13), 400, 7, "generic")

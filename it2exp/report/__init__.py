@@ -1,10 +1,10 @@
 """Report stage: read `traces.h5` files, group them into cells, write figures and tables.
 
 The report never simulates. It reads what the runner wrote (the `traces.h5` contract in
-DESIGN.md) and identifies each file's cell -- (case, approximator, controller) -- from the
+docs/design.md) and identifies each file's cell -- (case, approximator, controller) -- from the
 resolved config stored in the file's root attribute `config`, not from its path.
 
-The "paper comparison" pair (DESIGN errata item 9):
+The "paper comparison" pair (reports/ERRATA.md, item 9):
   type-1 = approximator `type1` + controller `baseline`  (our reading of [24])
   type-2 = approximator `it2`   + controller `iait2f`    (the paper's IAIT2F)
 
