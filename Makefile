@@ -7,9 +7,11 @@ STAMP := $(VENV)/.installed
 
 # `make reproduce`: the paper's three cases x {it2, type1} x {iait2f, baseline}, one fixed
 # directory per cell, experiments/reproduce/<case>/<approximator>-<controller>/, so a rerun
-# resumes (completed runs are kept) and the report step finds every cell.
+# resumes (completed runs are kept) and the report step finds every cell. Each cell runs as
+# REPRO_REPLICAS seeds with x(0) moved by 1e-12 (conf/perturbation/replicas.yaml); the report
+# classifies a cell stable or erratic from their spread (reports/replicas.csv).
 REPRO_DIR ?= experiments/reproduce
-REPRO_SEEDS ?= 1
+REPRO_REPLICAS ?= 32
 # The cells run two at a time (joblib, one per core); REPRO_LAUNCHER=basic runs them in turn.
 REPRO_LAUNCHER ?= joblib
 REPRO_ARGS ?= hydra.launcher.n_jobs=2
@@ -18,7 +20,7 @@ SWEEP_LAUNCHER ?= joblib
 SWEEP_SEEDS ?= 4
 SWEEP_ARGS ?=
 
-.PHONY: install reproduce test bench sweep clean
+.PHONY: install reproduce check-replicas test bench sweep clean
 
 install: $(STAMP)
 
@@ -31,10 +33,15 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-reproduce: $(STAMP)
+# Before anything runs (Hydra would report a bad `seeds` only once the jobs start).
+check-replicas:
+	@case '$(REPRO_REPLICAS)' in ''|*[!0-9]*) bad=1;; *) [ '$(REPRO_REPLICAS)' -ge 1 ] || bad=1;; esac; \
+	if [ -n "$$bad" ]; then echo "error: seeds: REPRO_REPLICAS must be an integer >= 1, got '$(REPRO_REPLICAS)'" >&2; exit 2; fi
+
+reproduce: check-replicas $(STAMP)
 	$(RUN) --multirun hydra/launcher=$(REPRO_LAUNCHER) \
 	    experiment=case1,case2,case3 approximator=it2,type1 controller=iait2f,baseline \
-	    seeds=$(REPRO_SEEDS) hydra.sweep.dir=$(REPRO_DIR) \
+	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(REPRO_DIR) \
 	    'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}' $(REPRO_ARGS)
 	$(VENV)/bin/it2exp-report $(REPRO_DIR) --out reports
 

@@ -258,33 +258,33 @@ class Cell:
         units = list(self.meta.get(f"{kind}_units") or [])
         return [units[i] if i < len(units) else "" for i in range(self.m)]
 
-    def metric_mean(self, name: str) -> np.ndarray:
-        """Mean of a per-output attribute (IAE, IAU) over ok runs; NaN when no run is ok."""
-        ok = self.ok_runs
-        if not ok:
-            return np.full(self.m, np.nan)
-        return np.mean([r.vector_attr(name, self.m) for r in ok], axis=0)
+    def metric_runs(self, name: str) -> np.ndarray:
+        """A per-output attribute (IAE, IAU, ...) of every ok run, (ok runs, m)."""
+        return np.array([r.vector_attr(name, self.m) for r in self.ok_runs], dtype=float).reshape(-1, self.m)
 
     @property
     def metric_reading(self) -> str:
         """What Table 1's IAE/IAU are taken to be (config `errata.metric`, errata item 8)."""
         return str(cfg_get(self.config, "errata.metric", "integral"))
 
-    def table_metric(self, kind: str) -> np.ndarray:
-        """IAE or IAU (m,) in the config's reading: the integral, or its time mean (`<kind>_mean`)."""
+    def table_metric_runs(self, kind: str) -> np.ndarray:
+        """IAE or IAU of every ok run, (ok runs, m), in the config's reading: the integral, or its
+        time mean (`<kind>_mean`, else the integral over the run's span)."""
         if self.metric_reading != "mean":
-            return self.metric_mean(kind)
-        mean = self.metric_mean(f"{kind}_mean")
+            return self.metric_runs(kind)
+        mean = self.metric_runs(f"{kind}_mean")
         if np.isnan(mean).all() and self.ok_runs:
             span = float(self.ok_runs[0].t[-1] - self.ok_runs[0].t[0]) or 1.0
-            mean = self.metric_mean(kind) / span
+            mean = self.metric_runs(kind) / span
         return mean
 
-    def scalar_mean(self, name: str) -> float:
-        ok = self.ok_runs
-        if not ok:
-            return float("nan")
-        return float(np.mean([r.scalar_attr(name) for r in ok]))
+    def table_metric(self, kind: str) -> np.ndarray:
+        """IAE or IAU (m,): the median over ok runs (robust to an erratic replica), NaN if none is ok."""
+        runs = self.table_metric_runs(kind)
+        return np.median(runs, axis=0) if len(runs) else np.full(self.m, np.nan)
+
+    def scalar_runs(self, name: str) -> np.ndarray:
+        return np.array([r.scalar_attr(name) for r in self.ok_runs], dtype=float)
 
 
 def _to_run(run_id: str, data: dict) -> Run:

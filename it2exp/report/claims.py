@@ -22,13 +22,17 @@ Vocabulary (the thresholds, one place):
   - magnitudes:           ours/paper within [1/MAGNITUDE, MAGNITUDE], MAGNITUDE = 2.
   - counts (orderings, magnitudes): `reproduced` if all hold, `partly` if at least half.
 
-Measures of our traces: IAE/IAU are the means over a cell's runs of the stored per-run
-attributes, in the reading the config's `errata.metric` selects (integral, or its time mean;
-errata item 8), the same numbers as Table 1; a cell with any diverged run counts as IAE = IAU = inf (a diverged run has no
-finite integral). Windowed effort integral_{t0}^{t1} |u_i| dt uses the commanded `u`
-(trapezoid rule, mean over runs; inf for a run not finite in the window). Late error is
-the max over runs (inf for a diverged run). The paper's Table 1, read as a source, has
-finite entries in every cell, which we read as "no diverged run".
+Measures of our traces, each a robust statistic over a cell's replicas (its runs; `make
+reproduce` moves x(0) by 1e-12 per replica, see `replicas`), since one run of an erratic cell
+is one sample: IAE/IAU are the medians over the replicas of the stored per-run attributes, in
+the reading the config's `errata.metric` selects (integral, or its time mean; errata item 8),
+a diverged replica counting as inf (it has no finite integral), so the median is inf when
+half of them or more diverged. "Diverged" tests use the share of replicas that diverged.
+Windowed effort integral_{t0}^{t1} |u_i| dt uses the commanded `u` (trapezoid rule, median
+over replicas; inf for a run not finite in the window). Late error is the median over
+replicas (inf for a diverged one). Each verdict states the statistics it was decided on
+(`statistic`). The paper's Table 1, read as a source, has finite entries in every cell,
+which we read as "no diverged run".
 """
 from __future__ import annotations
 
@@ -78,6 +82,18 @@ class OursSource:
         self.coll = coll
         ms = [c.m for c in coll.cells.values() if c.side is not None and c.m]
         self.m = m or (max(ms) if ms else 2)
+        self._used: List[str] = []
+
+    def begin(self) -> None:
+        self._used = []
+
+    def statistics(self) -> str:
+        """The statistics the measures read since `begin`, in order of first use."""
+        return "; ".join(self._used)
+
+    def _use(self, what: str) -> None:
+        if what not in self._used:
+            self._used.append(what)
 
     def _cell(self, case: int, side: str):
         cell = self.coll.side(case, side)
@@ -87,9 +103,9 @@ class OursSource:
 
     def _integral(self, case, side, kind):
         cell = self._cell(case, side)
-        if cell.n_diverged:
-            return np.full(cell.m, np.inf)
-        return cell.table_metric(kind)
+        self._use(f"median over replicas of {kind} (a diverged replica = inf)")
+        runs = np.vstack([cell.table_metric_runs(kind), np.full((cell.n_diverged, cell.m), np.inf)])
+        return np.median(runs, axis=0)
 
     def iae(self, case: int, side: str) -> np.ndarray:
         return self._integral(case, side, "IAE")
@@ -98,14 +114,16 @@ class OursSource:
         return self._integral(case, side, "IAU")
 
     def diverged(self, case: int, side: str) -> int:
+        self._use("share of replicas diverged")
         return self._cell(case, side).n_diverged
 
     def n_runs(self, case: int, side: str) -> int:
         return len(self._cell(case, side).runs)
 
     def effort(self, case: int, side: str, t0: float, t1: float) -> np.ndarray:
-        """Mean over runs of integral_{t0}^{t1} |u_i| dt (commanded u, trapezoid rule)."""
+        """Median over runs of integral_{t0}^{t1} |u_i| dt (commanded u, trapezoid rule)."""
         cell = self._cell(case, side)
+        self._use(f"median over replicas of int_{t0:g}^{t1:g} |u| dt")
         vals = []
         for r in cell.runs:
             mask = (r.t >= t0 - 1e-9) & (r.t <= t1 + 1e-9)
@@ -115,20 +133,22 @@ class OursSource:
             else:
                 tt = r.t[mask]
                 vals.append(np.sum(0.5 * (u[1:] + u[:-1]) * np.diff(tt)[:, None], axis=0))
-        return np.mean(vals, axis=0)
+        return np.median(vals, axis=0)
 
     def late_error(self, case: int, side: str) -> np.ndarray:
-        """Max over runs of max |e_i| over the last LATE_WINDOW s (half the horizon if shorter)."""
+        """Median over runs of max |e_i| over the last LATE_WINDOW s (half the horizon if shorter)."""
         cell = self._cell(case, side)
+        self._use("median over replicas of the late max |e| (a diverged replica = inf)")
         window = min(LATE_WINDOW, 0.5 * cell.horizon)
         vals = []
         for r in cell.runs:
             mask = r.t >= r.t[-1] - window - 1e-9
             e = np.abs(r.e[mask])
             vals.append(e.max(axis=0) if r.ok and np.isfinite(e).all() else np.full(r.e.shape[1], np.inf))
-        return np.max(vals, axis=0)
+        return np.median(vals, axis=0)
 
     def ref_amplitude(self, case: int, side: str) -> np.ndarray:
+        self._use("max |y_ref| (the same reference in every replica)")
         rep = self._cell(case, side).representative()
         return np.nanmax(np.abs(rep.y_ref), axis=0)
 
@@ -138,6 +158,12 @@ class PaperSource:
     name = "paper"
     is_paper = True
     m = 2
+
+    def begin(self) -> None:
+        pass
+
+    def statistics(self) -> str:
+        return "the values printed in the paper's Table 1"
 
     def _row(self, case, side, kind):
         if case not in paper_values.TABLE1:
@@ -186,6 +212,7 @@ class Result:
     verdict: str
     numbers: Dict[str, object] = field(default_factory=dict)
     note: str = ""
+    statistic: str = ""
 
 
 @dataclass(frozen=True)
@@ -198,10 +225,13 @@ class Claim:
     measure: Callable[[object], Result]
 
     def evaluate(self, source) -> Result:
+        source.begin()
         try:
-            return self.measure(source)
+            result = self.measure(source)
         except NotAvailable as exc:
             return Result(NA if source.is_paper else NOT_TESTED, {}, str(exc))
+        result.statistic = source.statistics()
+        return result
 
 
 # --------------------------------------------------------------------------- measures
@@ -519,8 +549,8 @@ def evaluate(coll: Optional[Collection], claims: Sequence[Claim] = None) -> List
         out.append({
             "id": c.id, "section": c.section, "statement": c.statement, "test": c.test,
             "thresholds": {k: _clean(v) for k, v in c.thresholds.items()},
-            "verdict": r.verdict, "numbers": {k: _clean(v) for k, v in r.numbers.items()},
-            "note": r.note,
+            "verdict": r.verdict, "statistic": r.statistic,
+            "numbers": {k: _clean(v) for k, v in r.numbers.items()}, "note": r.note,
             "paper_verdict": p.verdict, "paper_numbers": {k: _clean(v) for k, v in p.numbers.items()},
             "paper_note": p.note,
         })
@@ -536,17 +566,18 @@ def claims_markdown(results: List[dict]) -> str:
     counts = {v: sum(1 for r in results if r["verdict"] == v) for v in VERDICTS}
     summary = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
     rows = [[r["id"], r["section"], f"\"{r['statement']}\"", r["test"], f"**{r['verdict']}**",
-             _numbers_text(r["numbers"], r["note"]),
+             r["statistic"] or "—", _numbers_text(r["numbers"], r["note"]),
              r["paper_verdict"] + (f" ({_numbers_text(r['paper_numbers'], r['paper_note'])})"
                                    if r["paper_numbers"] or r["paper_note"] else "")]
             for r in results]
     head = ["id", "section", "the paper says", "test and thresholds", "verdict (ours)",
-            "numbers that decided it", "same test on the paper's own Table 1"]
+            "decided on", "numbers that decided it", "same test on the paper's own Table 1"]
     text = f"Claims: {len(results)} ({summary}).\n\n"
     text += md_table(head, rows)
     text += ("\nType-1 = `type1` + `baseline`, type-2 = `it2` + `iait2f`. Thresholds were fixed from the "
-             "wording before looking at results (it2exp/report/claims.py). A cell with a diverged run counts "
-             "as IAE = IAU = inf. `not tested`: a needed cell has no traces; `n/a`: the paper's Table 1 "
+             "wording before looking at results (it2exp/report/claims.py). Each verdict is decided on "
+             "statistics over a cell's replicas (column \"decided on\"): medians, in which a diverged "
+             "replica counts as IAE = IAU = inf, and the share of replicas that diverged. `not tested`: a needed cell has no traces; `n/a`: the paper's Table 1 "
              "cannot answer the test.\n")
     return text
 

@@ -3,7 +3,7 @@
 Collects every `traces.h5` below the given paths, identifies each file's cell from the
 config stored in it, and writes into the output directory:
   fig01_hysteresis.{png,pdf}, fig06..fig14_<case>_{outputs,errors,control}.{png,pdf},
-  table1.{md,csv,tex}, table_2x2.{md,csv}, claims.{md,json}, REPRODUCTION.md.
+  table1.{md,csv,tex}, table_2x2.{md,csv}, replicas.csv, claims.{md,json}, REPRODUCTION.md.
 It never simulates. Errors in the inputs give one line on stderr and exit status 2.
 """
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import List, Optional
 import numpy as np
 
 from . import APPROXIMATORS, CONTROLLERS, Collection, ReportError, atomic_write_text, collect, cfg_get
+from .replicas import STABLE_THRESHOLD, check_threshold
 
 DEFAULT_INPUT = "experiments/reproduce"
 PROG = "it2exp-report"
@@ -29,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--errata", default="reports/ERRATA.md",
                    help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)")
     p.add_argument("--no-figures", action="store_true", help="write tables and claims only")
+    p.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
+                   help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
+                        f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
     return p
 
 
@@ -87,22 +91,25 @@ def _sources(coll: Collection) -> List[str]:
     return lines
 
 
-def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None) -> dict:
+def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
+        stable_threshold: float = STABLE_THRESHOLD) -> dict:
     """Build the whole report; returns what was written. Raises ReportError on bad inputs."""
     from . import claims as claims_mod
-    from . import markdown, table1
+    from . import markdown, replicas, table1
 
+    threshold = check_threshold(stable_threshold)
     coll = collect(paths)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     notes = _grid_notes(coll)
+    reps = replicas.write_replicas(coll, out, threshold)
     figs = []
     if figures:
         from . import figures as figures_mod
-        figs = figures_mod.write_figures(coll, out, backlash_fn=backlash_fn)
+        figs = figures_mod.write_figures(coll, out, backlash_fn=backlash_fn, reps=reps["replicas"])
         if not any(f["number"] == 1 for f in figs):
             notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
-    tables = table1.write_tables(coll, out)
+    tables = table1.write_tables(coll, out, reps["replicas"])
     cl = claims_mod.write_claims(coll, out)
     notes += consistency_notes(coll)
     text = markdown.reproduction_markdown(
@@ -110,10 +117,11 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None) -> 
         table1_md=(out / "table1.md").read_text(encoding="utf-8"),
         table_2x2_md=(out / "table_2x2.md").read_text(encoding="utf-8"),
         claims_md=(out / "claims.md").read_text(encoding="utf-8"),
+        replicas_md=reps["markdown"], replicas=list(reps["replicas"].values()),
         figures=figs, sources=_sources(coll),
         errata_path=errata_path, notes=notes)
     atomic_write_text(out / "REPRODUCTION.md", text)
-    return {"collection": coll, "figures": figs, "tables": tables, "claims": cl,
+    return {"collection": coll, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
             "reproduction": out / "REPRODUCTION.md", "notes": notes}
 
 
@@ -129,7 +137,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = _parser().parse_args(argv)
     paths = args.paths or [DEFAULT_INPUT]
     try:
-        result = run(paths, args.out, args.errata, figures=not args.no_figures)
+        result = run(paths, args.out, args.errata, figures=not args.no_figures,
+                     stable_threshold=args.stable_threshold)
     except ReportError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

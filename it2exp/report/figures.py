@@ -5,6 +5,11 @@ from the trace file's root attributes. Type-1 and type-2 are the paper compariso
 (see `it2exp.report.PAIR`). Uses matplotlib's object API (no pyplot, no GUI backend).
 Each figure is written as PNG and PDF, each atomically (temporary file + rename); the PDF
 carries no creation date, so reruns on the same traces give the same files.
+
+A stable cell (see `replicas`) is drawn as its lowest-seed ok run, with the range over its
+runs as a band when they differ visibly. An erratic cell is drawn as the pointwise median
+over its ok replicas with their pointwise p5-p95 band: one replica of such a loop is one
+sample, and the median with its band is what any machine reproduces.
 """
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ from matplotlib.figure import Figure
 
 from . import PAIR, SIDES, Cell, Collection
 from . import paper_values
+from .replicas import BAND, ERRATIC
 
 STYLE = {
     "reference": dict(color="black", linestyle="--", linewidth=1.2),
@@ -129,6 +135,16 @@ def _envelope(cell: Cell, kind: str, i: int):
     return runs[0].t, lo, hi
 
 
+def _median_band(cell: Cell, kind: str, i: int):
+    """(t, median, p5, p95) pointwise over the ok replicas, or None when fewer than two share a grid."""
+    runs = cell.ok_runs
+    if len(runs) < 2 or any(r.t.shape != runs[0].t.shape for r in runs):
+        return None
+    stack = np.stack([_finite(_series(r, kind)[:, i]) for r in runs])
+    lo, hi = np.nanpercentile(stack, BAND, axis=0)
+    return runs[0].t, np.nanmedian(stack, axis=0), lo, hi
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "case"
 
@@ -143,7 +159,7 @@ def figure_numbers(case: Optional[int]):
 
 
 def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: str,
-                 zoom_first_second: bool) -> Figure:
+                 zoom_first_second: bool, erratic: Dict[str, bool]) -> Figure:
     """m stacked panels over 0..horizon; with `zoom_first_second`, a side panel per row for t in [0, 1]."""
     ref_cell = cells.get("type-2") or cells.get("type-1")
     m = ref_cell.m
@@ -166,6 +182,16 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
             cell = cells.get(side)
             if cell is None:
                 ax.plot([], [], label=LABEL[side] + " (no traces)", **STYLE[side])
+                continue
+            spread = _median_band(cell, kind, i) if erratic.get(side) else None
+            if spread is not None:
+                t, med, lo, hi = spread
+                label = (LABEL[side] + f" † erratic: median of {len(cell.ok_runs)} ok replicas"
+                         + (f" ({cell.n_diverged} diverged)" if cell.n_diverged else ""))
+                for target in targets:
+                    target.plot(t, med, label=label, **STYLE[side])
+                    target.fill_between(t, lo, hi, color=STYLE[side]["color"], alpha=0.2, linewidth=0,
+                                        label=f"{side}: p{BAND[0]:g}-p{BAND[1]:g} band")
                 continue
             rep = cell.representative()
             label = LABEL[side] + ("" if rep.ok else " (diverged)")
@@ -221,8 +247,9 @@ def _zoom_first_second(ax, cells: Dict[str, Cell], i: int, first: bool) -> None:
     ax.tick_params(labelsize=7)
 
 
-def pair_figures(coll: Collection, out_dir) -> List[dict]:
-    """Figs. 6-8, 9-11, 12-14 (and the same for any other case found): type-1 vs type-2."""
+def pair_figures(coll: Collection, out_dir, reps: Optional[dict] = None) -> List[dict]:
+    """Figs. 6-8, 9-11, 12-14 (and the same for any other case found): type-1 vs type-2.
+    `reps`: the cells' `replicas.Replicas` by cell key (none: every cell drawn as stable)."""
     out = Path(out_dir)
     written = []
     for case_name in coll.case_names():
@@ -231,6 +258,8 @@ def pair_figures(coll: Collection, out_dir) -> List[dict]:
         if not cells:
             continue
         case = next(iter(cells.values())).case
+        erratic = {s: (reps or {}).get(c.key) is not None and reps[c.key].klass == ERRATIC
+                   for s, c in cells.items()}
         numbers = figure_numbers(case)
         for k, kind in enumerate(KINDS):
             ref = cells.get("type-2") or cells.get("type-1")
@@ -242,16 +271,17 @@ def pair_figures(coll: Collection, out_dir) -> List[dict]:
             title = f"{head} ({case_name}): {caption}"
             stem = (f"fig{numbers[k]:02d}_{_slug(case_name)}_{kind}" if numbers
                     else f"fig_{_slug(case_name)}_{kind}")
-            fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1))
+            fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), erratic=erratic)
             paths = _save(fig, out, stem)
             written.append({"number": numbers[k] if numbers else None, "title": title, **paths})
     return written
 
 
-def write_figures(coll: Collection, out_dir, backlash_fn: Optional[Callable] = None) -> List[dict]:
+def write_figures(coll: Collection, out_dir, backlash_fn: Optional[Callable] = None,
+                  reps: Optional[dict] = None) -> List[dict]:
     figs = []
     f1 = fig01_hysteresis(out_dir, backlash_fn)
     if f1 is not None:
         figs.append(f1)
-    figs += pair_figures(coll, out_dir)
+    figs += pair_figures(coll, out_dir, reps)
     return figs

@@ -1,41 +1,100 @@
-"""CI guard on the committed reproduction: re-measured IAE/IAU against reports/table_2x2.csv.
+"""CI guard on the committed reproduction: fresh replicas of the 12 cells against reports/replicas.csv.
 
-The committed table holds each cell's numbers rounded to 3 decimals (table1.py). A fresh
-run of the same code and config must land within half a unit of that rounding plus a
-relative 1e-4 (room for last-bit differences between machines, far below any change of
-the method): a code change that moves a number by more fails the guard.
+reports/replicas.csv holds, per cell, its class and, per metric (IAE_i, IAU_i), the median,
+p5, p95, min, max and relative spread over the committed replicas (x(0) moved by 1e-12 per
+seed, see `replicas`). A fresh set of replicas, on any machine or with another 1e-12 draw,
+is checked cell by cell:
+
+  - stable cell (its replicas agreed to the stable threshold): no fresh replica may diverge,
+    and every fresh median must lie within STABLE_FACTOR x the committed spread, plus one unit
+    of the last significant digit replicas.csv prints, of the committed median (relative).
+    The committed spread is what a 1e-12 move of x(0) does; another machine's last-bit
+    differences are such a move, so twice the spread covers them, while a change of the
+    method that moves a number by more fails.
+  - erratic cell: one run is a sample, so only its distribution is guarded. The fresh median
+    (over the ok replicas) must lie in the committed [p5, p95]: for R >= 32 replicas of the
+    same distribution, the sample median sits within ~0.1 of the population's 50th percentile
+    in quantile, far inside p5-p95. The fresh share of diverged replicas must lie in the
+    exact (Clopper-Pearson) DIVERGED_CONFIDENCE binomial interval of the committed share.
 """
 from __future__ import annotations
 
 import csv
 import math
 from pathlib import Path
+from typing import Dict, Mapping, Tuple
+
+from scipy.stats import binomtest
+
+from .replicas import ERRATIC, STATS, supported_digits
 
 METRICS = ("IAE1", "IAE2", "IAU1", "IAU2")
-ABS_TOL = 5e-4  # half a unit of the table's 3rd decimal
-REL_TOL = 1e-4
+STABLE_FACTOR = 2.0
+DIVERGED_CONFIDENCE = 0.99
+
+Key = Tuple[str, str, str]
 
 
-def load_committed(path) -> dict[tuple[str, str, str], dict[str, float]]:
-    """{(case, approximator, controller): {metric: value or nan when no run was ok}}."""
+def _float(text: str) -> float:
+    return float(text) if text not in ("", "—") else math.nan
+
+
+def load_committed(path) -> Dict[Key, dict]:
+    """{(case, approximator, controller): {class, runs, diverged, metrics: {metric: {stat: value}}}}."""
     with open(Path(path), newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    return {(r["case"], r["approximator"], r["controller"]):
-            {k: float(r[k]) if r[k] not in ("", "—") else math.nan for k in METRICS} for r in rows}
+    out = {}
+    for r in rows:
+        metrics = {m: {s: _float(r[f"{m}_{s}"]) for s in STATS + ("spread",)} for m in METRICS}
+        out[(r["case"], r["approximator"], r["controller"])] = {
+            "class": r["class"], "runs": int(r["runs"]), "diverged": int(r["diverged"]), "metrics": metrics}
+    return out
 
 
-def violations(measured, committed, abs_tol: float = ABS_TOL, rel_tol: float = REL_TOL) -> list[str]:
-    """Every cell/metric where `measured` leaves the tolerance band around `committed`."""
+def stable_tolerance(spread: float) -> float:
+    """Relative tolerance of a stable cell's median: STABLE_FACTOR x spread + a unit of the last
+    significant digit replicas.csv prints for that spread (it was rounded to it)."""
+    return STABLE_FACTOR * spread + 10.0 ** (1 - supported_digits(spread))
+
+
+def diverged_interval(diverged: int, runs: int) -> Tuple[float, float]:
+    ci = binomtest(diverged, runs).proportion_ci(confidence_level=DIVERGED_CONFIDENCE, method="exact")
+    return float(ci.low), float(ci.high)
+
+
+def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> list[str]:
+    """Every cell/metric where the fresh replicas (`replicas.Replicas` by key) leave the committed
+    cell's band; the empty list when the guard passes."""
     out = []
-    for cell in sorted(set(committed) | set(measured)):
-        if cell not in measured or cell not in committed:
-            out.append(f"{'/'.join(cell)}: present in only one of measured and committed")
+    for key in sorted(set(committed) | set(fresh)):
+        name = "/".join(key)
+        if key not in fresh or key not in committed:
+            out.append(f"{name}: present in only one of fresh and committed")
             continue
-        for key in METRICS:
-            ours, ref = measured[cell][key], committed[cell][key]
-            if math.isnan(ref) or math.isnan(ours):
-                if math.isnan(ref) != math.isnan(ours):
-                    out.append(f"{'/'.join(cell)} {key}: measured {ours}, committed {ref} (divergence changed)")
-            elif abs(ours - ref) > abs_tol + rel_tol * abs(ref):
-                out.append(f"{'/'.join(cell)} {key}: measured {ours:.6g}, committed {ref:.6g}")
+        ref, new = committed[key], fresh[key]
+        erratic = ref["class"] == ERRATIC
+        share = new.diverged / new.runs
+        if erratic:
+            lo, hi = diverged_interval(ref["diverged"], ref["runs"])
+            if not lo <= share <= hi:
+                out.append(f"{name}: {new.diverged}/{new.runs} replicas diverged, outside the "
+                           f"{DIVERGED_CONFIDENCE:g} interval [{lo:.3g}, {hi:.3g}] of the committed "
+                           f"{ref['diverged']}/{ref['runs']}")
+        elif new.diverged:
+            out.append(f"{name}: {new.diverged}/{new.runs} replicas diverged; the committed stable cell had none")
+        for metric in METRICS:
+            c, ours = ref["metrics"][metric], new.metrics[metric]["median"]
+            if math.isnan(c["median"]) or math.isnan(ours):
+                if math.isnan(c["median"]) != math.isnan(ours):
+                    out.append(f"{name} {metric}: fresh median {ours}, committed {c['median']} "
+                               "(no ok replica in one of them)")
+            elif erratic:
+                if not c["p5"] <= ours <= c["p95"]:
+                    out.append(f"{name} {metric}: fresh median {ours:.6g} outside the committed "
+                               f"p5-p95 [{c['p5']:.6g}, {c['p95']:.6g}] (erratic)")
+            else:
+                tol = stable_tolerance(c["spread"])
+                if abs(ours - c["median"]) > tol * abs(c["median"]):
+                    out.append(f"{name} {metric}: fresh median {ours:.10g}, committed {c['median']:.10g} "
+                               f"(stable, relative tolerance {tol:.2g})")
     return out

@@ -50,9 +50,34 @@ def _rel(target, start) -> str:
     return Path(os.path.relpath(Path(target).resolve(), Path(start).resolve())).as_posix()
 
 
+def _exactness(replicas: list) -> List[str]:
+    """Which numbers are exact and which are distribution summaries, and why."""
+    by = {k: [r for r in replicas if r.klass == k] for k in ("stable", "erratic", "single")}
+    runs = sorted({r.runs for r in replicas})
+    lines = [
+        "Every cell was run as " + (f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}")
+        + " replicas: seeds whose x(0) is moved by N(0, (1e-12)^2) (`perturbation=replicas`). A change "
+        "of that size is what another CPU makes of the same code (vector width, libm, BLAS kernel), so "
+        "the replicas show what any machine can get.",
+        "",
+        f"- **Exact** ({len(by['stable'])} stable cells): the replicas agree to better than the threshold "
+        "in every IAE/IAU, so the median printed is what every replica gives to the printed digits "
+        "(up to the rounding of a value on the boundary of its last digit), on this machine or another.",
+        f"- **Distribution summaries** ({len(by['erratic'])} erratic cells, marked †): the loop amplifies a "
+        "last-bit difference to O(1), or some replicas diverge. One run is one sample of a distribution; "
+        "the table prints its median, the p5-p95 band, and the ok replicas, with no more digits than the "
+        "band supports. Another machine gives other samples, but their median falls in that band.",
+    ]
+    if by["single"]:
+        lines.append(f"- **Not measured** ({len(by['single'])} cells with one run): exact only on this machine.")
+    return lines + [""]
+
+
 def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_md: str,
-                          figures: List[dict], sources: List[str], errata_path, notes: List[str]) -> str:
-    """REPRODUCTION.md from its template. `figures`: dicts with keys number, title, png, pdf."""
+                          figures: List[dict], sources: List[str], errata_path, notes: List[str],
+                          replicas_md: str = "", replicas: Optional[list] = None) -> str:
+    """REPRODUCTION.md from its template. `figures`: dicts with keys number, title, png, pdf;
+    `replicas`: the cells' `replicas.Replicas`, `replicas_md` their table."""
     errata_link = _rel(errata_path, out_dir)
     parts = [
         "# Reproduction of Mousavi, Ranjbar-Sahraei & Noroozi, Section 5",
@@ -68,8 +93,9 @@ def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_
         "```",
         "",
         "It installs `.venv/` if needed, simulates the 12 cells (cases 1-3 x approximator "
-        "{it2, type1} x controller {iait2f, baseline}) into `experiments/reproduce/`, and runs "
-        "the report. The report alone (it never simulates) is:",
+        "{it2, type1} x controller {iait2f, baseline}), each as `REPRO_REPLICAS` (default 32) replicas "
+        "with x(0) moved by 1e-12, into `experiments/reproduce/`, and runs the report. The report "
+        "alone (it never simulates) is:",
         "",
         "```",
         "it2exp-report experiments/reproduce --out reports/",
@@ -88,6 +114,8 @@ def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_
     ]
     if notes:
         parts += ["## Notes on this run of the report", ""] + [f"- {n}" for n in notes] + [""]
+    if replicas:
+        parts += ["## Which numbers are exact: replicas", ""] + _exactness(replicas) + [replicas_md, ""]
     parts += ["## Table 1, ours beside the paper's", "", table1_md, ""]
     parts += ["## Figures", ""]
     if figures:

@@ -1,12 +1,18 @@
 """Table 1 (ours beside the paper's) and the full 2x2 tables (approximator x controller).
 
-Values are the mean over a cell's `ok` runs of the per-run attributes the runner stored
-(`IAE` (m,), `IAU` (m,), `IAE_mean`, `IAU_mean`, `RMSE`, `max_err_last5`). Diverged runs
-are left out of the mean and counted in the "runs ok" column.
+Values are the median over a cell's `ok` runs (its replicas, see `replicas`) of the per-run
+attributes the runner stored (`IAE` (m,), `IAU` (m,), `IAE_mean`, `IAU_mean`, `RMSE`,
+`max_err_last5`). Diverged runs are left out of the median and counted in the "runs ok" column.
+
+Stable cells (replicas agree to the stable threshold) print the median as their value.
+Erratic cells print the median marked with ERRATIC_MARK, its p5-p95 band over the replicas,
+and no more decimals than the band's width supports (`replicas.band_decimals`): their last
+digit is at the order of the band, as one sample of such a loop is no better than that.
 
 Rounding (fixed, so reruns on the same traces give byte-identical files): measured values
-to VALUE_DECIMALS = 3 decimal places, ratios ours/paper to RATIO_DECIMALS = 2 decimal
-places, the paper's values exactly as printed.
+to VALUE_DECIMALS = 3 decimal places (fewer for erratic cells), ratios ours/paper to
+RATIO_DECIMALS = 2 decimal places (fewer where the value has fewer significant digits),
+the paper's values exactly as printed.
 """
 from __future__ import annotations
 
@@ -17,14 +23,19 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from . import PAIR, SIDES, APPROXIMATORS, CONTROLLERS, Collection, atomic_write_text
-from . import paper_values
+from . import paper_values, replicas as replicas_mod
 from .markdown import MISSING_MD, MISSING_TEX, csv_text, md_table, tex_escape
 
 VALUE_DECIMALS = 3
 RATIO_DECIMALS = 2
 SIDE_LABEL = {"type-1": "Type-1", "type-2": "Type-2"}
-ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places, ratios ours/paper "
-                 f"to {RATIO_DECIMALS}; paper values as printed.")
+ERRATIC_MARK = "†"
+ERRATIC_MARK_TEX = "$^\\dagger$"
+ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places (erratic cells: to the order "
+                 f"of their p5-p95 band), ratios ours/paper to {RATIO_DECIMALS}; paper values as printed.")
+ERRATIC_NOTE = (f"{ERRATIC_MARK} erratic cell: its replicas (x(0) moved by ~1e-12) disagree by more than "
+                "the stable threshold, or some diverged; the value is their median, [p5, p95] their band, "
+                "and the runs column counts the ok replicas.")
 
 
 def fmt(x: Optional[float], decimals: int = VALUE_DECIMALS) -> str:
@@ -43,6 +54,36 @@ def ratio(ours: Optional[float], paper: Optional[float]) -> Optional[float]:
     return ours / paper
 
 
+def ratio_decimals(value_decimals: int, paper: Optional[float]) -> int:
+    """Decimals of ours/paper that carry no more relative precision than ours printed with
+    `value_decimals`: a unit 10^-d of ours is 10^-d / paper of the ratio."""
+    if value_decimals >= VALUE_DECIMALS or not paper:
+        return RATIO_DECIMALS
+    return int(min(RATIO_DECIMALS, max(0, value_decimals + math.floor(math.log10(abs(paper))))))
+
+
+def value_text(v: dict, mark: str = ERRATIC_MARK) -> str:
+    """A measured value for Markdown/TeX: the median, and for an erratic cell its mark and band."""
+    text = fmt(v["ours"], v["decimals"])
+    if text and v["band"] is not None:
+        lo, hi = (fmt(b, v["decimals"]) for b in v["band"])
+        text += f"{mark} [{lo}, {hi}]"
+    return text
+
+
+def _measured(cell, klass: Optional[str], samples: Optional[np.ndarray]) -> dict:
+    """{ours, decimals, band} of one column from the cell's ok-run samples (None: no value)."""
+    if cell is None or samples is None or not len(samples):
+        return {"ours": None, "decimals": VALUE_DECIMALS, "band": None}
+    d = replicas_mod.display(samples, klass, VALUE_DECIMALS)
+    return {"ours": d["median"], "decimals": d["decimals"], "band": d["band"]}
+
+
+def _klass(reps: dict, cell) -> Optional[str]:
+    rep = reps.get(cell.key) if cell is not None else None
+    return rep.klass if rep is not None else None
+
+
 def metric_columns(m: int) -> List[str]:
     return [f"IAE{i + 1}" for i in range(m)] + [f"IAU{i + 1}" for i in range(m)]
 
@@ -57,8 +98,9 @@ def _pair_m(coll: Collection) -> int:
 
 
 # --------------------------------------------------------------------------- Table 1
-def table1_rows(coll: Collection) -> List[dict]:
-    """One dict per (case, side): ours, paper (printed), ratio per metric column; raw floats."""
+def table1_rows(coll: Collection, reps: dict) -> List[dict]:
+    """One dict per (case, side): ours (median, decimals, band), paper (printed), ratio per metric
+    column; raw floats. `reps`: the cells' `replicas.Replicas` by cell key."""
     m = _pair_m(coll)
     cols = metric_columns(m)
     cases = sorted(set(paper_values.CASES) | set(coll.case_numbers()))
@@ -66,16 +108,16 @@ def table1_rows(coll: Collection) -> List[dict]:
     for case in cases:
         for side in SIDES:
             cell = coll.side(case, side)
-            row = {"case": case, "side": side, "cell": cell, "values": {}}
+            klass = _klass(reps, cell)
+            row = {"case": case, "side": side, "cell": cell, "klass": klass, "values": {}}
             for col in cols:
                 kind, i = _split(col)
-                ours = None
-                if cell is not None and cell.ok_runs and i < cell.m:
-                    ours = float(cell.table_metric(kind)[i])
+                samples = cell.table_metric_runs(kind)[:, i] if cell is not None and i < cell.m else None
+                v = _measured(cell, klass, samples)
                 paper = paper_values.value(case, side, col)
-                row["values"][col] = {"ours": ours, "paper": paper,
-                                      "paper_printed": paper_values.printed(case, side, col),
-                                      "ratio": ratio(ours, paper)}
+                v.update(paper=paper, paper_printed=paper_values.printed(case, side, col),
+                         ratio=ratio(v["ours"], paper), ratio_decimals=ratio_decimals(v["decimals"], paper))
+                row["values"][col] = v
             rows.append(row)
     return rows
 
@@ -86,44 +128,64 @@ def _runs_text(cell) -> Optional[str]:
     return f"{len(cell.ok_runs)}/{len(cell.runs)}"
 
 
+def _band_csv(v: dict) -> List[str]:
+    if v["band"] is None:
+        return ["", ""]
+    return [fmt(b, v["decimals"]) for b in v["band"]]
+
+
+def _share(cell) -> str:
+    return "" if cell is None or not cell.runs else f"{cell.n_diverged / len(cell.runs):.4g}"
+
+
 def table1_csv(rows: List[dict]) -> str:
     cols = list(rows[0]["values"]) if rows else []
-    headers = ["case", "controller", "approximator_kind", "controller_kind", "runs_ok", "runs_total"]
+    headers = ["case", "controller", "approximator_kind", "controller_kind", "runs_ok", "runs_total",
+               "class", "diverged_share"]
     for col in cols:
-        headers += [col, f"{col}_paper", f"{col}_ratio"]
+        headers += [col, f"{col}_p5", f"{col}_p95", f"{col}_paper", f"{col}_ratio"]
     body = []
     for r in rows:
         cell = r["cell"]
         approx, ctrl = PAIR[r["side"]]
         line = [r["case"], SIDE_LABEL[r["side"]], approx, ctrl,
-                "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs)]
+                "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs),
+                r["klass"] or "", _share(cell)]
         for col in cols:
             v = r["values"][col]
-            line += [fmt(v["ours"]), v["paper_printed"] or "", fmt(v["ratio"], RATIO_DECIMALS)]
+            line += [fmt(v["ours"], v["decimals"])] + _band_csv(v) + [
+                v["paper_printed"] or "", fmt(v["ratio"], v["ratio_decimals"])]
         body.append(line)
     return csv_text(headers, body)
 
 
 def table1_markdown(rows: List[dict], reading: str = "integral") -> str:
     cols = list(rows[0]["values"]) if rows else []
-    headers = ["Case", "Controller", "Runs ok"]
+    headers = ["Case", "Controller", "Runs ok", "Replicas"]
     for col in cols:
         headers += [f"{col} ours", f"{col} paper", f"{col} ours/paper"]
     body = []
     for r in rows:
-        line = [str(r["case"]), SIDE_LABEL[r["side"]], _runs_text(r["cell"]) or MISSING_MD]
+        line = [str(r["case"]), SIDE_LABEL[r["side"]], _runs_text(r["cell"]) or MISSING_MD,
+                _klass_text(r["klass"]) or MISSING_MD]
         for col in cols:
             v = r["values"][col]
-            line += [fmt(v["ours"]) or MISSING_MD, v["paper_printed"] or MISSING_MD,
-                     fmt(v["ratio"], RATIO_DECIMALS) or MISSING_MD]
+            line += [value_text(v) or MISSING_MD, v["paper_printed"] or MISSING_MD,
+                     fmt(v["ratio"], v["ratio_decimals"]) or MISSING_MD]
         body.append(line)
-    text = md_table(headers, body, ["l", "l", "r"] + ["r"] * (3 * len(cols)))
+    text = md_table(headers, body, ["l", "l", "r", "l"] + ["r"] * (3 * len(cols)))
+    if any(r["klass"] == replicas_mod.ERRATIC for r in rows):
+        text += "\n" + ERRATIC_NOTE + "\n"
     text += ("\nType-1 = approximator `type1` + controller `baseline` (our reading of [24]); "
-             "Type-2 = approximator `it2` + controller `iait2f`. Ours = mean over the ok runs of "
+             "Type-2 = approximator `it2` + controller `iait2f`. Ours = median over the ok runs of "
              f"the per-run IAE/IAU stored in `traces.h5`, in the `{reading}` reading (config "
              "`errata.metric`, errata item 8: integral over the run, or its time mean). "
              + ROUNDING_NOTE + "\n")
     return text
+
+
+def _klass_text(klass: Optional[str]) -> Optional[str]:
+    return f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass
 
 
 def table1_latex(rows: List[dict]) -> str:
@@ -131,6 +193,7 @@ def table1_latex(rows: List[dict]) -> str:
     n = len(cols)
     lines = ["% Generated by it2exp-report from traces.h5; do not edit. Needs \\usepackage{booktabs}.",
              f"% {ROUNDING_NOTE}",
+             f"% {ERRATIC_NOTE}".replace(ERRATIC_MARK, "dagger:"),
              "\\begin{tabular}{llr" + "rrr" * n + "}",
              "\\toprule"]
     head = ["Case", "Controller", "Runs ok"]
@@ -148,8 +211,8 @@ def table1_latex(rows: List[dict]) -> str:
         line = [str(r["case"]), SIDE_LABEL[r["side"]], tex_escape(_runs_text(r["cell"]) or MISSING_TEX)]
         for col in cols:
             v = r["values"][col]
-            line += [fmt(v["ours"]) or MISSING_TEX, v["paper_printed"] or MISSING_TEX,
-                     fmt(v["ratio"], RATIO_DECIMALS) or MISSING_TEX]
+            line += [value_text(v, ERRATIC_MARK_TEX) or MISSING_TEX, v["paper_printed"] or MISSING_TEX,
+                     fmt(v["ratio"], v["ratio_decimals"]) or MISSING_TEX]
         lines.append(" & ".join(line) + " \\\\")
     lines += ["\\bottomrule", "\\end{tabular}", ""]
     return "\n".join(lines)
@@ -194,17 +257,19 @@ def _2x2_cols(coll: Collection) -> List[tuple]:
     return cols
 
 
-def _2x2_values(cell, cols: List[tuple]) -> Dict[str, Optional[float]]:
+def _2x2_values(cell, klass: Optional[str], cols: List[tuple]) -> Dict[str, dict]:
+    """Per column {ours, decimals, band} over the cell's ok runs (RMSE and max_err_last5 too)."""
     out = {}
     for col, attr, i in cols:
         if cell is None or not cell.ok_runs or (i is not None and i >= cell.m):
-            out[col] = None
+            samples = None
         elif attr in ("IAE", "IAU"):
-            out[col] = float(cell.table_metric(attr)[i])
+            samples = cell.table_metric_runs(attr)[:, i]
         elif i is None:
-            out[col] = cell.scalar_mean(attr)
+            samples = cell.scalar_runs(attr)
         else:
-            out[col] = float(cell.metric_mean(attr)[i])
+            samples = cell.metric_runs(attr)[:, i]
+        out[col] = _measured(cell, klass, samples)
     return out
 
 
@@ -212,50 +277,66 @@ def _readings(coll: Collection) -> str:
     return ", ".join(sorted({c.metric_reading for c in coll.cells.values()})) or "integral"
 
 
-def table_2x2_csv(coll: Collection) -> str:
+def table_2x2_csv(coll: Collection, reps: dict) -> str:
     cols = _2x2_cols(coll)
-    headers = ["case", "approximator", "controller", "paper_pair", "runs_ok", "runs_total"] + [c[0] for c in cols]
+    headers = ["case", "approximator", "controller", "paper_pair", "runs_ok", "runs_total", "class",
+               "diverged_share"]
+    for c in cols:
+        headers += [c[0], f"{c[0]}_p5", f"{c[0]}_p95"]
     body = []
     for r in table_2x2_rows(coll):
         cell = r["cell"]
-        vals = _2x2_values(cell, cols)
-        body.append([r["case"], r["approximator"], r["controller"],
-                     SIDE_LABEL.get(r["side"], ""),
-                     "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs)]
-                    + [fmt(vals[c[0]]) for c in cols])
+        klass = _klass(reps, cell)
+        vals = _2x2_values(cell, klass, cols)
+        line = [r["case"], r["approximator"], r["controller"], SIDE_LABEL.get(r["side"], ""),
+                "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs),
+                klass or "", _share(cell)]
+        for c in cols:
+            v = vals[c[0]]
+            line += [fmt(v["ours"], v["decimals"])] + _band_csv(v)
+        body.append(line)
     return csv_text(headers, body)
 
 
-def table_2x2_markdown(coll: Collection) -> str:
+def table_2x2_markdown(coll: Collection, reps: dict) -> str:
     cols = _2x2_cols(coll)
     rows = table_2x2_rows(coll)
     parts = []
+    erratic = False
     for case_name in coll.case_names():
         parts.append(f"### {case_name}\n")
         body = []
         for r in (r for r in rows if r["case"] == case_name):
             cell = r["cell"]
-            vals = _2x2_values(cell, cols)
+            klass = _klass(reps, cell)
+            erratic |= klass == replicas_mod.ERRATIC
+            vals = _2x2_values(cell, klass, cols)
             body.append([f"`{r['approximator']}`", f"`{r['controller']}`",
-                         SIDE_LABEL.get(r["side"], ""), _runs_text(cell) or MISSING_MD]
-                        + [fmt(vals[c[0]]) or MISSING_MD for c in cols])
-        parts.append(md_table(["approximator", "controller", "paper pair", "runs ok"] + [c[0] for c in cols],
-                              body, ["l", "l", "l", "r"] + ["r"] * len(cols)))
-    parts.append(f"Mean over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(coll)}` "
-                 f"reading (config `errata.metric`). Values rounded to {VALUE_DECIMALS} decimal places.\n")
+                         SIDE_LABEL.get(r["side"], ""), _runs_text(cell) or MISSING_MD,
+                         _klass_text(klass) or MISSING_MD]
+                        + [value_text(vals[c[0]]) or MISSING_MD for c in cols])
+        parts.append(md_table(["approximator", "controller", "paper pair", "runs ok", "replicas"]
+                              + [c[0] for c in cols], body, ["l", "l", "l", "r", "l"] + ["r"] * len(cols)))
+    if erratic:
+        parts.append(ERRATIC_NOTE + "\n")
+    parts.append(f"Median over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(coll)}` "
+                 f"reading (config `errata.metric`). Values rounded to {VALUE_DECIMALS} decimal places "
+                 "(erratic cells: to the order of their p5-p95 band).\n")
     return "\n".join(parts)
 
 
 # --------------------------------------------------------------------------- write
-def write_tables(coll: Collection, out_dir) -> Dict[str, Path]:
+def write_tables(coll: Collection, out_dir, reps: Optional[dict] = None) -> Dict[str, Path]:
+    """Table 1 and the 2x2 tables; `reps` the cells' replica classes (classified here if None)."""
     out = Path(out_dir)
-    rows = table1_rows(coll)
+    reps = replicas_mod.classify_all(coll) if reps is None else reps
+    rows = table1_rows(coll, reps)
     files = {
         "table1.md": table1_markdown(rows, _readings(coll)),
         "table1.csv": table1_csv(rows),
         "table1.tex": table1_latex(rows),
-        "table_2x2.md": table_2x2_markdown(coll),
-        "table_2x2.csv": table_2x2_csv(coll),
+        "table_2x2.md": table_2x2_markdown(coll, reps),
+        "table_2x2.csv": table_2x2_csv(coll, reps),
     }
     written = {}
     for name, text in files.items():

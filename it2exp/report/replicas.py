@@ -1,0 +1,193 @@
+"""Replicas: how much each cell's numbers move when x(0) moves by a last-bit amount.
+
+`make reproduce` runs every cell as R seeds with `perturbation=replicas`, which moves x(0)
+by N(0, (1e-12)^2) per seed. A loop that contracts gives R numbers that agree to ~1e-12
+relative; a loop on the edge of divergence amplifies the move to O(1) within seconds
+(reports/FINDINGS.md), and then no single run is *the* number: another CPU (vector width,
+libm, BLAS kernel) is such a move. So each cell is classified:
+
+  - stable:  no replica diverged and every metric's relative spread
+             (max - min) / |median| over the replicas is below the threshold
+             (STABLE_THRESHOLD = 1e-3 unless `it2exp-report --stable-threshold` says otherwise);
+  - erratic: a larger spread, or some replica diverged;
+  - single:  one run only, so its sensitivity was not measured.
+
+The classified metrics are IAE_i and IAU_i (Table 1's columns) in the config's reading.
+Statistics are over the ok replicas: median, p5, p95 (numpy's linear interpolation), min, max.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import Cell, Collection, ReportError, atomic_write_text
+from .markdown import MISSING_MD, csv_text, md_table
+
+STABLE_THRESHOLD = 1e-3
+STABLE, ERRATIC, SINGLE = "stable", "erratic", "single"
+BAND = (5.0, 95.0)  # percentiles of the band printed for erratic cells
+# significant digits written to replicas.csv: those the spread supports, within these bounds
+MIN_DIGITS, MAX_DIGITS = 2, 10
+STATS = ("median", "p5", "p95", "min", "max")
+
+
+def metric_columns(m: int) -> List[str]:
+    return [f"IAE{i + 1}" for i in range(m)] + [f"IAU{i + 1}" for i in range(m)]
+
+
+def relative_spread(values: np.ndarray) -> float:
+    """(max - min) / |median|; 0 for identical values, inf when the median is 0 but they differ."""
+    values = np.asarray(values, float)
+    if values.size == 0:
+        return math.nan
+    width = float(np.max(values) - np.min(values))
+    if width == 0.0:
+        return 0.0
+    med = abs(float(np.median(values)))
+    return width / med if med > 0 else math.inf
+
+
+def summary(values: np.ndarray) -> Dict[str, float]:
+    """median, p5, p95, min, max and the relative spread of `values` (NaN for none)."""
+    values = np.asarray(values, float)
+    if values.size == 0:
+        return {k: math.nan for k in STATS + ("spread",)}
+    p5, p95 = np.percentile(values, BAND)
+    return {"median": float(np.median(values)), "p5": float(p5), "p95": float(p95),
+            "min": float(np.min(values)), "max": float(np.max(values)), "spread": relative_spread(values)}
+
+
+@dataclass
+class Replicas:
+    """One cell's replica statistics and its class."""
+    key: Tuple[str, str, str]  # (case name, approximator, controller)
+    klass: str
+    runs: int
+    diverged: int
+    metrics: Dict[str, Dict[str, float]]  # column -> summary()
+
+    @property
+    def diverged_share(self) -> float:
+        return self.diverged / self.runs if self.runs else math.nan
+
+    @property
+    def spread(self) -> float:
+        """The largest metric spread (NaN when no replica is ok)."""
+        spreads = [s["spread"] for s in self.metrics.values() if not math.isnan(s["spread"])]
+        return max(spreads) if spreads else math.nan
+
+
+def classify(cell: Cell, threshold: float = STABLE_THRESHOLD) -> Replicas:
+    cols = metric_columns(cell.m)
+    metrics = {}
+    for kind in ("IAE", "IAU"):
+        samples = cell.table_metric_runs(kind)  # (ok runs, m)
+        for i in range(cell.m):
+            metrics[f"{kind}{i + 1}"] = summary(samples[:, i])
+    if cell.n_diverged or any(not metrics[c]["spread"] < threshold for c in cols):
+        klass = ERRATIC
+    elif len(cell.runs) < 2:
+        klass = SINGLE
+    else:
+        klass = STABLE
+    return Replicas(cell.key, klass, len(cell.runs), cell.n_diverged, metrics)
+
+
+def classify_all(coll: Collection, threshold: float = STABLE_THRESHOLD) -> Dict[Tuple[str, str, str], Replicas]:
+    return {key: classify(cell, threshold) for key, cell in coll.cells.items()}
+
+
+def check_threshold(value) -> float:
+    """The stable threshold as a float > 0, else ReportError naming the option."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ReportError(f"stable-threshold: must be a number > 0, got {value!r}") from None
+    if not x > 0 or math.isinf(x):
+        raise ReportError(f"stable-threshold: must be a finite number > 0, got {value!r}")
+    return x
+
+
+# --------------------------------------------------------------------------- printing
+def supported_digits(spread: float) -> int:
+    """Significant digits a relative spread supports: 1 + floor(-log10 spread), in [MIN, MAX]."""
+    if math.isnan(spread) or math.isinf(spread):
+        return MIN_DIGITS
+    if spread == 0.0:
+        return MAX_DIGITS
+    return int(min(MAX_DIGITS, max(MIN_DIGITS, 1 + math.floor(-math.log10(spread)))))
+
+
+def band_decimals(p5: float, p95: float, at_most: int) -> int:
+    """Decimals an erratic value may print with: its last digit at the order of the p5-p95 width."""
+    width = p95 - p5
+    if not width > 0 or math.isinf(width):
+        return at_most
+    return int(min(at_most, max(0, -math.floor(math.log10(width)))))
+
+
+def _sig(x: float, digits: int) -> str:
+    if math.isnan(x):
+        return ""
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}g}"
+
+
+def replicas_csv(reps: Sequence[Replicas]) -> str:
+    cols = metric_columns(max((len(r.metrics) // 2 for r in reps), default=2))
+    headers = ["case", "approximator", "controller", "class", "runs", "diverged", "diverged_share"]
+    for col in cols:
+        headers += [f"{col}_{s}" for s in STATS + ("spread",)]
+    body = []
+    for r in reps:
+        line = list(r.key) + [r.klass, r.runs, r.diverged, f"{r.diverged_share:.4g}"]
+        for col in cols:
+            s = r.metrics.get(col)
+            if s is None:
+                line += [""] * (len(STATS) + 1)
+                continue
+            digits = supported_digits(s["spread"])
+            line += [_sig(s[k], digits) for k in STATS] + [_sig(s["spread"], 2)]
+        body.append(line)
+    return csv_text(headers, body)
+
+
+def replicas_markdown(reps: Sequence[Replicas], threshold: float) -> str:
+    head = ["case", "approximator", "controller", "class", "largest spread", "spread IAE", "spread IAU",
+            "diverged"]
+    body = []
+    for r in reps:
+        by_kind = {k: [s["spread"] for c, s in r.metrics.items() if c.startswith(k)] for k in ("IAE", "IAU")}
+        body.append([r.key[0], f"`{r.key[1]}`", f"`{r.key[2]}`", f"**{r.klass}**",
+                     _sig(r.spread, 2) or MISSING_MD]
+                    + [", ".join(_sig(v, 2) or MISSING_MD for v in by_kind[k]) for k in ("IAE", "IAU")]
+                    + [f"{r.diverged}/{r.runs}"])
+    text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r"])
+    text += (f"\nSpread = (max - min) / |median| of a metric over a cell's ok replicas. **stable**: no "
+             f"replica diverged and every IAE/IAU spread below {threshold:g}; **erratic**: otherwise; "
+             "**single**: one run, sensitivity not measured. Machine-readable, with each metric's "
+             "median, p5, p95, min and max: `replicas.csv`.\n")
+    return text
+
+
+def write_replicas(coll: Collection, out_dir, threshold: float = STABLE_THRESHOLD) -> Dict[str, object]:
+    reps = sorted(classify_all(coll, threshold).values(), key=lambda r: r.key)
+    out = Path(out_dir)
+    atomic_write_text(out / "replicas.csv", replicas_csv(reps))
+    return {"replicas.csv": out / "replicas.csv", "markdown": replicas_markdown(reps, threshold),
+            "replicas": {r.key: r for r in reps}}
+
+
+def display(values: np.ndarray, klass: Optional[str], decimals: int) -> Dict[str, object]:
+    """How a cell's column prints: stable/single, the median at `decimals`; erratic, the median
+    and its p5-p95 band at the decimals the band supports (see band_decimals)."""
+    s = summary(values)
+    if klass != ERRATIC or math.isnan(s["median"]):
+        return {"median": s["median"], "decimals": decimals, "band": None}
+    return {"median": s["median"], "decimals": band_decimals(s["p5"], s["p95"], decimals),
+            "band": (s["p5"], s["p95"])}
