@@ -328,5 +328,5 @@ def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
     t, med, lo, hi = figures._median_band(coll.get(1, "type1", "baseline"), "errors", 0)
     assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.03], [0.012], [0.048]], T.size, axis=1))
     figs = figures.pair_figures(coll, tmp_path / "out", replicas_of(tmp_path / "r"))
-    assert [f["number"] for f in figs] == [6, 7, 8, 9, 10, 11]
+    assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
     assert all(f["png"].stat().st_size > 1000 for f in figs)
