@@ -11,6 +11,7 @@ STAMP := $(VENV)/.installed
 # REPRO_REPLICAS seeds with x(0) moved by 1e-12 (conf/perturbation/replicas.yaml); the report
 # classifies a cell stable or erratic from their spread (reports/replicas.csv).
 REPRO_DIR ?= experiments/reproduce
+REPRO_OUT ?= reports
 REPRO_REPLICAS ?= 32
 # The cells run two at a time (joblib, one per core); REPRO_LAUNCHER=basic runs them in turn.
 REPRO_LAUNCHER ?= joblib
@@ -20,7 +21,7 @@ SWEEP_LAUNCHER ?= joblib
 SWEEP_SEEDS ?= 4
 SWEEP_ARGS ?=
 
-.PHONY: install reproduce check-replicas test bench sweep clean
+.PHONY: install reproduce reproduce-check check-replicas test bench sweep clean
 
 install: $(STAMP)
 
@@ -43,7 +44,22 @@ reproduce: check-replicas $(STAMP)
 	    experiment=case1,case2,case3 approximator=it2,type1 controller=iait2f,baseline \
 	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(REPRO_DIR) \
 	    'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}' $(REPRO_ARGS)
-	$(VENV)/bin/it2exp-report $(REPRO_DIR) --out reports
+	$(VENV)/bin/it2exp-report $(REPRO_DIR) --out $(REPRO_OUT)
+
+# `make reproduce-check`: the CI check of IAE/IAU on this machine. Fresh replicas of the 12
+# cells (seeds REPRO_CHECK_SEED0.., another 1e-12 draw of x(0) than the committed seeds
+# 0..REPRO_REPLICAS-1) into REPRO_CHECK_DIR, checked against reports/replicas.csv and
+# reports/claims.json (it2exp/report/guard.py); reports/ is not touched.
+REPRO_CHECK_DIR ?= experiments/reproduce-check
+REPRO_CHECK_SEED0 ?= 1000
+reproduce-check: check-replicas $(STAMP)
+	$(RUN) --multirun hydra/launcher=$(REPRO_LAUNCHER) \
+	    experiment=case1,case2,case3 approximator=it2,type1 controller=iait2f,baseline \
+	    'seeds=['"$$(seq -s, $(REPRO_CHECK_SEED0) $$(($(REPRO_CHECK_SEED0) + $(REPRO_REPLICAS) - 1)))"']' \
+	    perturbation=replicas hydra.sweep.dir=$(REPRO_CHECK_DIR) \
+	    'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}' $(REPRO_ARGS)
+	$(VENV)/bin/it2exp-report guard $(REPRO_CHECK_DIR) --committed $(REPRO_OUT)/replicas.csv \
+	    --claims $(REPRO_OUT)/claims.json
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

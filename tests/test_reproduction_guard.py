@@ -330,3 +330,18 @@ def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
     figs = figures.pair_figures(coll, tmp_path / "out", replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
     assert all(f["png"].stat().st_size > 1000 for f in figs)
+
+
+def test_guard_command_passes_on_the_same_replicas_and_fails_on_a_moved_stable_number(tmp_path, capsys):
+    fake_reproduce(tmp_path / "a")
+    out = tmp_path / "reports"
+    assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
+    committed = ["--committed", str(out / "replicas.csv"), "--claims", str(out / "claims.json")]
+    capsys.readouterr()
+    assert cli.main(["guard", str(tmp_path / "a")] + committed) == 0
+    assert "all within their committed bands" in capsys.readouterr().out
+    fake_reproduce(tmp_path / "b", stable_scale=1.001)
+    assert cli.main(["guard", str(tmp_path / "b")] + committed) == 1
+    printed = capsys.readouterr().out.splitlines()
+    assert sum(line.startswith("case1/it2/iait2f IA") for line in printed) == 4
+    assert printed[-1].endswith(f"{len(printed) - 1} violations")

@@ -16,17 +16,25 @@ is checked cell by cell:
     same distribution, the sample median sits within ~0.1 of the population's 50th percentile
     in quantile, far inside p5-p95. The fresh share of diverged replicas must lie in the
     exact (Clopper-Pearson) DIVERGED_CONFIDENCE binomial interval of the committed share.
+
+`it2exp-report guard FRESH_DIR [--committed reports/replicas.csv] [--claims reports/claims.json]`
+runs the check on the trace files below FRESH_DIR (`make reproduce-check` writes them), and
+compares the fresh claim verdicts with the committed ones: exit 0 if all hold, 1 if not.
 """
 from __future__ import annotations
 
+import argparse
 import csv
+import json
 import math
+import sys
 from pathlib import Path
-from typing import Dict, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 from scipy.stats import binomtest
 
-from .replicas import ERRATIC, STATS, supported_digits
+from . import ReportError, collect
+from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
 METRICS = ("IAE1", "IAE2", "IAU1", "IAU2")
 STABLE_FACTOR = 2.0
@@ -98,3 +106,40 @@ def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> li
                     out.append(f"{name} {metric}: fresh median {ours:.10g}, committed {c['median']:.10g} "
                                f"(stable, relative tolerance {tol:.2g})")
     return out
+
+
+def claim_changes(fresh: List[dict], committed: List[dict]) -> list[str]:
+    """Every claim whose fresh verdict differs from the committed one."""
+    old = {c["id"]: c["verdict"] for c in committed}
+    new = {c["id"]: c["verdict"] for c in fresh}
+    return [f"claim {k}: fresh verdict {new.get(k, 'missing')!r}, committed {old.get(k, 'missing')!r}"
+            for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+
+
+PROG = "it2exp-report guard"
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    from . import claims as claims_mod
+
+    p = argparse.ArgumentParser(prog=PROG, description="Check fresh replicas against the committed ones.")
+    p.add_argument("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas")
+    p.add_argument("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv")
+    p.add_argument("--claims", default="reports/claims.json",
+                   help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")
+    args = p.parse_args(argv)
+    try:
+        committed = load_committed(args.committed)
+        coll = collect(args.paths)
+        found = violations(classify_all(coll), committed)
+        if args.claims:
+            committed_claims = json.loads(Path(args.claims).read_text(encoding="utf-8"))
+            found += claim_changes(claims_mod.evaluate(coll), committed_claims)
+    except (ReportError, OSError, KeyError, ValueError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    for line in found:
+        print(line)
+    print(f"{PROG}: {len(coll.cells)} cells against {args.committed}: "
+          + (f"{len(found)} violations" if found else "all within their committed bands"))
+    return 1 if found else 0
