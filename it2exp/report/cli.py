@@ -102,7 +102,7 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     notes = _grid_notes(coll)
-    reps = replicas.write_replicas(coll, out, threshold)
+    reps = replicas.write_replicas(coll, out, threshold, table1.VALUE_DECIMALS)
     figs = []
     if figures:
         from . import figures as figures_mod

@@ -61,8 +61,9 @@ def _exactness(replicas: list) -> List[str]:
         "the replicas show what any machine can get.",
         "",
         f"- **Exact** ({len(by['stable'])} stable cells): the replicas agree to better than the threshold "
-        "in every IAE/IAU, so the median printed is what every replica gives to the printed digits "
-        "(up to the rounding of a value on the boundary of its last digit), on this machine or another.",
+        "in every IAE/IAU, so the median printed is what every replica gives to the printed digits, on "
+        "this machine or another, except where the replica table's last column names a metric whose "
+        "replicas differ in the last printed digit (there that digit may differ by one).",
         f"- **Distribution summaries** ({len(by['erratic'])} erratic cells, marked †): the loop amplifies a "
         "last-bit difference to O(1), or some replicas diverge. One run is one sample of a distribution; "
         "the table prints its median, the p5-p95 band, and the ok replicas, with no more digits than the "

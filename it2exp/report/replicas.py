@@ -131,11 +131,25 @@ def band_decimals(p5: float, p95: float, at_most: int) -> int:
 
 
 def _sig(x: float, digits: int) -> str:
+    """x to `digits` significant digits (exponent notation, as for the spreads)."""
     if math.isnan(x):
         return ""
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
     return f"{x:.{digits}g}"
+
+
+def _plain(x: float, digits: int) -> str:
+    """x to `digits` significant digits in positional notation (950, not 9.5e+02)."""
+    if math.isnan(x) or math.isinf(x) or x == 0.0:
+        return _sig(x, digits)
+    decimals = max(0, digits - 1 - math.floor(math.log10(abs(x))))
+    return f"{round(x, digits - 1 - math.floor(math.log10(abs(x)))) + 0.0:.{decimals}f}"
+
+
+def _prints_alike(s: Dict[str, float], decimals: int) -> bool:
+    """Whether every replica prints the same at `decimals` (its min and max round alike)."""
+    return f"{round(s['min'], decimals) + 0.0:.{decimals}f}" == f"{round(s['max'], decimals) + 0.0:.{decimals}f}"
 
 
 def replicas_csv(reps: Sequence[Replicas]) -> str:
@@ -152,34 +166,43 @@ def replicas_csv(reps: Sequence[Replicas]) -> str:
                 line += [""] * (len(STATS) + 1)
                 continue
             digits = supported_digits(s["spread"])
-            line += [_sig(s[k], digits) for k in STATS] + [_sig(s["spread"], 2)]
+            line += [_plain(s[k], digits) for k in STATS] + [_sig(s["spread"], 2)]
         body.append(line)
     return csv_text(headers, body)
 
 
-def replicas_markdown(reps: Sequence[Replicas], threshold: float) -> str:
+def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int) -> str:
+    """The replica table; `decimals`: those the tables print a stable value with."""
     head = ["case", "approximator", "controller", "class", "largest spread", "spread IAE", "spread IAU",
-            "diverged"]
+            "diverged", f"replicas print alike at {decimals} decimals"]
     body = []
     for r in reps:
         by_kind = {k: [s["spread"] for c, s in r.metrics.items() if c.startswith(k)] for k in ("IAE", "IAU")}
+        if r.klass == ERRATIC:
+            alike = MISSING_MD
+        else:
+            differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
+            alike = "all" if not differ else "all but " + ", ".join(differ)
         body.append([r.key[0], f"`{r.key[1]}`", f"`{r.key[2]}`", f"**{r.klass}**",
                      _sig(r.spread, 2) or MISSING_MD]
                     + [", ".join(_sig(v, 2) or MISSING_MD for v in by_kind[k]) for k in ("IAE", "IAU")]
-                    + [f"{r.diverged}/{r.runs}"])
-    text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r"])
+                    + [f"{r.diverged}/{r.runs}", alike])
+    text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r", "l"])
     text += (f"\nSpread = (max - min) / |median| of a metric over a cell's ok replicas. **stable**: no "
              f"replica diverged and every IAE/IAU spread below {threshold:g}; **erratic**: otherwise; "
-             "**single**: one run, sensitivity not measured. Machine-readable, with each metric's "
-             "median, p5, p95, min and max: `replicas.csv`.\n")
+             "**single**: one run, sensitivity not measured. The last column names a stable cell's metrics "
+             "whose replicas differ in the last printed digit: there the median printed may differ in "
+             "that digit on another machine. Machine-readable, with each metric's median, p5, p95, min "
+             "and max to the significant digits its spread supports: `replicas.csv`.\n")
     return text
 
 
-def write_replicas(coll: Collection, out_dir, threshold: float = STABLE_THRESHOLD) -> Dict[str, object]:
+def write_replicas(coll: Collection, out_dir, threshold: float = STABLE_THRESHOLD,
+                   decimals: int = 3) -> Dict[str, object]:
     reps = sorted(classify_all(coll, threshold).values(), key=lambda r: r.key)
     out = Path(out_dir)
     atomic_write_text(out / "replicas.csv", replicas_csv(reps))
-    return {"replicas.csv": out / "replicas.csv", "markdown": replicas_markdown(reps, threshold),
+    return {"replicas.csv": out / "replicas.csv", "markdown": replicas_markdown(reps, threshold, decimals),
             "replicas": {r.key: r for r in reps}}
 
 
