@@ -281,7 +281,7 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert two[("case2", "it2", "baseline")]["class"] == "erratic"
     replicas = {(r["case"], r["approximator"], r["controller"]): r for r in _csv(out / "replicas.csv")}
     assert replicas[ERRATIC_CELL]["IAE1_median"] == "30" and replicas[ERRATIC_CELL]["class"] == "erratic"
-    assert replicas[STABLE_CELL]["IAU1_median"] == "128.274"
+    assert replicas[STABLE_CELL]["IAU1_median"] == "128.2740000"  # identical replicas: 10 significant digits
     text = (out / "REPRODUCTION.md").read_text()
     assert "## Which numbers are exact: replicas" in text and "**Exact** (1 stable cells)" in text
 
