@@ -6,8 +6,9 @@ from the trace file's root attributes. Type-1 and type-2 are the paper compariso
 Each figure is written as PNG and PDF, each atomically (temporary file + rename); the PDF
 carries no creation date, so reruns on the same traces give the same files.
 
-A stable cell (see `replicas`) is drawn as its lowest-seed ok run, with the range over its
-runs as a band when they differ visibly. An erratic cell is drawn as the pointwise median
+A stable cell (see `replicas`) is drawn as its lowest-seed ok run: its replicas agree to the
+stable threshold, so a band would be invisible. An unclassified cell with several runs also
+gets the range over its runs as a band. An erratic cell is drawn as the pointwise median
 over its ok replicas with their pointwise p5-p95 band: one replica of such a loop is one
 sample, and the median with its band is what any machine reproduces.
 """
@@ -24,7 +25,7 @@ from matplotlib.figure import Figure
 
 from . import PAIR, SIDES, Cell, Collection
 from . import paper_values
-from .replicas import BAND, ERRATIC
+from .replicas import BAND, ERRATIC, STABLE
 
 STYLE = {
     "reference": dict(color="black", linestyle="--", linewidth=1.2),
@@ -159,7 +160,7 @@ def figure_numbers(case: Optional[int]):
 
 
 def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: str,
-                 zoom_first_second: bool, erratic: Dict[str, bool]) -> Figure:
+                 zoom_first_second: bool, classes: Dict[str, Optional[str]]) -> Figure:
     """m stacked panels over 0..horizon; with `zoom_first_second`, a side panel per row for t in [0, 1]."""
     ref_cell = cells.get("type-2") or cells.get("type-1")
     m = ref_cell.m
@@ -183,7 +184,7 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
             if cell is None:
                 ax.plot([], [], label=LABEL[side] + " (no traces)", **STYLE[side])
                 continue
-            spread = _median_band(cell, kind, i) if erratic.get(side) else None
+            spread = _median_band(cell, kind, i) if classes.get(side) == ERRATIC else None
             if spread is not None:
                 t, med, lo, hi = spread
                 label = (LABEL[side] + f" † erratic: median of {len(cell.ok_runs)} ok replicas"
@@ -197,7 +198,7 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
             label = LABEL[side] + ("" if rep.ok else " (diverged)")
             for target in targets:
                 target.plot(rep.t, _finite(_series(rep, kind)[:, i]), label=label, **STYLE[side])
-                env = _envelope(cell, kind, i)
+                env = None if classes.get(side) == STABLE else _envelope(cell, kind, i)
                 if env is not None:
                     target.fill_between(env[0], env[1], env[2], color=STYLE[side]["color"], alpha=0.15,
                                         linewidth=0, label=f"{side}: range over {len(cell.ok_runs)} runs")
@@ -258,8 +259,7 @@ def pair_figures(coll: Collection, out_dir, reps: Optional[dict] = None) -> List
         if not cells:
             continue
         case = next(iter(cells.values())).case
-        erratic = {s: (reps or {}).get(c.key) is not None and reps[c.key].klass == ERRATIC
-                   for s, c in cells.items()}
+        classes = {s: reps[c.key].klass if reps and c.key in reps else None for s, c in cells.items()}
         numbers = figure_numbers(case)
         for k, kind in enumerate(KINDS):
             ref = cells.get("type-2") or cells.get("type-1")
@@ -271,7 +271,7 @@ def pair_figures(coll: Collection, out_dir, reps: Optional[dict] = None) -> List
             title = f"{head} ({case_name}): {caption}"
             stem = (f"fig{numbers[k]:02d}_{_slug(case_name)}_{kind}" if numbers
                     else f"fig_{_slug(case_name)}_{kind}")
-            fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), erratic=erratic)
+            fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), classes=classes)
             paths = _save(fig, out, stem)
             written.append({"number": numbers[k] if numbers else None, "title": title, **paths})
     return written
