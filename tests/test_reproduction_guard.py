@@ -269,10 +269,13 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     rows = {(r["case"], r["controller"]): r for r in _csv(out / "table1.csv")}
     t2, t1 = rows[("1", "Type-2")], rows[("1", "Type-1")]
     assert (t2["class"], t2["IAE1"], t2["IAE1_p5"], t2["IAU2"]) == ("stable", "2.425", "", "39.848")
-    # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide supports no decimal
+    # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
     assert (t1["class"], t1["IAE1"], t1["IAE1_p5"], t1["IAE1_p95"]) == ("erratic", "30", "12", "48")
-    # IAE2 48..52: band [48.2, 51.8], 3.6 wide: no decimal either; ratio to the paper's 0.19: 263
-    assert (t1["IAE2"], t1["IAE2_p5"], t1["IAE2_p95"], t1["IAE2_ratio"]) == ("50", "48", "52", "263")
+    # IAE2 48..52: band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
+    # a unit 0.1 of 50.0 is 0.5 of the ratio)
+    assert (t1["IAE2"], t1["IAE2_p5"], t1["IAE2_p95"], t1["IAE2_ratio"]) == ("50.0", "48.2", "51.8", "263")
+    # IAU1 539..579: band [541, 577], 36 wide: no decimal
+    assert (t1["IAU1"], t1["IAU1_p5"], t1["IAU1_p95"]) == ("559", "541", "577")
     md = (out / "table1.md").read_text()
     assert "| 30† [12, 48] |" in md and "erratic †" in md and "2.425 |" in md
     assert "30$^\\dagger$ [12, 48]" in (out / "table1.tex").read_text()
@@ -345,3 +348,13 @@ def test_guard_command_passes_on_the_same_replicas_and_fails_on_a_moved_stable_n
     printed = capsys.readouterr().out.splitlines()
     assert sum(line.startswith("case1/it2/iait2f IA") for line in printed) == 4
     assert printed[-1].endswith(f"{len(printed) - 1} violations")
+
+
+def test_erratic_digits_follow_the_band_width_and_replicas_csv_digits_the_spread():
+    from it2exp.report.table1 import fmt
+    # a band [13, 1467] is 1454 wide, 1500 to two significant digits: rounded to hundreds
+    assert replicas_mod.band_decimals(13.0, 1467.0, 3) == -2
+    assert (fmt(953.0, -2), fmt(13.0, -2), fmt(1467.0, -2)) == ("1000", "0", "1500")
+    assert replicas_mod.band_decimals(0.41, 0.43, 3) == 3  # 0.020 wide: capped at the tables' 3
+    # a relative spread of 3.1e-6 supports 1 + 5 = 6 significant digits; 0 the most, 0.8 the fewest
+    assert [replicas_mod.supported_digits(s) for s in (3.1e-6, 0.0, 0.8)] == [6, 10, 2]

@@ -102,6 +102,11 @@ def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_
         "it2exp-report experiments/reproduce --out reports/",
         "```",
         "",
+        "`make reproduce-check` checks the committed numbers on another machine: fresh replicas "
+        "(another 1e-12 draw of x(0)), compared with `replicas.csv` and `claims.json` by "
+        "`it2exp-report guard` (stable cells to a little above their replica spread, erratic cells "
+        "by their distribution; it2exp/report/guard.py).",
+        "",
         "The paper comparison pairs, our reading of \"the type-1 controller of [24]\" "
         f"(errata item 9, see [ERRATA.md]({errata_link})):",
         "",

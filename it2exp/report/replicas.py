@@ -123,11 +123,12 @@ def supported_digits(spread: float) -> int:
 
 
 def band_decimals(p5: float, p95: float, at_most: int) -> int:
-    """Decimals an erratic value may print with: its last digit at the order of the p5-p95 width."""
+    """Decimals an erratic value may print with (negative: rounded to tens, hundreds, ...): the
+    last digit of the p5-p95 width to two significant digits, at most `at_most`."""
     width = p95 - p5
     if not width > 0 or math.isinf(width):
         return at_most
-    return int(min(at_most, max(0, -math.floor(math.log10(width)))))
+    return int(min(at_most, 1 - math.floor(math.log10(width))))
 
 
 def _sig(x: float, digits: int) -> str:

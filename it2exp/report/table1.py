@@ -6,8 +6,9 @@ attributes the runner stored (`IAE` (m,), `IAU` (m,), `IAE_mean`, `IAU_mean`, `R
 
 Stable cells (replicas agree to the stable threshold) print the median as their value.
 Erratic cells print the median marked with ERRATIC_MARK, its p5-p95 band over the replicas,
-and no more decimals than the band's width supports (`replicas.band_decimals`): their last
-digit is at the order of the band, as one sample of such a loop is no better than that.
+and no more digits than the band's width supports (`replicas.band_decimals`): their last
+digit is that of the band's width to two significant digits, as one sample of such a loop is
+no better than that.
 
 Rounding (fixed, so reruns on the same traces give byte-identical files): measured values
 to VALUE_DECIMALS = 3 decimal places (fewer for erratic cells), ratios ours/paper to
@@ -31,21 +32,22 @@ RATIO_DECIMALS = 2
 SIDE_LABEL = {"type-1": "Type-1", "type-2": "Type-2"}
 ERRATIC_MARK = "†"
 ERRATIC_MARK_TEX = "$^\\dagger$"
-ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places (erratic cells: to the order "
-                 f"of their p5-p95 band), ratios ours/paper to {RATIO_DECIMALS}; paper values as printed.")
+ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places (erratic cells: to the last "
+                 f"digit of their p5-p95 band's width to 2 significant digits), ratios ours/paper to {RATIO_DECIMALS}; paper values as printed.")
 ERRATIC_NOTE = (f"{ERRATIC_MARK} erratic cell: its replicas (x(0) moved by ~1e-12) disagree by more than "
                 "the stable threshold, or some diverged; the value is their median, [p5, p95] their band, "
                 "and the runs column counts the ok replicas.")
 
 
 def fmt(x: Optional[float], decimals: int = VALUE_DECIMALS) -> str:
-    """Fixed-decimal text; '' for a missing value (None/NaN), 'inf'/'-inf' for infinities."""
+    """Fixed-decimal text (negative decimals: rounded to tens, hundreds, ...); '' for a missing
+    value (None/NaN), 'inf'/'-inf' for infinities."""
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return ""
     x = float(x)
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
-    return f"{round(x, decimals) + 0.0:.{decimals}f}"
+    return f"{round(x, decimals) + 0.0:.{max(decimals, 0)}f}"
 
 
 def ratio(ours: Optional[float], paper: Optional[float]) -> Optional[float]:
@@ -321,7 +323,7 @@ def table_2x2_markdown(coll: Collection, reps: dict) -> str:
         parts.append(ERRATIC_NOTE + "\n")
     parts.append(f"Median over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(coll)}` "
                  f"reading (config `errata.metric`). Values rounded to {VALUE_DECIMALS} decimal places "
-                 "(erratic cells: to the order of their p5-p95 band).\n")
+                 "(erratic cells: to the last digit of their p5-p95 band's width to 2 significant digits).\n")
     return "\n".join(parts)
 
 
