@@ -278,11 +278,6 @@ class Cell:
             mean = self.metric_runs(kind) / span
         return mean
 
-    def table_metric(self, kind: str) -> np.ndarray:
-        """IAE or IAU (m,): the median over ok runs (robust to an erratic replica), NaN if none is ok."""
-        runs = self.table_metric_runs(kind)
-        return np.median(runs, axis=0) if len(runs) else np.full(self.m, np.nan)
-
     def scalar_runs(self, name: str) -> np.ndarray:
         return np.array([r.scalar_attr(name) for r in self.ok_runs], dtype=float)
 

@@ -54,11 +54,13 @@ def _exactness(replicas: list) -> List[str]:
     """Which numbers are exact and which are distribution summaries, and why."""
     by = {k: [r for r in replicas if r.klass == k] for k in ("stable", "erratic", "single")}
     runs = sorted({r.runs for r in replicas})
+    moves = sorted({r.x0_move for r in replicas if r.runs > 1})
     lines = [
         "Every cell was run as " + (f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}")
-        + " replicas: seeds whose x(0) is moved by N(0, (1e-12)^2) (`perturbation=replicas`). A change "
-        "of that size is what another CPU makes of the same code (vector width, libm, BLAS kernel), so "
-        "the replicas show what any machine can get.",
+        + " replicas: seeds whose x(0) is moved by N(0, s^2), s = " + ", ".join(f"{m:g}" for m in moves)
+        + " (`perturbation=replicas`: 1e-12). Such a move stands in for what another CPU makes of the "
+        "same code (last-bit differences of vector width, libm, BLAS kernel): a loop that amplifies "
+        "the one amplifies the other, so the replicas show what any machine can get.",
         "",
         f"- **Exact** ({len(by['stable'])} stable cells): the replicas agree to better than the threshold "
         "in every IAE/IAU, so the median printed is what every replica gives to the printed digits, on "
@@ -67,10 +69,14 @@ def _exactness(replicas: list) -> List[str]:
         f"- **Distribution summaries** ({len(by['erratic'])} erratic cells, marked †): the loop amplifies a "
         "last-bit difference to O(1), or some replicas diverge. One run is one sample of a distribution; "
         "the table prints its median, the p5-p95 band, and the ok replicas, with no more digits than the "
-        "band supports. Another machine gives other samples, but their median falls in that band.",
+        "band supports. Another machine gives other samples, and their median is expected in that band "
+        "(what `make reproduce-check` checks).",
     ]
     if by["single"]:
         lines.append(f"- **Not measured** ({len(by['single'])} cells with one run): exact only on this machine.")
+    if 0.0 in moves:
+        lines.append("- Cells whose replicas were not moved (plant.x0_noise_std = 0) repeat one computation: "
+                     "their agreement says nothing about their sensitivity.")
     return lines + [""]
 
 

@@ -24,7 +24,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import Cell, Collection, ReportError, atomic_write_text
+from . import Cell, Collection, ReportError, atomic_write_text, cfg_get
 from .markdown import MISSING_MD, csv_text, md_table
 
 STABLE_THRESHOLD = 1e-3
@@ -69,6 +69,7 @@ class Replicas:
     runs: int
     diverged: int
     metrics: Dict[str, Dict[str, float]]  # column -> summary()
+    x0_move: float = 0.0  # the config's plant.x0_noise_std: how far each replica's x(0) moved
 
     @property
     def diverged_share(self) -> float:
@@ -94,7 +95,8 @@ def classify(cell: Cell, threshold: float = STABLE_THRESHOLD) -> Replicas:
         klass = SINGLE
     else:
         klass = STABLE
-    return Replicas(cell.key, klass, len(cell.runs), cell.n_diverged, metrics)
+    return Replicas(cell.key, klass, len(cell.runs), cell.n_diverged, metrics,
+                    float(cfg_get(cell.config, "plant.x0_noise_std", 0.0) or 0.0))
 
 
 def classify_all(coll: Collection, threshold: float = STABLE_THRESHOLD) -> Dict[Tuple[str, str, str], Replicas]:
