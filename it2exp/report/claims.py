@@ -510,8 +510,12 @@ CLAIMS: List[Claim] = [
 
 
 # --------------------------------------------------------------------------- output
+# 4, not more: the stable cells' replicas agree to ~1e-5 relative (reports/replicas.csv), so a
+# 5th or 6th digit of claims.json could differ on another machine; the verdicts use full precision
+JSON_DIGITS = 4
+
 def _clean(x):
-    """JSON-safe, rounded (6 significant digits) copy of a number / array / str."""
+    """JSON-safe, rounded (JSON_DIGITS significant digits) copy of a number / array / str."""
     if isinstance(x, (np.ndarray, list, tuple)):
         return [_clean(v) for v in np.asarray(x, dtype=object).ravel().tolist()]
     if isinstance(x, (bool, np.bool_)):
@@ -524,7 +528,7 @@ def _clean(x):
             return "nan"
         if math.isinf(x):
             return "inf" if x > 0 else "-inf"
-        return float(f"{x:.6g}")
+        return float(f"{x:.{JSON_DIGITS}g}")
     return x
 
 
