@@ -50,9 +50,41 @@ def _rel(target, start) -> str:
     return Path(os.path.relpath(Path(target).resolve(), Path(start).resolve())).as_posix()
 
 
+def _exactness(replicas: list) -> List[str]:
+    """Which numbers are exact and which are distribution summaries, and why."""
+    by = {k: [r for r in replicas if r.klass == k] for k in ("stable", "erratic", "single")}
+    runs = sorted({r.runs for r in replicas})
+    moves = sorted({r.x0_move for r in replicas if r.runs > 1})
+    lines = [
+        "Every cell was run as " + (f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}")
+        + " replicas: seeds whose x(0) is moved by N(0, s^2), s = " + ", ".join(f"{m:g}" for m in moves)
+        + " (`perturbation=replicas`: 1e-12). Such a move stands in for what another CPU makes of the "
+        "same code (last-bit differences of vector width, libm, BLAS kernel): a loop that amplifies "
+        "the one amplifies the other, so the replicas show what any machine can get.",
+        "",
+        f"- **Exact** ({len(by['stable'])} stable cells): the replicas agree to better than the threshold "
+        "in every IAE/IAU, so the median printed is what every replica gives to the printed digits, on "
+        "this machine or another, except where the replica table's last column names a metric whose "
+        "replicas differ in the last printed digit (there that digit may differ by one).",
+        f"- **Distribution summaries** ({len(by['erratic'])} erratic cells, marked †): the loop amplifies a "
+        "last-bit difference to O(1), or some replicas diverge. One run is one sample of a distribution; "
+        "the table prints its median, the p5-p95 band, and the ok replicas, with no more digits than the "
+        "band supports. Another machine gives other samples, and their median is expected in that band "
+        "(what `make reproduce-check` checks).",
+    ]
+    if by["single"]:
+        lines.append(f"- **Not measured** ({len(by['single'])} cells with one run): exact only on this machine.")
+    if 0.0 in moves:
+        lines.append("- Cells whose replicas were not moved (plant.x0_noise_std = 0) repeat one computation: "
+                     "their agreement says nothing about their sensitivity.")
+    return lines + [""]
+
+
 def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_md: str,
-                          figures: List[dict], sources: List[str], errata_path, notes: List[str]) -> str:
-    """REPRODUCTION.md from its template. `figures`: dicts with keys number, title, png, pdf."""
+                          figures: List[dict], sources: List[str], errata_path, notes: List[str],
+                          replicas_md: str = "", replicas: Optional[list] = None) -> str:
+    """REPRODUCTION.md from its template. `figures`: dicts with keys number, title, png, pdf;
+    `replicas`: the cells' `replicas.Replicas`, `replicas_md` their table."""
     errata_link = _rel(errata_path, out_dir)
     parts = [
         "# Reproduction of Mousavi, Ranjbar-Sahraei & Noroozi, Section 5",
@@ -68,12 +100,18 @@ def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_
         "```",
         "",
         "It installs `.venv/` if needed, simulates the 12 cells (cases 1-3 x approximator "
-        "{it2, type1} x controller {iait2f, baseline}) into `experiments/reproduce/`, and runs "
-        "the report. The report alone (it never simulates) is:",
+        "{it2, type1} x controller {iait2f, baseline}), each as `REPRO_REPLICAS` (default 32) replicas "
+        "with x(0) moved by 1e-12, into `experiments/reproduce/`, and runs the report. The report "
+        "alone (it never simulates) is:",
         "",
         "```",
         "it2exp-report experiments/reproduce --out reports/",
         "```",
+        "",
+        "`make reproduce-check` checks the committed numbers on another machine: fresh replicas "
+        "(another 1e-12 draw of x(0)), compared with `replicas.csv` and `claims.json` by "
+        "`it2exp-report guard` (stable cells to a little above their replica spread, erratic cells "
+        "by their distribution; it2exp/report/guard.py).",
         "",
         "The paper comparison pairs, our reading of \"the type-1 controller of [24]\" "
         f"(errata item 9, see [ERRATA.md]({errata_link})):",
@@ -88,6 +126,8 @@ def reproduction_markdown(*, out_dir, table1_md: str, table_2x2_md: str, claims_
     ]
     if notes:
         parts += ["## Notes on this run of the report", ""] + [f"- {n}" for n in notes] + [""]
+    if replicas:
+        parts += ["## Which numbers are exact: replicas", ""] + _exactness(replicas) + [replicas_md, ""]
     parts += ["## Table 1, ours beside the paper's", "", table1_md, ""]
     parts += ["## Figures", ""]
     if figures:
