@@ -13,7 +13,7 @@ Here:
   and, with the constants below set to the committed run, the fresh replicas against the
   committed reports/replicas.csv and reports/claims.json.
 
-The simulations take their engine, horizon and number of replicas from the constants below.
+The simulations take their horizon and number of replicas from the constants below.
 """
 import csv
 import io
@@ -37,9 +37,8 @@ from it2exp.report.guard import (DIVERGED_CONFIDENCE, STABLE_FACTOR, load_commit
                                  violations)
 from it2exp.traces import config_hash, write_meta, write_run
 
-ENGINE = "numpy"   # sim.engine of every simulation here
-HORIZON = 2.0      # s; None: the committed configs' horizon (what reports/ was made with)
-REPLICAS = 8       # replicas per cell (make reproduce: REPRO_REPLICAS, 32)
+HORIZON = None     # s; None: the committed configs' horizon (what reports/ was made with)
+REPLICAS = 32      # replicas per cell (make reproduce: REPRO_REPLICAS, 32)
 FRESH_SEED = 1000  # a fresh set's first seed: another 1e-12 draw of x(0) than seeds 0..REPLICAS-1
 WORKERS = 2
 CHANGE = 1.01      # the 1 % change of the method the guard must catch
@@ -56,7 +55,7 @@ committed_only = pytest.mark.skipif(
 def _compose(cell, change):
     case, approximator, controller = cell
     cfg = compose([f"experiment={case}", f"approximator={approximator}", f"controller={controller}",
-                   "perturbation=replicas", f"sim.engine={ENGINE}"]
+                   "perturbation=replicas"]
                   + ([] if HORIZON is None else [f"sim.horizon={HORIZON}"]))
     if change == "gamma1":
         cfg.controller.gamma1 = CHANGE * cfg.controller.gamma1
@@ -318,7 +317,7 @@ def test_make_refuses_fewer_than_one_replica_before_anything_runs(value):
 
 
 def test_the_replicas_perturbation_moves_x0_of_every_seed_by_about_1e12():
-    cfg = compose(["perturbation=replicas", f"sim.engine={ENGINE}"])
+    cfg = compose(["perturbation=replicas"])
     x0 = batch_inputs(cfg, design(cfg), [0, 1, 2])[4]
     moved = np.abs(x0 - np.asarray(cfg.plant.x0, float))
     assert (moved > 0).all() and moved.max() < 1e-10  # N(0, 1e-24): a few 1e-12 at most
