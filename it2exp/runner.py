@@ -37,6 +37,7 @@ from typing import Any, Iterator
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import CompactHydraException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -76,6 +77,20 @@ def _one_line(text: str) -> str:
 
 def report_error(exc: ConfigError) -> None:
     print(f"error: {exc.key}: {_one_line(exc.constraint)}", file=sys.stderr, flush=True)
+
+
+class JobConfigError(CompactHydraException):
+    """A multirun job's ConfigError, as the sweep reports it: Hydra prints a
+    CompactHydraException as its message alone, one line, where a ConfigError raised in
+    a job run elsewhere (a SLURM node) would reach the sweep as a traceback."""
+
+
+def job_error(exc: ConfigError, hc) -> JobConfigError:
+    """`error: <key>: <constraint>`, naming the job (number, overrides, SLURM job id)."""
+    where = f"job #{hc.job.num} [{' '.join(hc.overrides.task)}]"
+    if "SLURM_JOB_ID" in os.environ:
+        where += f", SLURM job {hc.job.id}"
+    return JobConfigError(f"error: {exc.key}: {_one_line(exc.constraint)} ({where})")
 
 
 @contextlib.contextmanager
@@ -431,7 +446,7 @@ def main(cfg: DictConfig) -> None:
         report_error(exc)
         if single:
             sys.exit(EXIT_CONFIG_ERROR)
-        raise  # a multirun job: the launcher records the failure (ConfigError pickles)
+        raise job_error(exc, hc) from None  # the launcher records it; the sweep prints it
 
 
 if __name__ == "__main__":

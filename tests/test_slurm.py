@@ -1,0 +1,253 @@
+"""The README's cluster commands on a real single-node SLURM cluster (tests/slurm_cluster.py):
+the seed-split sweep and the Monte Carlo batches equal the same runs made locally, a job
+that hits its time limit and a job cancelled with scancel resume when the same command is
+resubmitted, and a job with a bad config fails the sweep with one line.
+
+The cluster is started once per session (installing Slurm, munge, slurmdbd and MariaDB
+with apt when missing, as root). Where it cannot be had these tests skip with the reason;
+IT2EXP_REQUIRE_SLURM=1 (set by .ci/run) makes that a failure.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import pytest
+
+import slurm_cluster
+from conftest import CLI, _env, run_cli
+
+pytestmark = pytest.mark.slow
+
+# The engine every run here uses (one place to switch it).
+ENGINE = ["sim.engine=numpy"]
+# The README's submitit_slurm settings, sized for this one small node.
+SLURM = ["-m", "hydra/launcher=submitit_slurm", "hydra.launcher.partition=cpu", "hydra.launcher.cpus_per_task=1",
+         "hydra.launcher.mem_gb=1", "n_jobs=1"]
+# One job of runs of ~0.5 s each, simulated and flushed one by one (batch_size=1), that
+# cannot finish within a minute's time limit (its first time-limit signal arrives within
+# ~30 s of the start).
+LONG = ["experiment=case3", "approximator=it2", "sim.horizon=2", *ENGINE]
+LONG_SEEDS = 80
+
+
+@pytest.fixture(scope="session")
+def slurm():
+    """The running cluster; SLURM_CONF is set for this process (and so for run_cli)."""
+    try:
+        if os.geteuid() != 0:
+            raise slurm_cluster.Unavailable("starting the SLURM daemons needs root")
+        installed = slurm_cluster.ensure_installed()
+    except slurm_cluster.Unavailable as exc:
+        if os.environ.get("IT2EXP_REQUIRE_SLURM") == "1":
+            pytest.fail(f"IT2EXP_REQUIRE_SLURM=1 but no SLURM cluster: {exc}")
+        pytest.skip(f"no SLURM cluster: {exc}")
+    root = Path(tempfile.mkdtemp(prefix="it2exp-slurm-"))
+    cluster = slurm_cluster.Cluster(root)
+    up = cluster.start()
+    print(f"\nSLURM: installed in {installed:.1f} s, cluster up in {up:.1f} s ({root})")
+    saved = os.environ.get("SLURM_CONF")
+    os.environ["SLURM_CONF"] = str(cluster.conf)
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+        if saved is None:
+            os.environ.pop("SLURM_CONF")
+        else:
+            os.environ["SLURM_CONF"] = saved
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _runs(sweep: Path, name: str = "traces.h5") -> dict:
+    """(approximator kind, controller kind, seed) -> the run's attributes and datasets as
+    bytes, from every `name` file under `sweep`, read with h5py directly. A seed found
+    twice in one cell fails."""
+    out = {}
+    for path in sorted(sweep.rglob(name)):
+        with h5py.File(path, "r") as h5:
+            config = h5.attrs["config"]
+            kind = re.search(r"^approximator:\n(?:  .*\n)*?  kind: (\w+)", config, re.M).group(1)
+            ctrl = re.search(r"^controller:\n(?:  .*\n)*?  kind: (\w+)", config, re.M).group(1)
+            for group in h5["runs"].values():
+                key = (kind, ctrl, int(group.attrs["seed"]))
+                assert key not in out, f"{key} twice (second in {path})"
+                out[key] = {"attrs": {k: repr(v) for k, v in group.attrs.items()},
+                            "data": {k: (d.dtype.str, d.shape, d[()].tobytes()) for k, d in group.items()}}
+    return out
+
+
+def _seeds(seeds) -> str:
+    return "[" + ",".join(map(str, seeds)) + "]"
+
+
+# --------------------------------------------------------------------------- README commands
+def test_seed_split_sweep_equals_the_same_seeds_run_locally(slurm, tmp_path):
+    """README "Sweeps": case 3, type-1 and IT2, two seed lists, one SLURM job each."""
+    common = ["experiment=case3", "approximator=type1,it2", "sim.horizon=0.5", *ENGINE]
+    sweep = tmp_path / "case3_seeds"
+    proc = run_cli(*SLURM, "hydra.launcher.timeout_min=10", *common, "seeds=[0,1],[2,3]", "name=case3_seeds",
+                   f"hydra.sweep.dir={sweep}", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert len(list((sweep / ".submitit").glob("*_[0-3]"))) == 4  # four array tasks went through SLURM
+    local = tmp_path / "local"
+    proc = run_cli("-m", "n_jobs=1", *common, "seeds=4", f"hydra.sweep.dir={local}")
+    assert proc.returncode == 0, proc.stderr
+    on_slurm, here = _runs(sweep), _runs(local)
+    assert sorted(on_slurm) == sorted(here) and len(here) == 8
+    for key in here:
+        assert on_slurm[key] == here[key], key
+
+
+def test_montecarlo_batches_merge_into_the_local_page(slurm, tmp_path):
+    """README "On a cluster", shrunk to case 3 (its 4 cells) and two batches of 2 seeds: the
+    page of the 8 batch directories equals the page of one local run per cell, except its
+    list of source files."""
+    common = ["experiment=[case3,montecarlo]", "approximator=it2,type1", "controller=iait2f,baseline",
+              "batch_size=13", "sim.horizon=0.2", *ENGINE]
+    sweep, local = tmp_path / "mc_slurm", tmp_path / "mc_local"
+    proc = run_cli(*SLURM, "hydra.launcher.timeout_min=30", *common, "seeds=[0,1],[2,3]", f"hydra.sweep.dir={sweep}",
+                   "hydra.sweep.subdir=${name}/${approximator.kind}-${controller.kind}/batch${hydra.job.num}",
+                   timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert len(list(sweep.rglob("batch*/traces.h5"))) == 8
+    proc = run_cli("-m", "n_jobs=1", *common, "seeds=4", f"hydra.sweep.dir={local}",
+                   "hydra.sweep.subdir=${name}/${approximator.kind}-${controller.kind}")
+    assert proc.returncode == 0, proc.stderr
+    report = Path(CLI).with_name("it2exp-report")
+    pages = {}
+    for name, root in (("slurm", sweep), ("local", local)):
+        out = tmp_path / f"page_{name}"
+        done = subprocess.run([str(report), "montecarlo", str(root), "--out", str(out), "--no-figures"],
+                              env=_env(), capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        text = (out / "README.md").read_text()
+        body, sources = text.split("\n## Sources\n")
+        assert sources.count("(4 runs)") == 4, sources
+        assert sources.count("/traces.h5") == (8 if name == "slurm" else 4), sources
+        pages[name] = (body, (out / "summary.csv").read_text(), (out / "paired.csv").read_text())
+    assert pages["slurm"] == pages["local"]
+
+
+# --------------------------------------------------------------------------- interrupted jobs
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> dict:
+    """The long job's runs, made locally in one go and in one batch (the oracle for the
+    resumed jobs; a run does not depend on its batch, and one batch of 80 costs about as
+    much as a few runs alone)."""
+    out = tmp_path_factory.mktemp("uninterrupted")
+    proc = run_cli(*LONG, f"seeds={LONG_SEEDS}", f"batch_size={LONG_SEEDS}", "n_jobs=1", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr
+    return _runs(out)
+
+
+def _complete(job_dir: Path) -> list[int]:
+    """Seeds of the complete runs left in a job's traces.h5.tmp (none: [])."""
+    tmp = job_dir / "traces.h5.tmp"
+    if not tmp.exists():
+        return []
+    with h5py.File(tmp, "r") as h5:
+        return sorted(int(g.attrs["seed"]) for g in h5["runs"].values() if g.attrs.get("complete", False))
+
+
+def _resumed(log: str) -> list[int]:
+    return [int(n) for n in re.findall(r"resuming: (\d+) complete runs recovered", log)]
+
+
+def _check_final(job_dir: Path, uninterrupted: dict, seeds: int) -> None:
+    assert not (job_dir / "traces.h5.tmp").exists()
+    with h5py.File(job_dir / "traces.h5", "r") as h5:
+        assert len(h5["runs"]) == seeds and h5.attrs["seeds"].tolist() == list(range(seeds))
+    final = _runs(job_dir)
+    assert sorted(final) == sorted(k for k in uninterrupted if k[2] < seeds)
+    for key, run in final.items():
+        assert run == uninterrupted[key], key
+    assert len((job_dir / "metrics.csv").read_text().splitlines()) == seeds + 1
+
+
+def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
+    """timeout_min=1 on a job that needs longer: submitit's time-limit signal ends it with
+    its finished runs in traces.h5.tmp; the same command again resumes from them, until
+    the job completes; the result equals the uninterrupted run's."""
+    sweep = tmp_path / "timeout"
+    command = [*SLURM, "hydra.launcher.timeout_min=1", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
+               f"hydra.sweep.dir={sweep}"]
+    job, attempts = sweep / "0", []
+    for _ in range(6):
+        started = time.monotonic()
+        proc = run_cli(*command, timeout=300)
+        attempts.append({"rc": proc.returncode, "wall_s": round(time.monotonic() - started, 1),
+                         "complete_after": len(_complete(job)) if proc.returncode else LONG_SEEDS})
+        if proc.returncode == 0:
+            break
+        assert "Job not requeued because: timed-out" in proc.stderr, proc.stderr[-3000:]
+    print(f"\ntime-limit attempts: {attempts}")
+    assert attempts[-1]["rc"] == 0 and len(attempts) >= 2, attempts
+    # every resubmission recovered exactly the runs the attempt before it left complete
+    # (Hydra appends each attempt's log to the job's it2exp-run.log)
+    recovered = _resumed((job / "it2exp-run.log").read_text())
+    assert recovered == [a["complete_after"] for a in attempts[:-1] if a["complete_after"]], (recovered, attempts)
+    assert attempts[0]["complete_after"] > 0, attempts
+    _check_final(job, uninterrupted, LONG_SEEDS)
+
+
+def test_a_job_cancelled_with_scancel_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
+    """scancel mid-run (submitit ignores the SIGTERM; SLURM SIGKILLs the job KillWait = 5 s
+    later): the sweep fails with the job CANCELLED, the finished runs stay in
+    traces.h5.tmp, and the same command again completes the job from them."""
+    seeds = 24
+    sweep = tmp_path / "scancel"
+    command = [*SLURM, "hydra.launcher.timeout_min=10", *LONG, "batch_size=1", f"seeds={seeds}",
+               f"hydra.sweep.dir={sweep}"]
+    job = sweep / "0"
+    with subprocess.Popen([str(CLI), *command], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as sweeping:
+        deadline = time.monotonic() + 120
+        while not re.search(r"flushed 5/", _read(job / "it2exp-run.log")):
+            assert sweeping.poll() is None and time.monotonic() < deadline, "the job did not get going"
+            time.sleep(0.3)
+        # submitit's folder of the sweep's one job, named by its SLURM job id
+        ids = [p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit()]
+        assert len(ids) == 1, ids
+        subprocess.run(["scancel", ids[0]], env=slurm.env, check=True)
+        cancelled = time.monotonic()
+        _, stderr = sweeping.communicate(timeout=120)
+        waited = time.monotonic() - cancelled
+    assert sweeping.returncode != 0 and "state: CANCELLED" in stderr, stderr[-3000:]
+    before = _complete(job)
+    assert 5 <= len(before) < seeds and before == list(range(len(before)))
+    proc = run_cli(*command, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    log = (job / "it2exp-run.log").read_text()
+    print(f"\nscancel: sweep exited {waited:.1f} s after scancel; {len(before)} runs complete before, "
+          f"resumed {_resumed(log)}, {seeds} after")
+    assert _resumed(log) == [len(before)]
+    assert f"simulating {seeds - len(before)} runs" in log
+    _check_final(job, uninterrupted, seeds)
+
+
+def _read(path: Path) -> str:
+    return path.read_text() if path.exists() else ""
+
+
+# --------------------------------------------------------------------------- a failing job
+def test_a_job_with_a_bad_config_fails_the_sweep_in_one_line(slurm, tmp_path):
+    """sigma = 0 passes Hydra's composition and is refused by the job on the node: the
+    sweep exits non-zero naming the job, its overrides, its SLURM id and the reason, in one
+    line, without a traceback; the other job of the sweep still completes."""
+    sweep = tmp_path / "bad"
+    proc = run_cli(*SLURM, "hydra.launcher.timeout_min=10", "experiment=case3", "approximator.sigma=0,1", "seeds=1",
+                   "sim.horizon=0.5", *ENGINE, f"hydra.sweep.dir={sweep}", timeout=180)
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1, proc.stderr
+    assert re.fullmatch(r"error: approximator\.sigma: must be finite and > 0, got 0\.0 "
+                        r"\(job #0 \[.*approximator\.sigma=0 .*\], SLURM job \d+_0\)", lines[0]), lines[0]
+    assert not (sweep / "0" / "traces.h5").exists() and (sweep / "1" / "traces.h5").exists()
