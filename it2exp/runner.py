@@ -443,10 +443,12 @@ def main(cfg: DictConfig) -> None:
     try:
         execute(cfg, Path(hc.runtime.output_dir), key)
     except ConfigError as exc:
-        report_error(exc)
         if single:
+            report_error(exc)
             sys.exit(EXIT_CONFIG_ERROR)
-        raise job_error(exc, hc) from None  # the launcher records it; the sweep prints it
+        error = job_error(exc, hc)
+        log.error("%s", error)  # the job's own log: on a SLURM node nothing else records it there
+        raise error from None  # the launcher returns it to the sweep, which prints it
 
 
 if __name__ == "__main__":

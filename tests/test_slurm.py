@@ -179,7 +179,7 @@ def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uni
     command = [*SLURM, "hydra.launcher.timeout_min=1", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
                f"hydra.sweep.dir={sweep}"]
     job, attempts = sweep / "0", []
-    for _ in range(6):
+    for _ in range(15):
         started = time.monotonic()
         proc = run_cli(*command, timeout=300)
         attempts.append({"rc": proc.returncode, "wall_s": round(time.monotonic() - started, 1),
@@ -187,13 +187,16 @@ def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uni
         if proc.returncode == 0:
             break
         assert "Job not requeued because: timed-out" in proc.stderr, proc.stderr[-3000:]
+        # a resubmission that got no further would loop: each must add runs (the first
+        # may be signalled before its first run)
+        assert len(attempts) == 1 or attempts[-1]["complete_after"] > attempts[-2]["complete_after"], attempts
     print(f"\ntime-limit attempts: {attempts}")
     assert attempts[-1]["rc"] == 0 and len(attempts) >= 2, attempts
     # every resubmission recovered exactly the runs the attempt before it left complete
     # (Hydra appends each attempt's log to the job's it2exp-run.log)
     recovered = _resumed((job / "it2exp-run.log").read_text())
     assert recovered == [a["complete_after"] for a in attempts[:-1] if a["complete_after"]], (recovered, attempts)
-    assert attempts[0]["complete_after"] > 0, attempts
+    assert recovered, attempts
     _check_final(job, uninterrupted, LONG_SEEDS)
 
 
