@@ -3,7 +3,7 @@ the seed-split sweep and the Monte Carlo batches equal the same runs made locall
 that hits its time limit and a job cancelled with scancel resume when the same command is
 resubmitted, and a job with a bad config fails the sweep with one line.
 
-The cluster is started once per session (installing Slurm, munge, slurmdbd and MariaDB
+The cluster is started once for this file (installing Slurm, munge, slurmdbd and MariaDB
 with apt when missing, as root). Where it cannot be had these tests skip with the reason;
 IT2EXP_REQUIRE_SLURM=1 (set by .ci/run) makes that a failure.
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -37,9 +38,11 @@ LONG = ["experiment=case3", "approximator=it2", "sim.horizon=2", *ENGINE]
 LONG_SEEDS = 80
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def slurm():
-    """The running cluster; SLURM_CONF is set for this process (and so for run_cli)."""
+    """The running cluster, for this file's tests; SLURM_CONF is set for this process (and
+    so for run_cli). A SIGTERM (a CI timeout) stops the daemons too: it is turned into the
+    KeyboardInterrupt on which pytest still tears fixtures down."""
     try:
         if os.geteuid() != 0:
             raise slurm_cluster.Unavailable("starting the SLURM daemons needs root")
@@ -54,9 +57,11 @@ def slurm():
     print(f"\nSLURM: installed in {installed:.1f} s, cluster up in {up:.1f} s ({root})")
     saved = os.environ.get("SLURM_CONF")
     os.environ["SLURM_CONF"] = str(cluster.conf)
+    on_term = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         yield cluster
     finally:
+        signal.signal(signal.SIGTERM, on_term)
         cluster.stop()
         if saved is None:
             os.environ.pop("SLURM_CONF")
