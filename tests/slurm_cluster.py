@@ -104,14 +104,15 @@ class Cluster:
     SLURM commands (and it2exp-run with submitit_slurm) against it.
     """
 
-    def __init__(self, root: Path, cpus: int | None = None):
+    def __init__(self, root: Path):
         self.root = Path(root).absolute()
-        self.cpus = cpus or os.cpu_count() or 1
+        self.cpus = os.cpu_count() or 1
         self.conf = self.root / "slurm.conf"
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.node = socket.gethostname().split(".")[0]
-        # Slurm 22.05's clients reach slurmdbd through munge's default socket whatever
-        # AuthInfo says, so munged listens there (with this cluster's own key).
+        # munged listens on munge's default socket (with this cluster's own key): with
+        # AuthInfo=socket=<elsewhere>, Slurm 22.05's sacctmgr still used the default one
+        # for its connection to slurmdbd.
         self.munge_socket = Path("/run/munge/munge.socket.2")
 
     @property

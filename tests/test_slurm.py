@@ -14,6 +14,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -183,25 +184,34 @@ def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uni
     sweep = tmp_path / "timeout"
     command = [*SLURM, "hydra.launcher.timeout_min=1", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
                f"hydra.sweep.dir={sweep}"]
-    job, attempts = sweep / "0", []
-    for _ in range(15):
-        started = time.monotonic()
+    job, log, attempts = sweep / "0", sweep / "0" / "it2exp-run.log", []
+    before = 0  # complete runs before the attempt
+    for _ in range(15):  # each attempt gets up to ~30 s of work; about 3 suffice
+        started, seen = time.monotonic(), len(_read(log))
         proc = run_cli(*command, timeout=300)
+        part = _read(log)[seen:]  # this attempt's lines: Hydra appends to the job's log
+        after = len(_complete(job)) if proc.returncode else LONG_SEEDS
         attempts.append({"rc": proc.returncode, "wall_s": round(time.monotonic() - started, 1),
-                         "complete_after": len(_complete(job)) if proc.returncode else LONG_SEEDS})
+                         "complete_before": before, "resumed": _resumed(part),
+                         "simulating": [int(n) for n in re.findall(r"simulating (\d+) runs", part)],
+                         "complete_after": after})
         if proc.returncode == 0:
             break
-        assert "Job not requeued because: timed-out" in proc.stderr, proc.stderr[-3000:]
-        # a resubmission that got no further would loop: each must add runs (the first
-        # may be signalled before its first run)
-        assert len(attempts) == 1 or attempts[-1]["complete_after"] > attempts[-2]["complete_after"], attempts
+        # submitit's time-limit handler, or (signalled before it was installed) SLURM's verdict
+        assert "Job not requeued because: timed-out" in proc.stderr or "UncompletedJobError" in proc.stderr, \
+            proc.stderr[-3000:]
+        assert after >= before, attempts  # nothing lost
+        before = after
     print(f"\ntime-limit attempts: {attempts}")
     assert attempts[-1]["rc"] == 0 and len(attempts) >= 2, attempts
-    # every resubmission recovered exactly the runs the attempt before it left complete
-    # (Hydra appends each attempt's log to the job's it2exp-run.log)
-    recovered = _resumed((job / "it2exp-run.log").read_text())
-    assert recovered == [a["complete_after"] for a in attempts[:-1] if a["complete_after"]], (recovered, attempts)
-    assert recovered, attempts
+    assert any(a["complete_after"] for a in attempts[:-1]), attempts  # some attempt was cut mid-job
+    # each attempt recovered exactly the runs left complete before it and simulated only the
+    # rest (one signalled while it was starting up may log neither)
+    for a in attempts:
+        assert a["resumed"] in (([], [a["complete_before"]]) if a["complete_before"] else ([],)), attempts
+        assert a["simulating"] in ([], [LONG_SEEDS - a["complete_before"]]), attempts
+    last = attempts[-1]
+    assert last["resumed"] == [last["complete_before"]] and last["simulating"] == [LONG_SEEDS - last["complete_before"]]
     _check_final(job, uninterrupted, LONG_SEEDS)
 
 
@@ -259,3 +269,21 @@ def test_a_job_with_a_bad_config_fails_the_sweep_in_one_line(slurm, tmp_path):
     assert re.fullmatch(r"error: approximator\.sigma: must be finite and > 0, got 0\.0 "
                         r"\(job #0 \[.*approximator\.sigma=0 .*\], SLURM job \d+_0\)", lines[0]), lines[0]
     assert not (sweep / "0" / "traces.h5").exists() and (sweep / "1" / "traces.h5").exists()
+
+
+# --------------------------------------------------------------------------- without a cluster
+@pytest.mark.parametrize("required", ["", "1"])
+def test_without_root_the_tests_skip_or_with_IT2EXP_REQUIRE_SLURM_fail(tmp_path, required):
+    """One of the tests above, in a pytest whose os.geteuid() says it is not root."""
+    code = ("import os, sys, pytest; os.geteuid = lambda: 1000; "
+            f"sys.exit(pytest.main(['-q', '-rsE', '-p', 'no:cacheprovider', '-k', 'seed_split', {__file__!r}]))")
+    env = dict(_env(), IT2EXP_REQUIRE_SLURM=required)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)
+    reason = "no SLURM cluster: starting the SLURM daemons needs root"
+    if required:
+        assert proc.returncode == 1 and "1 error" in proc.stdout, proc.stdout
+        assert f"IT2EXP_REQUIRE_SLURM=1 but {reason}" in proc.stdout, proc.stdout
+    else:
+        assert proc.returncode == 0 and "1 skipped" in proc.stdout, proc.stdout
+        assert re.search(rf"SKIPPED \[1\] .*: {reason}$", proc.stdout, re.M), proc.stdout
