@@ -278,6 +278,7 @@ def test_without_root_the_tests_skip_or_with_IT2EXP_REQUIRE_SLURM_fail(tmp_path,
     code = ("import os, sys, pytest; os.geteuid = lambda: 1000; "
             f"sys.exit(pytest.main(['-q', '-rsE', '-p', 'no:cacheprovider', '-k', 'seed_split', {__file__!r}]))")
     env = dict(_env(), IT2EXP_REQUIRE_SLURM=required)
+    env.pop("PYTEST_ADDOPTS", None)  # the outer run's arguments are not the inner one's
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=120)
     reason = "no SLURM cluster: starting the SLURM daemons needs root"
