@@ -27,15 +27,13 @@ from conftest import CLI, _env, run_cli
 
 pytestmark = pytest.mark.slow
 
-# The engine every run here uses (one place to switch it).
-ENGINE = ["sim.engine=numpy"]
 # The README's submitit_slurm settings, sized for this one small node.
 SLURM = ["-m", "hydra/launcher=submitit_slurm", "hydra.launcher.partition=cpu", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1", "n_jobs=1"]
-# One job of runs of ~0.5 s each, simulated and flushed one by one (batch_size=1), that
-# cannot finish within a minute's time limit (its first time-limit signal arrives within
-# ~30 s of the start).
-LONG = ["experiment=case3", "approximator=it2", "sim.horizon=2", *ENGINE]
+# One job of runs of ~1 s each (400 s of case 3 alone, every 100th step recorded),
+# simulated and flushed one by one (batch_size=1), that cannot finish within a minute's
+# time limit (its first time-limit signal arrives within ~30 s of the start).
+LONG = ["experiment=case3", "approximator=it2", "sim.horizon=400", "sim.record_every=100"]
 LONG_SEEDS = 80
 
 
@@ -96,7 +94,7 @@ def _seeds(seeds) -> str:
 # --------------------------------------------------------------------------- README commands
 def test_seed_split_sweep_equals_the_same_seeds_run_locally(slurm, tmp_path):
     """README "Sweeps": case 3, type-1 and IT2, two seed lists, one SLURM job each."""
-    common = ["experiment=case3", "approximator=type1,it2", "sim.horizon=0.5", *ENGINE]
+    common = ["experiment=case3", "approximator=type1,it2", "sim.horizon=0.5"]
     sweep = tmp_path / "case3_seeds"
     proc = run_cli(*SLURM, "hydra.launcher.timeout_min=10", *common, "seeds=[0,1],[2,3]", "name=case3_seeds",
                    f"hydra.sweep.dir={sweep}", timeout=300)
@@ -116,7 +114,7 @@ def test_montecarlo_batches_merge_into_the_local_page(slurm, tmp_path):
     page of the 8 batch directories equals the page of one local run per cell, except its
     list of source files."""
     common = ["experiment=[case3,montecarlo]", "approximator=it2,type1", "controller=iait2f,baseline",
-              "batch_size=13", "sim.horizon=0.2", *ENGINE]
+              "batch_size=13", "sim.horizon=0.2"]
     sweep, local = tmp_path / "mc_slurm", tmp_path / "mc_local"
     proc = run_cli(*SLURM, "hydra.launcher.timeout_min=30", *common, "seeds=[0,1],[2,3]", f"hydra.sweep.dir={sweep}",
                    "hydra.sweep.subdir=${name}/${approximator.kind}-${controller.kind}/batch${hydra.job.num}",
@@ -261,7 +259,7 @@ def test_a_job_with_a_bad_config_fails_the_sweep_in_one_line(slurm, tmp_path):
     line, without a traceback; the other job of the sweep still completes."""
     sweep = tmp_path / "bad"
     proc = run_cli(*SLURM, "hydra.launcher.timeout_min=10", "experiment=case3", "approximator.sigma=0,1", "seeds=1",
-                   "sim.horizon=0.5", *ENGINE, f"hydra.sweep.dir={sweep}", timeout=180)
+                   "sim.horizon=0.5", f"hydra.sweep.dir={sweep}", timeout=180)
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
