@@ -281,12 +281,16 @@ def project(X, dX, start, count, radius, sums):
             norm_sq[l] += X[e, l] * X[e, l]
             scale[l] += X[e, l] * dX[e, l]  # ⟨Θ, Θ̇⟩
     threshold = radius * radius * (1.0 - 1e-9)
+    active = False
     for l in range(L):
         outward = scale[l]
-        scale[l] = outward / norm_sq[l] if (norm_sq[l] >= threshold and outward > 0.0) else 0.0
-    for e in range(start, start + count):
-        for l in range(L):
-            dX[e, l] -= scale[l] * X[e, l]
+        on_sphere = norm_sq[l] >= threshold and outward > 0.0
+        scale[l] = outward / norm_sq[l] if on_sphere else 0.0
+        active = active or on_sphere
+    if active:  # inside the ball (the usual case) the update is left as it is
+        for e in range(start, start + count):
+            for l in range(L):
+                dX[e, l] -= scale[l] * X[e, l]
 
 
 @jit
@@ -300,12 +304,15 @@ def clip_to_ball(X, start, count, radius, sums):
     for e in range(start, start + count):
         for l in range(L):
             norm_sq[l] += X[e, l] * X[e, l]
+    outside = False
     for l in range(L):
         norm = math.sqrt(norm_sq[l])
         factor[l] = radius / norm if norm > radius else 1.0
-    for e in range(start, start + count):
-        for l in range(L):
-            X[e, l] *= factor[l]
+        outside = outside or norm > radius
+    if outside:
+        for e in range(start, start + count):
+            for l in range(L):
+                X[e, l] *= factor[l]
 
 
 @jit
