@@ -180,7 +180,7 @@ def write_fake_cell(root, cell, rows):
 STABLE_CELL = ("case1", "it2", "iait2f")
 ERRATIC_CELL = ("case1", "type1", "baseline")
 DIVERGING_CELL = ("case2", "it2", "baseline")
-ERRATIC_IAE1 = [10.0, 20.0, 30.0, 40.0, 50.0]
+ERRATIC_IAE1 = list(np.linspace(10.0, 50.0, 17))  # 17 ok replicas: at least MIN_OK_FOR_BAND
 
 
 def fake_reproduce(root, *, stable_scale=1.0, erratic_shift=0.0, diverging=2, stable_status="ok"):
@@ -189,7 +189,7 @@ def fake_reproduce(root, *, stable_scale=1.0, erratic_shift=0.0, diverging=2, st
         (stable_scale * np.array([2.425, 1.415]) * (1 + 1e-7 * k), stable_scale * np.array([128.274, 39.848]),
          stable_status if k == 4 else "ok") for k in range(5)])
     write_fake_cell(root, ERRATIC_CELL, [
-        ([v + erratic_shift, 48.0 + k], [579.0 - 10 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE1)])
+        ([v + erratic_shift, 48.0 + k / 4], [579.0 - 2.5 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE1)])
     write_fake_cell(root, DIVERGING_CELL, [
         ([12.0, 31.0], [290.0, 121.0], "diverged" if k < diverging else "ok") for k in range(8)])
     return root
@@ -240,6 +240,20 @@ def test_guard_fails_on_an_erratic_median_outside_its_band(tmp_path):
     assert len(found) == 1 and found[0].startswith("case1/type1/baseline IAE1: fresh median 50 outside")
 
 
+def test_an_erratic_cell_with_few_ok_replicas_is_guarded_by_its_divergence_share_only(tmp_path):
+    """The diverging cell has 6 ok replicas of 8, fewer than MIN_OK_FOR_BAND: its medians may
+    move anywhere (they estimate nothing), its share of diverged replicas may not."""
+    from it2exp.report.guard import MIN_OK_FOR_BAND
+
+    assert 8 - 2 < MIN_OK_FOR_BAND <= len(ERRATIC_IAE1)
+    committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
+    moved = tmp_path / "b"
+    fake_reproduce(moved)
+    write_fake_cell(moved, DIVERGING_CELL, [([120.0, 310.0], [2900.0, 1210.0], "diverged" if k < 2 else "ok")
+                                            for k in range(8)])
+    assert violations(replicas_of(moved), committed) == []
+
+
 def test_guard_fails_on_a_divergence_share_outside_its_binomial_interval(tmp_path):
     from scipy.stats import binomtest
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
@@ -270,10 +284,10 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert (t2["class"], t2["IAE1"], t2["IAE1_p5"], t2["IAU2"]) == ("stable", "2.425", "", "39.848")
     # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
     assert (t1["class"], t1["IAE1"], t1["IAE1_p5"], t1["IAE1_p95"]) == ("erratic", "30", "12", "48")
-    # IAE2 48..52: band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
+    # IAE2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
     # a unit 0.1 of 50.0 is 0.5 of the ratio)
     assert (t1["IAE2"], t1["IAE2_p5"], t1["IAE2_p95"], t1["IAE2_ratio"]) == ("50.0", "48.2", "51.8", "263")
-    # IAU1 539..579: band [541, 577], 36 wide: no decimal
+    # IAU1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
     assert (t1["IAU1"], t1["IAU1_p5"], t1["IAU1_p95"]) == ("559", "541", "577")
     md = (out / "table1.md").read_text()
     assert "| 30† [12, 48] |" in md and "erratic †" in md and "2.425 |" in md
@@ -326,9 +340,9 @@ def test_the_replicas_perturbation_moves_x0_of_every_seed_by_about_1e12():
 
 def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
     coll = collect([fake_reproduce(tmp_path / "r")])
-    # the fake run of seed k has e = 0.01 (k + 1): seeds 0..4 give 0.01..0.05 at every t
+    # the fake run of seed k has e = 0.01 (k + 1): seeds 0..16 give 0.01..0.17 at every t
     t, med, lo, hi = figures._median_band(coll.get(1, "type1", "baseline"), "errors", 0)
-    assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.03], [0.012], [0.048]], T.size, axis=1))
+    assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.09], [0.018], [0.162]], T.size, axis=1))
     figs = figures.pair_figures(coll, tmp_path / "out", replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
     assert all(f["png"].stat().st_size > 1000 for f in figs)

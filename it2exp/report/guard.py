@@ -39,6 +39,7 @@ from .replicas import ERRATIC, STATS, classify_all, supported_digits
 METRICS = ("IAE1", "IAE2", "IAU1", "IAU2")
 STABLE_FACTOR = 2.0
 DIVERGED_CONFIDENCE = 0.99
+MIN_OK_FOR_BAND = 16  # ok replicas on each side for an erratic cell's medians to be guarded
 
 Key = Tuple[str, str, str]
 
@@ -97,6 +98,8 @@ def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> li
                     out.append(f"{name} {metric}: fresh median {ours}, committed {c['median']} "
                                "(no ok replica in one of them)")
             elif erratic:
+                if min(ref["runs"] - ref["diverged"], new.runs - new.diverged) < MIN_OK_FOR_BAND:
+                    continue  # too few ok replicas to estimate the band or the median
                 if not c["p5"] <= ours <= c["p95"]:
                     out.append(f"{name} {metric}: fresh median {ours:.6g} outside the committed "
                                f"p5-p95 [{c['p5']:.6g}, {c['p95']:.6g}] (erratic)")
