@@ -9,6 +9,8 @@ Paper ambiguities (reports/ERRATA.md) each have a switch; the defaults are our r
 """
 from __future__ import annotations
 
+import dataclasses
+import difflib
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
@@ -186,12 +188,16 @@ POSITIVE = (
     "sim.dt", "sim.horizon", "sim.divergence_bound", "approximator.sigma", "controller.rho",
     "controller.R_scale",
     "controller.D1", "controller.D2", "controller.Q1_scale", "controller.Q2_scale",
-    "hysteresis.alpha", "hysteresis.c",
+    "hysteresis.alpha", "hysteresis.c", "disturbance.bandwidth",
 )
 NONNEGATIVE = (
     "approximator.delta", "controller.epsilon", "controller.gamma0", "controller.gamma1", "controller.gamma2", "delay.amplitude", "delay.tau",
     "disturbance.amplitude", "disturbance.noise_std", "plant.x0_noise_std",
 )
+FINITE = ("hysteresis.b1", "hysteresis.w0", "delay.omega", "plant.theta0.lr_offset")
+FINITE_LISTS = ("reference.amplitude", "reference.omega", "reference.phase", "reference.offset")
+# Seeds are stored as int64 (the `seeds` root attribute and each run's `seed`).
+MAX_SEED = 2**63 - 1
 
 
 def _get(cfg, dotted: str):
@@ -201,23 +207,60 @@ def _get(cfg, dotted: str):
     return node
 
 
-def seed_list(seeds) -> List[int]:
-    """The run seeds: an int N means seeds 0..N-1; a list is taken as given."""
-    if isinstance(seeds, bool):
-        raise ConfigError("seeds", f"must be an integer count >= 1 or a list of integers, got {seeds!r}")
+def _seed_error(seeds):
+    return ConfigError("seeds", f"must be an integer count >= 1 or a list of integers, got {seeds!r}")
+
+
+def seed_count(seeds) -> int:
+    """How many runs `seeds` asks for, checked as `seed_list` does but without building the
+    list (a count of 10**9 must be refused by the size estimate, not by a MemoryError)."""
+    if isinstance(seeds, (bool, str, bytes)) or seeds is None:
+        raise _seed_error(seeds)
     if isinstance(seeds, int):
         if seeds < 1:
             raise ConfigError("seeds", f"count must be >= 1, got {seeds}")
-        return list(range(seeds))
+        if seeds - 1 > MAX_SEED:
+            raise ConfigError("seeds", f"count must be at most 2**63 (seeds are stored as int64), got {seeds}")
+        return seeds
+    return len(seed_list(seeds))
+
+
+def seed_list(seeds) -> List[int]:
+    """The run seeds: an int N means seeds 0..N-1; a list is taken as given."""
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        return list(range(seed_count(seeds)))
+    if isinstance(seeds, (bool, str, bytes)) or seeds is None:
+        raise _seed_error(seeds)
     try:
         values = list(seeds)
     except TypeError:
-        raise ConfigError("seeds", f"must be an integer count >= 1 or a list of integers, got {seeds!r}") from None
+        raise _seed_error(seeds) from None
     if not values or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in values):
         raise ConfigError("seeds", f"a list must hold non-negative integers and not be empty, got {values!r}")
+    if max(values) > MAX_SEED:
+        raise ConfigError("seeds", f"must be at most 2**63-1 (seeds are stored as int64), got {max(values)}")
     if len(set(values)) != len(values):
         raise ConfigError("seeds", "a list must not repeat a seed")
     return values
+
+
+def _is_mapping(node) -> bool:
+    return isinstance(node, dict) or hasattr(node, "keys")
+
+
+def check_keys(cfg, schema=None, prefix: str = "") -> None:
+    """Refuse a key the schema does not declare. Hydra refuses `foo=1` itself but adds
+    `+foo=1` (and `+sim.dtt=0.5`) to the config, where nothing would ever read it."""
+    schema = AppConfig if schema is None else schema
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    for key in list(cfg.keys()):
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f"; did you mean {prefix}{close[0]}?" if close else ""
+            raise ConfigError(f"{prefix}{key}", f"is not a key of the schema (it2exp.config.{schema.__name__}){hint}")
+        kind = fields[key].default_factory if fields[key].default_factory is not dataclasses.MISSING else None
+        if dataclasses.is_dataclass(kind) and _is_mapping(cfg[key]):
+            check_keys(cfg[key], kind, f"{prefix}{key}.")
 
 
 def validate(cfg) -> None:
@@ -226,6 +269,7 @@ def validate(cfg) -> None:
     Shape checks that need the plant (gain shapes, x0 length, theta shapes) are done by
     `it2exp.build`, which raises ConfigError too, still before any simulation.
     """
+    check_keys(cfg)
     for key, allowed in CHOICES.items():
         value = _get(cfg, key)
         if value not in allowed:
@@ -238,7 +282,23 @@ def validate(cfg) -> None:
         value = float(_get(cfg, key))
         if not (math.isfinite(value) and value >= 0):
             raise ConfigError(key, f"must be finite and >= 0, got {value}")
+    for key in FINITE:
+        value = float(_get(cfg, key))
+        if not math.isfinite(value):
+            raise ConfigError(key, f"must be finite, got {value}")
+    for key in FINITE_LISTS:
+        values = [float(v) for v in _get(cfg, key)]
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError(key, f"must hold finite numbers, got {values}")
+    for name, width in dict(_get(cfg, "plant.uncertainty")).items():
+        if not (math.isfinite(float(width)) and float(width) >= 0):
+            raise ConfigError(f"plant.uncertainty.{name}", f"must be a finite relative half-width >= 0, got {width}")
+    if cfg.plant.x0_noise_std >= cfg.sim.divergence_bound:
+        raise ConfigError("plant.x0_noise_std", f"must be below sim.divergence_bound={cfg.sim.divergence_bound} "
+                          f"(a larger draw starts the run diverged), got {cfg.plant.x0_noise_std}")
     steps = cfg.sim.horizon / cfg.sim.dt
+    if round(steps) < 1:
+        raise ConfigError("sim.horizon", f"must be at least one step of sim.dt={cfg.sim.dt}, got {cfg.sim.horizon}")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
         raise ConfigError("sim.horizon", f"must be a whole multiple of sim.dt={cfg.sim.dt}, got {cfg.sim.horizon}")
     if cfg.sim.record_every < 1 or round(steps) % cfg.sim.record_every:
@@ -247,7 +307,7 @@ def validate(cfg) -> None:
         raise ConfigError("n_jobs", f"must be >= 1, got {cfg.n_jobs}")
     if cfg.batch_size < 1:
         raise ConfigError("batch_size", f"must be >= 1, got {cfg.batch_size}")
-    seed_list(cfg.seeds)
+    seed_count(cfg.seeds)
     m = len(cfg.reference.amplitude)
     for key in ("omega", "phase", "offset"):
         if len(cfg.reference[key] if isinstance(cfg.reference, dict) else getattr(cfg.reference, key)) != m:

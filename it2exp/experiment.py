@@ -98,10 +98,22 @@ def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
     raise ConfigError(f"plant.gains.{key}", f"plant {plant.name} gives neither {key} nor {poles_key}")
 
 
+# Beyond sqrt(-2 ln(smallest normal float)) standard deviations a Gaussian underflows to 0.
+_UNDERFLOW_SIGMAS = math.sqrt(-2.0 * math.log(np.finfo(float).tiny))
+
+
 def _approximator(cfg, n: int):
     a = cfg.approximator
     try:
         sigma = sigma_from(a.sigma, a.sigma_is)
+    except ValueError as exc:
+        raise ConfigError("approximator", str(exc)) from None
+    limit = _UNDERFLOW_SIGMAS * float(np.min(sigma))
+    if a.kind == "it2" and a.delta >= limit:
+        raise ConfigError("approximator.delta", f"must be below {_UNDERFLOW_SIGMAS:.4g} standard deviations "
+                          f"({limit:.4g}), where every lower membership is 0 in floating "
+                          f"point; got {a.delta}")
+    try:
         rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta)
         if a.kind == "it2":
             return IT2Approximator(rules, reducer=a.reducer, half=a.half)
@@ -146,8 +158,10 @@ def design(cfg) -> Design:
     A, B, C = canonical_form(plant.relative_degrees)
     for key in ("x0", "xhat0"):
         value = np.asarray(list(cfg.plant[key]), dtype=float)
-        if value.shape != (n,) or not np.all(np.isfinite(value)):
-            raise ConfigError(f"plant.{key}", f"plant {plant.name} needs {n} finite initial states, got {value.shape[0]}")
+        if value.shape != (n,):
+            raise ConfigError(f"plant.{key}", f"plant {plant.name} needs {n} initial states, got {value.shape[0]}")
+        if not np.all(np.isfinite(value)):
+            raise ConfigError(f"plant.{key}", f"must be finite, got {value.tolist()}")
     K_C = _gain(cfg, "K_C", "controller_poles", controller_gain_from_poles, plant)
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
     try:
@@ -175,12 +189,16 @@ def design(cfg) -> Design:
         nominal_gain=plant.input_gain_unchecked if nominal else None,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
-    if controller.epsilon is None:
+    if not controller.epsilon:  # no regularization, or a Tikhonov weight of 0: the plain inverse
         _, G_hat, _, _ = controller.approximations(x_hat0[None], Theta0[None])
         cond = np.linalg.cond(G_hat[0])
         if not math.isfinite(cond) or cond > 1e12:
-            raise ConfigError("controller.regularization",
-                              f"G_hat + G0 is singular at x_hat(0) (condition number {cond:.3g}); use tikhonov")
+            if controller.epsilon is None:
+                raise ConfigError("controller.regularization",
+                                  f"G_hat + G0 is singular at x_hat(0) (condition number {cond:.3g}); use tikhonov")
+            raise ConfigError("controller.epsilon",
+                              f"0 leaves G_hat + G0 unregularized, and it is singular at x_hat(0) "
+                              f"(condition number {cond:.3g}); use epsilon > 0")
     r = cfg.reference
     if len(r.amplitude) != m:
         raise ConfigError("reference.amplitude", f"plant {plant.name} has {m} outputs, the reference gives {len(r.amplitude)}")
@@ -258,20 +276,48 @@ class SinusoidSum:
         return np.sum(self.weight * np.sin(self.omega * t + self.phase), axis=-1)
 
 
+def _uncertain_plant(cfg, plant, seeds, streams):
+    """The plant with each run's parameter draws (plant.uncertainty); ConfigError names the
+    first seed whose draw the plant refuses (e.g. a mass drawn below 0)."""
+    unc = dict(cfg.plant.uncertainty)
+    if not unc:
+        return plant
+    params = plant.params
+    unknown = sorted(set(unc) - set(params))
+    if unknown:
+        raise ConfigError("plant.uncertainty", f"plant {plant.name} has no parameter(s) {unknown}")
+    draws = {k: np.array([float(params[k]) * (1.0 + s["plant"].uniform(-w, w)) for s in streams])
+             for k, w in sorted(unc.items())}
+    try:
+        return plant.with_params(**draws)
+    except ValueError:
+        for i, seed in enumerate(seeds):  # find the first offending run for the message
+            try:
+                plant.with_params(**{k: float(v[i]) for k, v in draws.items()})
+            except ValueError as exc:
+                values = ", ".join(f"{k}={float(v[i]):.4g}" for k, v in draws.items())
+                raise ConfigError("plant.uncertainty", f"seed {seed} draws {values}, which the plant refuses "
+                                  f"({exc}); narrow the half-widths") from None
+        raise
+
+
+def check_draws(cfg, seeds, chunk: int = 4096) -> None:
+    """Every seed's per-run draws validated before any run is simulated (only the plant
+    stream is drawn, as `_scenario` draws it; chunked to bound memory)."""
+    if not dict(cfg.plant.uncertainty):
+        return
+    plant = _plant(cfg)
+    for i in range(0, len(seeds), chunk):
+        part = seeds[i:i + chunk]
+        _uncertain_plant(cfg, plant, part, [_streams(seed) for seed in part])
+
+
 def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, object]:
     """Per-run pieces drawn from each seed's own streams, stacked into a batch."""
     streams = [_streams(seed) for seed in seeds]
     N, n, m = len(seeds), d.plant.n, d.plant.m
     plant = d.plant
-    unc = dict(cfg.plant.uncertainty)
-    if unc:
-        params = plant.params
-        unknown = sorted(set(unc) - set(params))
-        if unknown:
-            raise ConfigError("plant.uncertainty", f"plant {plant.name} has no parameter(s) {unknown}")
-        draws = {k: np.array([float(params[k]) * (1.0 + s["plant"].uniform(-w, w)) for s in streams])
-                 for k, w in sorted(unc.items())}
-        plant = plant.with_params(**draws)
+    plant = _uncertain_plant(cfg, plant, seeds, streams)
     x0 = np.stack([d.x0 + cfg.plant.x0_noise_std * s["x0"].standard_normal(n) for s in streams])
     dist = cfg.disturbance
     disturbance = None
