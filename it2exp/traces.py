@@ -16,7 +16,8 @@ Layout (a contract, see DESIGN.md "Interfaces others rely on")::
     /runs/<run_id>          one group per run, run_id = run_id(seed) = "seed_000007"
         datasets            t (T,), y (T,m), y_ref (T,m), u (T,m) commanded,
                             u_applied (T,m) after the hysteresis, x (T,n), x_hat (T,n),
-                            and whatever else the simulator returns (theta0_hat (T,), ...)
+                            and whatever else the simulator returns (theta0_hat (T,), ...);
+                            each with HDF5's fletcher32 checksum, verified whenever it is read
         attributes          seed (int), status ("ok" | "diverged"), diverged_time (float,
                             nan when ok), one attribute per metric (IAE (m,), IAU (m,), ...),
                             metric_names (list of str), code_fingerprint (str, the sources
@@ -25,7 +26,8 @@ Layout (a contract, see DESIGN.md "Interfaces others rely on")::
 
 Functions: `write_meta`, `write_run` (used by the runner, the one writer), `read_traces`,
 `completed_seeds`, `metrics_frame` (used by the runner and the report), `copy_complete_runs`
-(used by the runner to recover a leftover file), `config_hash`, `run_id`.
+(used by the runner to recover a leftover file), `damaged_runs`, `config_hash`, `run_id`.
+A dataset whose bytes changed on disk raises `CorruptRun` naming the file, run and dataset.
 """
 from __future__ import annotations
 
@@ -39,12 +41,20 @@ import numpy as np
 
 SCHEMA_VERSION = 1
 RUNS = "runs"
+# The file format the writer opens with: HDF5 1.10's, whose single-chunk index keeps a
+# checksummed dataset (chunked, one chunk) as small as an unchecksummed contiguous one.
+LIBVER = ("v110", "latest")
+_ONE_CHUNK_MAX = 2**30  # HDF5 chunks are limited to 4 GiB; larger traces get h5py's chunking
 # Config keys that never change a run's result: left out of `config_hash`, so rerunning
 # with more seeds, other parallelism or another study name resumes in the same directory.
 HASH_IGNORED_KEYS = ("seeds", "n_jobs", "batch_size", "overwrite", "name")
 # Run-group attributes that are not metrics.
 RESERVED_ATTRS = ("seed", "status", "diverged_time", "complete", "metric_names", "code_fingerprint")
 META_LIST_KEYS = ("output_names", "output_units", "input_names", "input_units", "state_names", "state_units")
+
+
+class CorruptRun(OSError):
+    """A run's dataset fails its checksum (or cannot be decoded): the file was damaged."""
 
 
 def run_id(seed: int) -> str:
@@ -120,7 +130,12 @@ def write_run(h5: h5py.File, result: Mapping, attrs: Mapping | None = None) -> s
         del runs[rid]
     group = runs.create_group(rid)
     for name, data in result["datasets"].items():
-        group.create_dataset(name, data=np.asarray(data))
+        data = np.asarray(data)
+        if data.ndim == 0 or data.size == 0:  # fletcher32 needs a chunked layout, which these cannot have
+            group.create_dataset(name, data=data)
+        else:
+            group.create_dataset(name, data=data, fletcher32=True,
+                                 chunks=data.shape if data.nbytes <= _ONE_CHUNK_MAX else True)
     group.attrs["seed"] = int(result["seed"])
     group.attrs["status"] = str(result["status"])
     group.attrs["diverged_time"] = float(result.get("diverged_time", np.nan))
@@ -162,8 +177,32 @@ def _read_run(group: h5py.Group, datasets) -> dict:
         wanted = []
     else:
         wanted = [name for name in datasets if name in group]
-    out["datasets"] = {name: group[name][()] for name in wanted}
+    out["datasets"] = {name: _read_dataset(group, name) for name in wanted}
     return out
+
+
+def _read_dataset(group: h5py.Group, name: str) -> np.ndarray:
+    try:
+        return group[name][()]
+    except OSError as exc:  # HDF5 reports a fletcher32 mismatch as a failed read filter
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CorruptRun(f"{group.file.filename}: run {group.name.rsplit('/', 1)[-1]}: dataset {name} "
+                         f"fails its checksum ({detail})") from None
+
+
+def damaged_runs(path) -> dict[str, str]:
+    """run_id -> why, for the complete runs of `path` whose datasets do not read back intact."""
+    damaged = {}
+    with h5py.File(path, "r") as h5:
+        for rid, group in (h5[RUNS].items() if RUNS in h5 else ()):
+            if not _is_complete(group):
+                continue
+            try:
+                for name in group:
+                    _read_dataset(group, name)
+            except CorruptRun as exc:
+                damaged[rid] = str(exc)
+    return damaged
 
 
 def read_meta(h5: h5py.File) -> dict:
@@ -199,10 +238,13 @@ def completed_seeds(path, match: Mapping | None = None) -> list[int]:
         return sorted(int(g.attrs["seed"]) for g in h5[RUNS].values() if _is_complete(g, match))
 
 
-def copy_complete_runs(src_path, dst: h5py.File, skip: Iterable[int] = (), match: Mapping | None = None) -> list[int]:
+def copy_complete_runs(src_path, dst: h5py.File, skip: Iterable[int] = (), match: Mapping | None = None,
+                       damaged: dict | None = None) -> list[int]:
     """Copy the complete runs of `src_path` (with `match`: only those whose attributes have
     these values) into `dst`, except seeds in `skip`; returns their seeds. A run that cannot
-    be read (a damaged leftover) is left out."""
+    be read (a damaged leftover, or a dataset failing its checksum: HDF5 copies chunks
+    without decoding them, so each is read first) is left out; with `damaged`, a dict, the
+    runs failing their checksum are recorded in it (run_id -> why)."""
     skip = set(int(s) for s in skip)
     copied = []
     with h5py.File(src_path, "r") as src:
@@ -216,7 +258,13 @@ def copy_complete_runs(src_path, dst: h5py.File, skip: Iterable[int] = (), match
                 seed = int(group.attrs["seed"])
                 if seed in skip or rid in runs:
                     continue
+                for name in group:
+                    _read_dataset(group, name)
                 src.copy(group, runs, name=rid)
+            except CorruptRun as exc:
+                if damaged is not None:
+                    damaged[rid] = str(exc)
+                continue
             except (OSError, KeyError, RuntimeError, ValueError):
                 if rid in runs:
                     del runs[rid]
@@ -259,4 +307,5 @@ def is_readable(path) -> bool:
 __all__ = [
     "SCHEMA_VERSION", "HASH_IGNORED_KEYS", "run_id", "config_hash", "write_meta", "write_run",
     "read_meta", "read_traces", "completed_seeds", "copy_complete_runs", "metrics_frame", "is_readable",
+    "damaged_runs", "CorruptRun",
 ]
