@@ -3,10 +3,15 @@
 Flow of one job (`execute`):
 
 1. `preflight`: `it2exp.experiment.check(cfg)` (every check that needs no simulation),
-   the output directory is writable, and no `traces.h5` / `traces.h5.tmp` of a
-   *different* config is in it (refused unless `overwrite=true`). A `ConfigError`
-   prints one line, ``error: <key>: <constraint>``, and exits with code 2. For a single
-   run this happens in the `Preflight` callback, before Hydra creates the directory.
+   the memory and disk the job needs (`job_size`) fit the machine, every seed's per-run
+   draws are valid, the output directory is writable, no other `it2exp-run` is writing
+   it, and no `traces.h5` / `traces.h5.tmp` of a *different* config is in it (refused
+   unless `overwrite=true`). A `ConfigError` prints one line,
+   ``error: <key>: <constraint>``, and exits with code 2. For a single run this happens
+   in the `Preflight` callback, before Hydra creates the directory; for a multirun the
+   callback refuses two jobs that resolve to one directory before any job starts.
+   The job then holds the directory's writer lock (`writer_lock`, an flock that dies
+   with the process) until it ends.
 2. Resume: the complete runs of a leftover `traces.h5.tmp` (an interrupted writer) and of
    an existing `traces.h5` (same config, e.g. fewer seeds) are copied into a fresh
    `traces.h5.tmp`; a half-written run group (no ``complete`` attribute) is dropped, and
@@ -18,32 +23,46 @@ Flow of one job (`execute`):
    every run as it arrives.
 4. `traces.h5.tmp` is renamed to `traces.h5`; `metrics.csv` (one row per run) is written.
 
+Faults: SIGTERM and Ctrl-C end the job with one line, the complete runs kept in
+`traces.h5.tmp` for the next run to resume (workers exit with their parent, see
+`_worker_init`); a full disk is one line too (`error: <dir>: no space left ...`), checked
+before each run is written. Every run read back on resume is verified against its
+checksums (`traces.copy_complete_runs`) and a damaged one is simulated again.
+
 No module-level mutable state: joblib's launcher reuses worker processes between jobs.
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import errno
+import fcntl
 import functools
 import hashlib
 import json
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
+import shutil
+import signal
 import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 from typing import Any, Iterator
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import CompactHydraException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 
 from . import traces
 from . import compose
-from .config import AppConfig, ConfigError, flatten, seed_list
+from .config import AppConfig, ConfigError, flatten, seed_count, seed_list
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +70,12 @@ TRACES = "traces.h5"
 TMP = "traces.h5.tmp"
 RECOVER = "traces.h5.tmp.new"  # a fresh temporary file being filled from leftovers
 METRICS = "metrics.csv"
+LOCK = ".it2exp-run.lock"  # flock'ed by the job writing the directory; holds its pid
 EXIT_CONFIG_ERROR = 2
+EXIT_FAULT = 1  # a full disk
+# A steady progress line when stderr is not a terminal (CI, SLURM), in seconds.
+PROGRESS_INTERVAL = 15.0
+SIM_THREADS = "it2exp-sim"  # the name prefix of the threads that run the compiled engine
 
 
 def conf_dir() -> str:
@@ -132,17 +156,170 @@ def check_existing(out_dir: Path, container: dict, key: str) -> None:
             raise ConfigError(key, f"{path} holds runs of a different config{diff}; {how}")
 
 
-def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> list[int]:
-    """Every check before any work; raises ConfigError naming the key. Returns the seeds."""
-    from .experiment import check
+# ----- the job's size -------------------------------------------------------------------
+# Per-run arrays the simulator returns and the traces file stores, in floats per recorded
+# step: t, theta0_hat, theta1_norm, theta2_norm; y, y_ref, u, u_applied (m each); x, x_hat (n each).
+_GIB = 2.0**30
+_RUN_OVERHEAD = 16 * 1024  # a run group's attributes, chunk index and checksums in the file
 
-    check(cfg)
+
+def run_bytes(cfg, n: int, m: int) -> int:
+    """Bytes of one run's traces (as stored, and as the simulator holds them)."""
+    steps = int(round(cfg.sim.horizon / cfg.sim.dt))
+    recorded = steps // int(cfg.sim.record_every) + 1
+    return 8 * recorded * (4 + 4 * m + 2 * n) + _RUN_OVERHEAD
+
+
+def job_size(cfg, n_runs: int) -> tuple[int, int]:
+    """(disk, memory) bytes a job of `n_runs` runs needs: every run's traces on disk; in
+    memory the batches in flight (2 per worker, each held by the simulator, as per-run
+    results and, from a spawned worker, once more as the pickle), plus the measurement
+    noise drawn for every simulation step of a batch."""
+    from .experiment import describe
+
+    d = describe(cfg)
+    n, m = len(d["state_names"]), len(d["output_names"])
+    per_run = run_bytes(cfg, n, m)
+    steps = int(round(cfg.sim.horizon / cfg.sim.dt))
+    noise = 8 * (steps + 1) * m if cfg.disturbance.noise_std > 0 else 0
+    batch = min(int(cfg.batch_size), n_runs)
+    workers = min(int(cfg.n_jobs), -(-n_runs // batch))
+    in_flight = min(2 * workers, -(-n_runs // batch))
+    return n_runs * per_run, in_flight * batch * (3 * per_run + noise)
+
+
+def available_memory() -> int:
+    """MemAvailable of /proc/meminfo (what can be allocated without swapping), else free pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / _GIB:.3g} GiB" if nbytes >= 0.1 * _GIB else f"{nbytes / 2**20:.3g} MiB"
+
+
+def check_size(cfg, n_runs: int, out_dir: Path, key: str) -> None:
+    """Refuse a job whose traces do not fit the disk of `out_dir` or whose batches do not fit
+    the memory available, naming the figures and the knob to turn."""
+    disk, memory = job_size(cfg, n_runs)
+    free_memory = available_memory()
+    if memory > free_memory:
+        one_run_memory = job_size(OmegaConf.merge(cfg, {"batch_size": 1, "n_jobs": 1}), 1)[1]
+        if one_run_memory > free_memory:
+            raise ConfigError("sim.horizon", f"one run needs ~{_size(one_run_memory)} of memory, "
+                              f"{_size(free_memory)} is available; shorten sim.horizon or raise sim.record_every")
+        raise ConfigError("batch_size", f"{cfg.batch_size} runs per batch on {cfg.n_jobs} workers need "
+                          f"~{_size(memory)} of memory, {_size(free_memory)} is available; "
+                          "lower batch_size or n_jobs, or raise sim.record_every")
+    free_disk = shutil.disk_usage(_existing_ancestor(out_dir)).free
+    if disk > free_disk:
+        raise ConfigError("seeds", f"{n_runs} runs need ~{_size(disk)} on disk, {_size(free_disk)} is free "
+                          f"for {key}={out_dir}; lower seeds or sim.horizon, raise sim.record_every, "
+                          "or choose another directory")
+
+
+# ----- the writer lock --------------------------------------------------------------------
+def _holder(path: Path) -> str:
+    try:
+        return path.read_text().strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+@contextlib.contextmanager
+def writer_lock(out_dir: Path, key: str) -> Iterator[None]:
+    """Hold the single-writer lock of `out_dir` (an flock on its lock file, released by the
+    kernel when the process ends, however it ends: no stale lock is ever left to clear)."""
+    path = out_dir / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(key, f"{out_dir} is being written by another it2exp-run (pid {_holder(path)}); "
+                              f"wait for it to end or choose another {key}") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        os.close(fd)  # releases the lock; the file stays (unlinking it would race a new writer)
+
+
+def probe_lock(out_dir: Path, key: str) -> None:
+    """Refuse now if another job holds the writer lock of `out_dir` (it is taken for real by
+    `execute`; this is checked before Hydra writes the job's .hydra/ into the directory)."""
+    if (out_dir / LOCK).exists():
+        with writer_lock(out_dir, key):
+            pass
+
+
+def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir", lock: bool = True) -> list[int]:
+    """Every check before any work; raises ConfigError naming the key. Returns the seeds.
+    `lock`: also refuse a directory another job is writing (False when this job holds it)."""
+    from .config import validate
+    from .experiment import check, check_draws
+
+    validate(cfg)
     seeds = cfg.seeds
-    seeds = seed_list(OmegaConf.to_container(seeds) if isinstance(seeds, ListConfig) else seeds)
+    seeds = OmegaConf.to_container(seeds) if isinstance(seeds, ListConfig) else seeds
+    check_size(cfg, seed_count(seeds), out_dir, key)  # before any array (or seed list) is allocated
+    check(cfg)
+    seeds = seed_list(seeds)
+    check_draws(cfg, seeds)
     ensure_writable(out_dir, key)
+    if lock:
+        probe_lock(out_dir, key)
     if not cfg.overwrite:
         check_existing(out_dir, OmegaConf.to_container(cfg, resolve=True), key)
     return seeds
+
+
+def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
+    """(overrides, output directory) of every job of a basic-sweeper multirun, composed as
+    the launcher will compose them (hydra.job.num = the job's index)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    loader = GlobalHydra.instance().config_loader()
+    params = config.hydra.sweeper.get("params") or {}
+    arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
+    overrides = OverridesParser.create(config_loader=loader).parse_overrides(arguments)
+    jobs = [list(job) for batch in BasicSweeper.split_arguments(overrides, None) for job in batch]
+    dirs = []
+    for num, job in enumerate(jobs):
+        job_cfg = loader.load_sweep_config(config, job)
+        with open_dict(job_cfg):
+            job_cfg.hydra.job.id = num
+            job_cfg.hydra.job.num = num
+        dirs.append((job, Path(str(job_cfg.hydra.sweep.dir), str(job_cfg.hydra.sweep.subdir)).absolute()))
+    return dirs
+
+
+def check_distinct_dirs(config: DictConfig) -> None:
+    """Refuse a sweep two of whose jobs would write one directory (only one could hold its
+    lock; the other's runs would be lost or mixed)."""
+    if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
+        return  # another sweeper makes its jobs as it goes: each job's writer lock guards them
+    seen: dict[Path, list[str]] = {}
+    for job, path in sweep_job_dirs(config):
+        if path in seen:
+            raise ConfigError("hydra.sweep.subdir", f"the jobs {' '.join(seen[path])!r} and {' '.join(job)!r} "
+                              f"both resolve to {path}; make hydra.sweep.subdir tell them apart "
+                              "(e.g. add ${hydra.job.num})")
+        seen[path] = job
 
 
 class Preflight(Callback):
@@ -166,6 +343,7 @@ class Preflight(Callback):
         except Exception:
             return
         with _exit_on_config_error():
+            check_distinct_dirs(config)
             ensure_writable(sweep_dir, "hydra.sweep.dir")
 
 
@@ -178,6 +356,21 @@ def _worker_config(container_json: str) -> DictConfig:
     config = typed_config(json.loads(container_json))
     OmegaConf.set_readonly(config, True)
     return config
+
+
+def _worker_init() -> None:
+    """Start of each spawned worker: exit when the parent does (a kill -9 of the job would
+    otherwise leave the worker blocked on its task pipe forever), and leave Ctrl-C, which
+    the terminal sends to the whole process group, to the parent to report."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent.sentinel,), name="it2exp-parent-watch", daemon=True).start()
+
+
+def _exit_with(sentinel) -> None:
+    multiprocessing.connection.wait([sentinel])  # ready once the parent process has ended
+    os._exit(1)
 
 
 def _run_batch_worker(container: dict, seeds: list[int]) -> list[dict]:
@@ -219,13 +412,18 @@ def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int) -> Ite
     if worker_kind(container) == "threads":
         yield from _threaded_batches(cfg, work, workers)
         return
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                  initializer=_worker_init)
     try:
         futures = {pool.submit(_run_batch_worker, container, batch): batch for batch in work}
         for future in cf.as_completed(futures):
             yield futures[future], future.result()
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+        # the running batches are abandoned, not awaited (Python 3.14 has terminate_workers());
+        # then the pool's manager thread sees the workers gone, and shutdown reaps them
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
 
@@ -245,7 +443,7 @@ def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> I
     from .experiment import batch_inputs, batch_results, design
 
     d = design(cfg)
-    pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="it2exp-sim")
+    pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix=SIM_THREADS)
     queued, pending = iter(work), {}
 
     def submit_next():
@@ -293,12 +491,38 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
+class JobFailed(CompactHydraException):
+    """A multirun job's one-line error (picklable: launchers send it back to the sweep)."""
+
+
+class DiskFull(Exception):
+    """The run directory's file system cannot take the next run (or took a failed write)."""
+
+    def __init__(self, out_dir: Path, detail: str):
+        super().__init__(f"{out_dir}: {detail}")
+
+
+def _is_disk_full(exc: BaseException) -> bool:
+    # h5py reports a failed write as OSError or RuntimeError with errno 28 in its message
+    return getattr(exc, "errno", None) == errno.ENOSPC or "errno = 28" in str(exc) or "No space left" in str(exc)
+
+
+def free_bytes(path: Path) -> int:
+    return shutil.disk_usage(path).free
+
+
+def _unlink(*paths: Path) -> None:
+    for path in paths:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
 def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
-    """Rebuild `traces.h5.tmp` from the complete runs of a leftover temporary file and of an
-    existing `traces.h5` of the same config and code; returns their seeds (empty: nothing)."""
+    """Rebuild `traces.h5.tmp` from the complete, intact runs of a leftover temporary file and
+    of an existing `traces.h5` of the same config and code; returns their seeds (empty:
+    nothing). A run failing its checksums is left out, to be simulated again."""
     final, tmp, fresh = out_dir / TRACES, out_dir / TMP, out_dir / RECOVER
-    if fresh.exists():
-        fresh.unlink()  # a recovery that was itself interrupted; its sources are intact
+    _unlink(fresh)  # a recovery that was itself interrupted; its sources are intact
     sources = []
     if tmp.exists():
         if traces.is_readable(tmp) and traces.read_traces(tmp, datasets=False)[0].get("config_hash") == digest:
@@ -311,45 +535,138 @@ def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
     if sources:
         import h5py
 
+        need = sum(p.stat().st_size for p in sources)
+        if need > free_bytes(out_dir):
+            raise DiskFull(out_dir, f"no space left to recover the {_size(need)} of complete runs "
+                                    f"({_size(free_bytes(out_dir))} free); free some space and rerun to resume")
         same_code = {"code_fingerprint": fingerprint}
-        with h5py.File(fresh, "w") as dst:
-            for src in sources:
-                try:
-                    stale = set(traces.completed_seeds(src)) - set(traces.completed_seeds(src, same_code)) - recovered
-                    recovered |= set(traces.copy_complete_runs(src, dst, skip=recovered, match=same_code))
-                except OSError as exc:
-                    log.warning("could not recover runs from %s (%s)", src, exc)
-                    continue
-                if stale - recovered:
-                    log.warning("%d runs in %s were computed by other code (not %s); recomputing them",
-                                len(stale - recovered), src, fingerprint)
+        try:
+            with h5py.File(fresh, "w", libver=traces.LIBVER) as dst:
+                for src in sources:
+                    damaged: dict[str, str] = {}
+                    try:
+                        stale = set(traces.completed_seeds(src)) - set(traces.completed_seeds(src, same_code)) - recovered
+                        recovered |= set(traces.copy_complete_runs(src, dst, skip=recovered, match=same_code,
+                                                                   damaged=damaged))
+                    except OSError as exc:
+                        if _is_disk_full(exc):
+                            raise
+                        log.warning("could not recover runs from %s (%s)", src, exc)
+                        continue
+                    for why in damaged.values():
+                        log.warning("recomputing a damaged run: %s", why)
+                    if stale - recovered:
+                        log.warning("%d runs in %s were computed by other code (not %s); recomputing them",
+                                    len(stale - recovered), src, fingerprint)
+        except (OSError, RuntimeError) as exc:
+            _unlink(fresh)  # never leave a partial copy behind; the sources are untouched
+            if _is_disk_full(exc):
+                raise DiskFull(out_dir, "no space left on device while recovering the complete runs; "
+                                        "free some space and rerun to resume") from None
+            raise
         if recovered:
             log.info("resuming: %d complete runs recovered from %s", len(recovered), ", ".join(p.name for p in sources))
     if recovered:
         os.replace(fresh, tmp)
     else:
-        for path in (fresh, tmp):
-            if path.exists():
-                path.unlink()
+        _unlink(fresh, tmp)
     return recovered
 
 
 def _replace_text(path: Path, write) -> None:
     part = path.with_name(path.name + ".part")
-    write(part)
+    try:
+        write(part)
+    except BaseException:
+        _unlink(part)
+        raise
     os.replace(part, path)
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGINT: unwinds the job like Ctrl-C, so the traces file is closed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _interruptible() -> Iterator[None]:
+    """SIGTERM raises `Interrupted` in the main thread, as Ctrl-C raises KeyboardInterrupt
+    (the default SIGTERM would end the process without closing the traces file)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+class Progress:
+    """Runs done: a bar on a terminal; elsewhere (CI, SLURM) a log line every `interval`
+    seconds with runs done / total, rate and ETA, from a timer thread, so a job is seen to
+    be alive while a long batch runs."""
+
+    def __init__(self, total: int, desc: str, interval: float = PROGRESS_INTERVAL):
+        from tqdm import tqdm
+
+        self.total, self.done, self.start = total, 0, time.monotonic()
+        tty = sys.stderr.isatty()
+        self.bar = tqdm(total=total, unit="run", desc=desc, file=sys.stderr, disable=not tty)
+        self._stop = threading.Event()
+        self._thread = None
+        if not tty and total:
+            self._thread = threading.Thread(target=self._beat, args=(interval,), name="it2exp-progress", daemon=True)
+            self._thread.start()
+
+    def update(self, count: int) -> None:
+        self.done += count
+        self.bar.update(count)
+
+    def line(self) -> str:
+        elapsed = time.monotonic() - self.start
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = f"{(self.total - self.done) / rate:.0f} s" if rate > 0 else "unknown"
+        return f"progress: {self.done}/{self.total} runs, {rate:.3g} runs/s, {elapsed:.0f} s elapsed, ETA {eta}"
+
+    def _beat(self, interval: float) -> None:
+        while not self._stop.wait(interval):
+            log.info(self.line())
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self.bar.close()
+
+
 def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
-    """Run one job into `out_dir`: check, resume, simulate, write traces.h5 and metrics.csv."""
+    """Run one job into `out_dir`: check, resume, simulate, write traces.h5 and metrics.csv.
+
+    Raises ConfigError (bad input, a directory another job writes), DiskFull, or
+    Interrupted (SIGTERM, Ctrl-C) after closing the traces file: its complete runs resume."""
+    out_dir = Path(out_dir).absolute()
+    seeds = preflight(cfg, out_dir, key)
+    with writer_lock(out_dir, key), _interruptible():
+        if not cfg.overwrite:  # again under the lock: a job that ended meanwhile may have left traces
+            check_existing(out_dir, OmegaConf.to_container(cfg, resolve=True), key)
+        return _execute_locked(cfg, out_dir, seeds)
+
+
+def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
     import h5py
     import numpy as np
-    from tqdm import tqdm
 
     from .experiment import describe
 
-    out_dir = Path(out_dir).absolute()
-    seeds = preflight(cfg, out_dir, key)
     container = OmegaConf.to_container(cfg, resolve=True)
     digest = traces.config_hash(container)
     final, tmp = out_dir / TRACES, out_dir / TMP
@@ -362,45 +679,77 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
                 path.unlink()
 
     if (final.exists() and not tmp.exists()
-            and set(seeds) <= set(traces.completed_seeds(final, {"code_fingerprint": fingerprint}))):
+            and set(seeds) <= set(traces.completed_seeds(final, {"code_fingerprint": fingerprint}))
+            and not traces.damaged_runs(final)):
         log.info("all %d requested runs are already complete in %s", len(seeds), final)
         done, todo = set(seeds), []
     else:
         done = recover(out_dir, digest, fingerprint)
         todo = [s for s in seeds if s not in done]
-        with h5py.File(tmp, "a") as h5:
-            traces.write_meta(h5, config=OmegaConf.to_yaml(cfg, resolve=True), config_hash=digest,
-                              meta=describe(cfg), created_by=f"it2exp-run {_version()}",
-                              code_fingerprint=fingerprint)
-            h5.flush()
-            work = batches(todo, int(cfg.batch_size))
-            if work:
-                workers = min(int(cfg.n_jobs), len(work))
-                log.info("simulating %d runs in %d batches on %s into %s", len(todo), len(work),
-                         f"{workers} {worker_kind(container)}" if workers > 1 else "this process", out_dir)
-            bar = tqdm(total=len(todo), unit="run", desc=str(cfg.name), file=sys.stderr,
-                       disable=not sys.stderr.isatty())
+        meta = describe(cfg)
+        # the next run must fit with room to spare: HDF5 cannot recover from a failed write
+        room = 2 * run_bytes(cfg, len(meta["state_names"]), len(meta["output_names"]))
+        with h5py.File(tmp, "a", libver=traces.LIBVER) as h5:
             written = 0
             try:
-                for batch, results in simulate_batches(cfg, work, int(cfg.n_jobs)):
-                    for result in _checked(batch, results):
-                        traces.write_run(h5, result, {"code_fingerprint": fingerprint})
-                    written += len(results)
-                    bar.update(len(results))
-                    log.info("flushed %d/%d runs (seeds %s)", written, len(todo), _span(batch))
-            finally:
-                bar.close()
-            all_seeds = sorted(int(g.attrs["seed"]) for g in h5[traces.RUNS].values()
-                               if g.attrs.get("complete", False)) if traces.RUNS in h5 else []
-            h5.attrs["seeds"] = np.asarray(all_seeds, dtype=np.int64)
+                traces.write_meta(h5, config=OmegaConf.to_yaml(cfg, resolve=True), config_hash=digest,
+                                  meta=meta, created_by=f"it2exp-run {_version()}",
+                                  code_fingerprint=fingerprint)
+                h5.flush()
+                work = batches(todo, int(cfg.batch_size))
+                if work:
+                    workers = min(int(cfg.n_jobs), len(work))
+                    log.info("simulating %d runs in %d batches on %s into %s", len(todo), len(work),
+                             f"{workers} {worker_kind(container)}" if workers > 1 else "this process", out_dir)
+                progress = Progress(len(todo), str(cfg.name))
+                try:
+                    with contextlib.closing(simulate_batches(cfg, work, int(cfg.n_jobs))) as results_of:
+                        for batch, results in results_of:
+                            for result in _checked(batch, results):
+                                if free_bytes(out_dir) < room:
+                                    raise DiskFull(out_dir, f"no space left for the next run ({_size(room)} "
+                                                            f"needed, {_size(free_bytes(out_dir))} free); "
+                                                            "free some space and rerun to resume")
+                                traces.write_run(h5, result, {"code_fingerprint": fingerprint})
+                                written += 1
+                            progress.update(len(results))
+                            log.info("flushed %d/%d runs (seeds %s)", written, len(todo), _span(batch))
+                finally:
+                    progress.close()
+                all_seeds = sorted(int(g.attrs["seed"]) for g in h5[traces.RUNS].values()
+                                   if g.attrs.get("complete", False)) if traces.RUNS in h5 else []
+                h5.attrs["seeds"] = np.asarray(all_seeds, dtype=np.int64)
+            except (OSError, RuntimeError) as exc:
+                if not _is_disk_full(exc):
+                    raise
+                # HDF5 could not write: closing the file would write (and fail) again, and
+                # can crash the library. The runs flushed so far are in the file as after a kill.
+                _fatal(f"error: {out_dir}: no space left on device after {written} of {len(todo)} runs; "
+                       f"the complete runs stay in {tmp.name}: free some space and rerun to resume")
+            except Interrupted:
+                log.info("interrupted after %d of %d runs", written, len(todo))
+                raise
         os.replace(tmp, final)
 
     frame = traces.metrics_frame(final)
-    _replace_text(out_dir / METRICS, lambda p: frame.to_csv(p, index=False))
+    try:
+        _replace_text(out_dir / METRICS, lambda p: frame.to_csv(p, index=False))
+    except OSError as exc:
+        if _is_disk_full(exc):
+            raise DiskFull(out_dir, f"no space left on device for {METRICS} ({final.name} is complete); "
+                                    "free some space and rerun") from None
+        raise
     diverged = int((frame["status"] == "diverged").sum()) if len(frame) else 0
     log.info("%s: %d runs (%d diverged; %d simulated now, %d resumed); %s",
              final, len(frame), diverged, len(todo), len(set(seeds) & done), out_dir / METRICS)
     return final
+
+
+def _fatal(line: str, code: int = EXIT_FAULT) -> None:
+    """Print `line` and end the process now, without unwinding (see the disk-full case)."""
+    print(line, file=sys.stderr, flush=True)
+    logging.shutdown()
+    os._exit(code)
 
 
 def _span(batch: list[int]) -> str:
@@ -425,13 +774,31 @@ def main(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
     single = hc.mode == RunMode.RUN
     key = "hydra.run.dir" if single else "hydra.sweep.dir"
+    out_dir = Path(hc.runtime.output_dir).absolute()
     try:
-        execute(cfg, Path(hc.runtime.output_dir), key)
+        execute(cfg, out_dir, key)
     except ConfigError as exc:
-        report_error(exc)
         if single:
+            report_error(exc)
             sys.exit(EXIT_CONFIG_ERROR)
-        raise  # a multirun job: the launcher records the failure (ConfigError pickles)
+        # a multirun job: the launcher records the failure, and the sweep prints it after
+        # the job's overrides as this one line (a compact Hydra error has no traceback)
+        raise JobFailed(f"error: {exc.key}: {_one_line(exc.constraint)}") from None
+    except DiskFull as exc:
+        if single:
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            sys.exit(EXIT_FAULT)
+        raise JobFailed(f"error: {exc}") from None
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        kept = out_dir / TMP
+        where = f"the complete runs are kept in {kept}; rerun the same command to resume" if kept.exists() else \
+            "no run was kept"
+        line = f"interrupted ({signal.Signals(signum).name}): {where}"
+        if any(t.is_alive() and t.name.startswith(SIM_THREADS) for t in threading.enumerate()):
+            _fatal(line, 128 + signum)  # the interpreter's exit would wait for the threads still simulating
+        print(line, file=sys.stderr, flush=True)
+        sys.exit(128 + signum)
 
 
 if __name__ == "__main__":
