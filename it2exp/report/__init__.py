@@ -361,7 +361,12 @@ class Collection:
 
 def collect(paths: Iterable) -> Collection:
     """Load every `traces.h5` under `paths`; raise ReportError if none, or if two files are one cell."""
+    from it2exp.traces import CorruptRun
+
     paths = list(paths)
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing:
+        raise ReportError(f"{', '.join(missing)}: {'does' if len(missing) == 1 else 'do'} not exist")
     files = find_traces(paths)
     if not files:
         shown = ", ".join(str(p) for p in paths) or "(no path given)"
@@ -370,6 +375,8 @@ def collect(paths: Iterable) -> Collection:
     for f in files:
         try:
             cell = load_cell(f)
+        except CorruptRun as exc:
+            raise ReportError(f"{exc}; the file is damaged: rerun it2exp-run into {f.parent} to redo the run") from None
         except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
             raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
         other = coll.cells.get(cell.key)

@@ -5,6 +5,8 @@ config stored in it, and writes into the output directory:
   fig01_hysteresis.{png,pdf}, fig06..fig14_<case>_{outputs,errors,control}.{png,pdf},
   table1.{md,csv,tex}, table_2x2.{md,csv}, claims.{md,json}, REPRODUCTION.md.
 It never simulates. Errors in the inputs give one line on stderr and exit status 2.
+The output directory must be new, empty, or one the report wrote before (it lists what
+it wrote in `.it2exp-report`), so a directory of other files is never overwritten.
 """
 from __future__ import annotations
 
@@ -19,6 +21,38 @@ from . import APPROXIMATORS, CONTROLLERS, Collection, ReportError, atomic_write_
 
 DEFAULT_INPUT = "experiments/reproduce"
 PROG = "it2exp-report"
+MANIFEST = ".it2exp-report"  # in the output directory: the files the report wrote, one a line
+
+
+def _written(out: Path) -> set:
+    try:
+        return set((out / MANIFEST).read_text(encoding="utf-8").split("\n")) - {""}
+    except FileNotFoundError:
+        return set()
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse an output directory that cannot be made, or that holds files and was not
+    written by the report (no manifest): the report would overwrite them unasked."""
+    if out.exists() and not out.is_dir():
+        raise ReportError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"--out {out}: cannot create the directory ({exc.strerror or exc})") from None
+    if not (out / MANIFEST).exists():
+        others = sorted(p.name for p in out.iterdir())
+        if others:
+            shown = ", ".join(others[:3]) + (f", ... ({len(others)} entries)" if len(others) > 3 else "")
+            raise ReportError(f"--out {out}: holds files the report did not write ({shown}); "
+                              "choose a new or empty directory")
+
+
+def _record_written(out: Path, before: dict) -> None:
+    """Add to the manifest every file of `out` that the report created or replaced."""
+    now = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file() and p.name != MANIFEST}
+    names = _written(out) | {name for name, mtime in now.items() if before.get(name) != mtime}
+    atomic_write_text(out / MANIFEST, "".join(f"{name}\n" for name in sorted(names)))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -94,7 +128,8 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None) -> 
 
     coll = collect(paths)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_out_dir(out)
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
     notes = _grid_notes(coll)
     figs = []
     if figures:
@@ -113,6 +148,7 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None) -> 
         figures=figs, sources=_sources(coll),
         errata_path=errata_path, notes=notes)
     atomic_write_text(out / "REPRODUCTION.md", text)
+    _record_written(out, before)
     return {"collection": coll, "figures": figs, "tables": tables, "claims": cl,
             "reproduction": out / "REPRODUCTION.md", "notes": notes}
 
@@ -131,7 +167,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         result = run(paths, args.out, args.errata, figures=not args.no_figures)
     except ReportError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # writing the outputs (a full disk, a directory made read-only meanwhile)
+        print(f"{PROG}: error: --out {args.out}: {exc.strerror or exc}"
+              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
         return 2
     coll = result["collection"]
     verdicts = [r["verdict"] for r in result["claims"]["results"]]
