@@ -1,0 +1,243 @@
+"""Faults (issue 19): two writers, killed or interrupted jobs, a full disk, silent corruption.
+
+For each: the command, its exit code, its one line on stderr (Hydra's log goes to stdout),
+what is on disk afterwards, and that the resumed directory holds the same runs, bit for
+bit, as an uninterrupted job (the oracle: a clean run of the same config elsewhere).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import CLI, run_cli
+
+# The engine every CLI run of this module uses (one place to switch it).
+ENGINE = ["sim.engine=numpy"]
+# Six runs of 3 s, one per batch: long enough to interrupt between two flushed runs.
+JOB = [*ENGINE, "sim.horizon=3", "seeds=6", "batch_size=1"]
+
+
+def _start(env, *args, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([str(CLI), *map(str, args)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kwargs)
+
+
+def _wait_for(proc: subprocess.Popen, fragment: str, timeout: float = 300) -> list[str]:
+    """Read the job's stdout (its log) until a line holds `fragment`."""
+    seen, deadline = [], time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            raise AssertionError(f"the job ended before {fragment!r}: {''.join(seen)}{proc.stderr.read()}")
+        seen.append(line)
+        if fragment in line:
+            return seen
+    raise AssertionError(f"no {fragment!r} within {timeout} s")
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(p) for p in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state not in ("Z", "X")  # a zombie has exited (only its parent has not reaped it)
+
+
+def _wait_dead(pids, timeout: float = 20) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    return [p for p in pids if _alive(p)]
+
+
+def _runs(path: Path) -> dict:
+    """run_id -> (datasets, attributes) of every complete run."""
+    out = {}
+    with h5py.File(path, "r") as h5:
+        for rid, group in h5["runs"].items():
+            if group.attrs.get("complete", False):
+                out[rid] = ({k: group[k][()] for k in group},
+                            {k: np.asarray(v) for k, v in group.attrs.items()})
+    return out
+
+
+def _assert_same_runs(a: Path, b: Path) -> None:
+    ra, rb = _runs(a), _runs(b)
+    assert sorted(ra) == sorted(rb)
+    for rid in ra:
+        (da, aa), (db, ab) = ra[rid], rb[rid]
+        assert sorted(da) == sorted(db) and sorted(aa) == sorted(ab), rid
+        for k in da:
+            assert da[k].tobytes() == db[k].tobytes(), (rid, k)
+        for k in aa:
+            assert np.array_equal(aa[k], ab[k], equal_nan=aa[k].dtype.kind == "f"), (rid, k)
+
+
+def _leftovers(root: Path) -> list[Path]:
+    """Empty files and half-made copies: nothing of this kind may stay behind."""
+    return [p for p in root.rglob("*") if p.is_file() and (p.stat().st_size == 0 and p.name != "it2exp-run.log"
+                                                           or p.name.endswith((".new", ".part")))]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The oracle: the same six runs by one uninterrupted job."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    proc = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr
+    return out / "traces.h5"
+
+
+def test_a_second_writer_is_refused_naming_the_holder(tmp_path, cli_env, reference):
+    out = tmp_path / "run"
+    first = _start(cli_env, *JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    _wait_for(first, "flushed 1/6")
+    second = run_cli(*ENGINE, "sim.horizon=3", "seeds=1", "n_jobs=1", f"hydra.run.dir={out}")
+    assert second.returncode == 2
+    assert second.stderr.strip() == (f"error: hydra.run.dir: {out} is being written by another it2exp-run "
+                                     f"(pid {first.pid}); wait for it to end or choose another hydra.run.dir")
+    first.communicate(timeout=300)
+    assert first.returncode == 0
+    _assert_same_runs(out / "traces.h5", reference)  # the first job's six runs, none lost
+    # the lock died with its holder: a third job resumes at once
+    third = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert third.returncode == 0 and "already complete" in third.stdout
+
+
+def test_kill_9_leaves_no_worker_behind(tmp_path, cli_env):
+    job = _start(cli_env, *ENGINE, "sim.horizon=20", "seeds=6", "n_jobs=2", "batch_size=3",
+                 f"hydra.run.dir={tmp_path / 'run'}")
+    _wait_for(job, "simulating 6 runs")
+    deadline = time.monotonic() + 60
+    while len(_children(job.pid)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    workers = _children(job.pid)
+    assert len(workers) >= 2, workers  # the two spawned workers (and the resource tracker)
+    job.kill()
+    job.wait()
+    assert _wait_dead(workers) == []
+
+
+def test_sigterm_ends_the_job_in_one_line_and_it_resumes_bit_exact(tmp_path, cli_env, reference):
+    out = tmp_path / "run"
+    job = _start(cli_env, *JOB, "n_jobs=2", f"hydra.run.dir={out}")
+    _wait_for(job, "flushed 2/6")
+    workers = _children(job.pid)
+    job.send_signal(signal.SIGTERM)
+    _, err = job.communicate(timeout=60)
+    assert job.returncode == 128 + signal.SIGTERM
+    assert err.strip() == (f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; "
+                           "rerun the same command to resume")
+    assert _wait_dead(workers) == []
+    assert (out / "traces.h5.tmp").is_file() and not (out / "traces.h5").exists()
+    assert _leftovers(out) == []
+    resumed = run_cli(*JOB, "n_jobs=2", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "complete runs recovered" in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
+
+
+def test_ctrl_c_to_the_process_group_is_one_line(tmp_path, cli_env, reference):
+    out = tmp_path / "run"
+    job = _start(cli_env, *JOB, "n_jobs=2", f"hydra.run.dir={out}", start_new_session=True)
+    _wait_for(job, "flushed 1/6")
+    os.killpg(job.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: every process of the group
+    _, err = job.communicate(timeout=60)
+    assert job.returncode == 128 + signal.SIGINT
+    assert err.strip().splitlines() == [f"interrupted (SIGINT): the complete runs are kept in "
+                                        f"{out / 'traces.h5.tmp'}; rerun the same command to resume"]
+    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    _assert_same_runs(out / "traces.h5", reference)
+
+
+def _corrupt(path: Path, run: str, dataset: str) -> None:
+    """Overwrite 64 bytes inside the stored data of one dataset, as a failing disk might."""
+    with h5py.File(path, "r") as h5:
+        offset = h5["runs"][run][dataset].id.get_chunk_info(0).byte_offset
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        os.pwrite(fd, os.urandom(64), offset + 16)
+    finally:
+        os.close(fd)
+
+
+def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, reference):
+    out = tmp_path / "run"
+    shutil.copytree(reference.parent, out)
+    _corrupt(out / "traces.h5", "seed_000003", "y")
+    report = subprocess.run([str(CLI.with_name("it2exp-report")), str(out), "--out", str(tmp_path / "rep"),
+                             "--no-figures"], capture_output=True, text=True, timeout=300)
+    assert report.returncode == 2
+    line, = report.stderr.strip().splitlines()
+    assert line.startswith(f"it2exp-report: error: {out / 'traces.h5'}: run seed_000003: dataset y fails its checksum")
+    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "recomputing a damaged run" in resumed.stdout and "seed_000003" in resumed.stdout
+    assert "1 simulated now, 5 resumed" in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """A 1 MiB tmpfs (needs root and mount); skipped where it cannot be mounted."""
+    mnt = tmp_path / "tmpfs"
+    mnt.mkdir()
+    if not shutil.which("mount") or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+                                                   capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    yield mnt
+    subprocess.run(["umount", "--lazy", str(mnt)], check=True)  # lazy: a failed test's job may still run
+
+
+def _fill(directory: Path) -> Path:
+    filler = directory / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        while True:
+            os.write(fd, b"\0" * 4096)
+    except OSError:  # ENOSPC: the file system is full
+        pass
+    finally:
+        os.close(fd)
+    return filler
+
+
+def test_a_job_too_large_for_the_disk_is_refused_before_it_starts(tmpfs):
+    proc = run_cli(*ENGINE, "sim.horizon=20", "seeds=6", "n_jobs=1", f"hydra.run.dir={tmpfs / 'run'}")
+    assert proc.returncode == 2
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: seeds: 6 runs need ~") and "free for hydra.run.dir=" in line
+    assert not (tmpfs / "run").exists()
+
+
+def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env, reference):
+    out = tmpfs / "run"
+    job = _start(cli_env, *JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    _wait_for(job, "flushed 2/6")
+    filler = _fill(tmpfs)
+    _, err = job.communicate(timeout=300)
+    assert job.returncode == 1
+    line, = err.strip().splitlines()
+    assert line.startswith(f"error: {out}: no space left for the next run"), line
+    assert line.endswith("free some space and rerun to resume")
+    assert not (out / "traces.h5").exists()  # nothing named traces.h5 that is not complete
+    assert _leftovers(out) == []
+    filler.unlink()
+    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "complete runs recovered" in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
