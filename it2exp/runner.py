@@ -558,9 +558,9 @@ def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
                     if stale - recovered:
                         log.warning("%d runs in %s were computed by other code (not %s); recomputing them",
                                     len(stale - recovered), src, fingerprint)
-        except (OSError, RuntimeError) as exc:
-            _unlink(fresh)  # never leave a partial copy behind; the sources are untouched
-            if _is_disk_full(exc):
+        except BaseException as exc:
+            _unlink(fresh)  # never leave a partial copy behind (full disk, SIGTERM); the sources are untouched
+            if isinstance(exc, (OSError, RuntimeError)) and _is_disk_full(exc):
                 raise DiskFull(out_dir, "no space left on device while recovering the complete runs; "
                                         "free some space and rerun to resume") from None
             raise

@@ -241,3 +241,38 @@ def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env
     assert resumed.returncode == 0, resumed.stderr
     assert "complete runs recovered" in resumed.stdout
     _assert_same_runs(out / "traces.h5", reference)
+
+
+# The thread workers (the compiled engine's): `sim.engine=numba` selects them; the numpy
+# reference stands in for the compiled simulator (same signature), so nothing is compiled.
+THREADED = ["sim.engine=numba"]
+STAND_IN = """
+import sys, types
+import it2exp.sim
+sys.modules["it2exp.compiled"] = types.ModuleType("it2exp.compiled")
+sys.modules["it2exp.compiled"].simulate_compiled = it2exp.sim.simulate
+import it2exp.runner
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+it2exp.runner.main()
+"""
+
+
+def test_sigterm_ends_a_threaded_job_without_waiting_for_its_batches(tmp_path, cli_env, reference):
+    out = tmp_path / "run"
+    args = [*THREADED, "sim.horizon=3", "seeds=6", "batch_size=1", "n_jobs=2", f"hydra.run.dir={out}"]
+    job = subprocess.Popen([str(CLI.with_name("python")), "-c", STAND_IN, *args], env=cli_env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "on 2 threads" in "".join(_wait_for(job, "flushed 2/6"))
+    job.send_signal(signal.SIGTERM)
+    _, err = job.communicate(timeout=20)  # a batch takes ~1.5 s: the job does not wait for one
+    assert job.returncode == 128 + signal.SIGTERM
+    assert err.strip().splitlines() == [f"interrupted (SIGTERM): the complete runs are kept in "
+                                        f"{out / 'traces.h5.tmp'}; rerun the same command to resume"]
+    resumed = subprocess.run([str(CLI.with_name("python")), "-c", STAND_IN, *args], env=cli_env,
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "complete runs recovered" in resumed.stdout
+    with h5py.File(out / "traces.h5") as a, h5py.File(reference) as b:
+        for rid in b["runs"]:
+            for name in b["runs"][rid]:
+                assert a["runs"][rid][name][()].tobytes() == b["runs"][rid][name][()].tobytes(), (rid, name)
