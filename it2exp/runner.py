@@ -25,8 +25,8 @@ Flow of one job (`execute`):
 
 Faults: SIGTERM and Ctrl-C end the job with one line, the complete runs kept in
 `traces.h5.tmp` for the next run to resume (workers exit with their parent, see
-`_worker_init`); a full disk is one line too (`error: <dir>: no space left ...`), checked
-before each run is written. Every run read back on resume is verified against its
+`_worker_init`); a full disk is one line too (`error: <dir>: no space left ...`): the
+space of each run is reserved before HDF5 writes it (`reserve`). Every run read back on resume is verified against its
 checksums (`traces.copy_complete_runs`) and a damaged one is simulated again.
 
 No module-level mutable state: joblib's launcher reuses worker processes between jobs.
@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import errno
 import fcntl
 import functools
@@ -511,6 +512,62 @@ def free_bytes(path: Path) -> int:
     return shutil.disk_usage(path).free
 
 
+_FALLOC_FL_KEEP_SIZE = 1  # linux/falloc.h
+
+
+@functools.lru_cache(maxsize=1)
+def _fallocate():
+    """libc's fallocate(2) (Linux), or None; os.posix_fallocate cannot keep the file's size."""
+    try:
+        call = ctypes.CDLL(None, use_errno=True).fallocate
+    except (OSError, AttributeError):
+        return None
+    call.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+    return call
+
+
+def reserve(path: Path, nbytes: int) -> bool:
+    """Allocate `nbytes` of disk past the end of `path` without changing its size, so that
+    HDF5's next writes land in blocks that exist already: a disk filled meanwhile by another
+    process cannot fail them (HDF5 does not recover from a failed write, and can crash).
+    False where the platform or file system cannot; OSError(ENOSPC) when the disk is full."""
+    fallocate = _fallocate()
+    if fallocate is None:
+        return False
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        if fallocate(fd, _FALLOC_FL_KEEP_SIZE, os.fstat(fd).st_size, nbytes) == 0:
+            return True
+        err = ctypes.get_errno()
+    finally:
+        os.close(fd)
+    if err == errno.ENOSPC:
+        raise OSError(err, os.strerror(err), str(path))
+    return False
+
+
+def release_reserve(path: Path) -> None:
+    """Give back the blocks `reserve` allocated past the end of `path` (a truncation to its
+    own size frees them)."""
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        os.ftruncate(fd, os.fstat(fd).st_size)
+    finally:
+        os.close(fd)
+
+
+def _make_room(out_dir: Path, tmp: Path, room: int) -> None:
+    """Reserve room for the next run in `tmp`, or refuse it (DiskFull) before HDF5 writes."""
+    try:
+        if reserve(tmp, room) or free_bytes(out_dir) >= room:
+            return
+    except OSError as exc:
+        if exc.errno != errno.ENOSPC:
+            raise
+    raise DiskFull(out_dir, f"no space left for the next run ({_size(room)} needed, "
+                            f"{_size(free_bytes(out_dir))} free); free some space and rerun to resume")
+
+
 def _unlink(*paths: Path) -> None:
     for path in paths:
         with contextlib.suppress(FileNotFoundError):
@@ -706,10 +763,7 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
                     with contextlib.closing(simulate_batches(cfg, work, int(cfg.n_jobs))) as results_of:
                         for batch, results in results_of:
                             for result in _checked(batch, results):
-                                if free_bytes(out_dir) < room:
-                                    raise DiskFull(out_dir, f"no space left for the next run ({_size(room)} "
-                                                            f"needed, {_size(free_bytes(out_dir))} free); "
-                                                            "free some space and rerun to resume")
+                                _make_room(out_dir, tmp, room)
                                 traces.write_run(h5, result, {"code_fingerprint": fingerprint})
                                 written += 1
                             progress.update(len(results))
@@ -729,6 +783,7 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
             except Interrupted:
                 log.info("interrupted after %d of %d runs", written, len(todo))
                 raise
+        release_reserve(tmp)  # (after an interruption the resume replaces the file, and frees them)
         os.replace(tmp, final)
 
     frame = traces.metrics_frame(final)

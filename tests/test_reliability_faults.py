@@ -276,3 +276,44 @@ def test_sigterm_ends_a_threaded_job_without_waiting_for_its_batches(tmp_path, c
         for rid in b["runs"]:
             for name in b["runs"][rid]:
                 assert a["runs"][rid][name][()].tobytes() == b["runs"][rid][name][()].tobytes(), (rid, name)
+
+
+FILL_AFTER_RESERVING = """
+import os, sys
+import it2exp.runner as runner
+reserve, calls = runner.reserve, []
+
+def reserve_then_fill(path, nbytes):
+    # another process fills the disk between the reservation of run 3 and HDF5's writes
+    reserved = reserve(path, nbytes)
+    calls.append(reserved)
+    if len(calls) == 3:
+        fd = os.open(os.path.join(os.path.dirname(path), "..", "filler"), os.O_WRONLY | os.O_CREAT)
+        try:
+            while True:
+                os.write(fd, bytes(4096))
+        except OSError:
+            pass
+        os.close(fd)
+    return reserved
+
+runner.reserve = reserve_then_fill
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+def test_a_disk_filled_between_the_reservation_and_the_write_loses_nothing(tmpfs, cli_env, reference):
+    out = tmpfs / "run"
+    proc = subprocess.run([str(CLI.with_name("python")), "-c", FILL_AFTER_RESERVING, *JOB, "n_jobs=1",
+                           f"hydra.run.dir={out}"], env=cli_env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    line, = proc.stderr.strip().splitlines()  # no HDF5 error flood, no crash
+    assert line.startswith(f"error: {out}: no space left for the next run"), line
+    assert "flushed 3/6" in proc.stdout  # the run written into the reserved space is complete
+    assert not (out / "traces.h5").exists() and _leftovers(out) == []
+    (tmpfs / "filler").unlink()
+    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming: 3 complete runs recovered" in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
