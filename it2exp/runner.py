@@ -26,8 +26,9 @@ Flow of one job (`execute`):
 Faults: SIGTERM and Ctrl-C end the job with one line, the complete runs kept in
 `traces.h5.tmp` for the next run to resume (workers exit with their parent, see
 `_worker_init`); a full disk is one line too (`error: <dir>: no space left ...`): the
-space of each run is reserved before HDF5 writes it (`reserve`). Every run read back on resume is verified against its
-checksums (`traces.copy_complete_runs`) and a damaged one is simulated again.
+space of each run is reserved before HDF5 writes it (`reserve`). Every run read back on
+resume is verified against its checksums (`traces.copy_complete_runs`) and a damaged one
+is simulated again.
 
 No module-level mutable state: joblib's launcher reuses worker processes between jobs.
 """
@@ -266,9 +267,8 @@ def probe_lock(out_dir: Path, key: str) -> None:
             pass
 
 
-def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir", lock: bool = True) -> list[int]:
-    """Every check before any work; raises ConfigError naming the key. Returns the seeds.
-    `lock`: also refuse a directory another job is writing (False when this job holds it)."""
+def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> list[int]:
+    """Every check before any work; raises ConfigError naming the key. Returns the seeds."""
     from .config import validate
     from .experiment import check, check_draws
 
@@ -280,8 +280,7 @@ def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir", lock: 
     seeds = seed_list(seeds)
     check_draws(cfg, seeds)
     ensure_writable(out_dir, key)
-    if lock:
-        probe_lock(out_dir, key)
+    probe_lock(out_dir, key)
     if not cfg.overwrite:
         check_existing(out_dir, OmegaConf.to_container(cfg, resolve=True), key)
     return seeds
@@ -289,7 +288,9 @@ def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir", lock: 
 
 def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
     """(overrides, output directory) of every job of a basic-sweeper multirun, composed as
-    the launcher will compose them (hydra.job.num = the job's index)."""
+    the launcher will compose them (hydra.job.num = the job's index). Hydra 1.3 has no public
+    way to list a sweep's jobs before launching them: this repeats what BasicSweeper.sweep
+    and its launchers do."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
