@@ -236,6 +236,12 @@ def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env
     assert line.endswith("free some space and rerun to resume")
     assert not (out / "traces.h5").exists()  # nothing named traces.h5 that is not complete
     assert _leftovers(out) == []
+    kept = (out / "traces.h5.tmp").read_bytes()
+    retry = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")  # the disk still full
+    assert retry.returncode == 2
+    line, = retry.stderr.strip().splitlines()
+    assert line.startswith("error: seeds: 6 runs need ~") and " free for hydra.run.dir=" in line
+    assert (out / "traces.h5.tmp").read_bytes() == kept and _leftovers(out) == []
     filler.unlink()
     resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
     assert resumed.returncode == 0, resumed.stderr
