@@ -191,6 +191,17 @@ def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, r
     _assert_same_runs(out / "traces.h5", reference)
 
 
+def test_a_damaged_dataset_no_table_reads_is_refused_by_the_report_too(tmp_path, reference):
+    out = tmp_path / "run"
+    shutil.copytree(reference.parent, out)
+    _corrupt(out / "traces.h5", "seed_000005", "theta1_norm")
+    report = subprocess.run([str(CLI.with_name("it2exp-report")), str(out), "--out", str(tmp_path / "rep"),
+                             "--no-figures"], capture_output=True, text=True, timeout=300)
+    assert report.returncode == 2
+    line, = report.stderr.strip().splitlines()
+    assert f"{out / 'traces.h5'}: run seed_000005: dataset theta1_norm fails its checksum" in line
+
+
 @pytest.fixture
 def tmpfs(tmp_path):
     """A 1 MiB tmpfs (needs root and mount); skipped where it cannot be mounted."""

@@ -361,7 +361,7 @@ class Collection:
 
 def collect(paths: Iterable) -> Collection:
     """Load every `traces.h5` under `paths`; raise ReportError if none, or if two files are one cell."""
-    from it2exp.traces import CorruptRun
+    from it2exp.traces import CorruptRun, damaged_runs
 
     paths = list(paths)
     missing = [str(p) for p in paths if not Path(p).exists()]
@@ -375,6 +375,9 @@ def collect(paths: Iterable) -> Collection:
     for f in files:
         try:
             cell = load_cell(f)
+            damaged = damaged_runs(f)  # the datasets the report does not read are checked too
+            if damaged:
+                raise CorruptRun(next(iter(damaged.values())))
         except CorruptRun as exc:
             raise ReportError(f"{exc}; the file is damaged: rerun it2exp-run into {f.parent} to redo the run") from None
         except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
