@@ -14,7 +14,10 @@ header: |
 footer: |
   Keys that do not change results: seeds, n_jobs, batch_size, overwrite, name.
   Rerunning a command into the same directory resumes (completed runs are kept);
-  a traces.h5 from a different config is refused unless overwrite=true.
+  a traces.h5 from a different config is refused unless overwrite=true. One job writes
+  a directory at a time; after kill -9, SIGTERM, Ctrl-C or a full disk the same command
+  resumes. Exit codes: 0 done, 2 bad input (one line: error: <key>: <constraint>),
+  1 a full disk or a failed multirun job, 128+signal when interrupted.
   Use --hydra-help for Hydra's own flags (launchers: hydra/launcher=joblib,
   submitit_local, submitit_slurm).
 template: |
