@@ -41,9 +41,11 @@ import numpy as np
 
 SCHEMA_VERSION = 1
 RUNS = "runs"
-# The file format the writer opens with: HDF5 1.10's, whose single-chunk index keeps a
-# checksummed dataset (chunked, one chunk) as small as an unchecksummed contiguous one.
-LIBVER = ("v110", "latest")
+# The file format the writer opens with: HDF5 1.8's. 1.10's would keep a checksummed
+# dataset (chunked, one chunk) 4 % smaller, but its superblock marks the file open for
+# writing until it is closed, so the file a killed writer leaves could not be opened to
+# resume (h5py: "file is already open for write"); 1.8's flushed file opens as it is.
+LIBVER = ("v108", "latest")
 _ONE_CHUNK_MAX = 2**30  # HDF5 chunks are limited to 4 GiB; larger traces get h5py's chunking
 # Config keys that never change a run's result: left out of `config_hash`, so rerunning
 # with more seeds, other parallelism or another study name resumes in the same directory.

@@ -19,10 +19,10 @@ import pytest
 
 from conftest import CLI, run_cli
 
-# A run of 300 s of the default loop, every 10th step recorded, takes about a second
-# alone; one of 2,000 s (every 100th) several: long enough to interrupt a job between two
-# flushed runs.
-RUN = ["sim.horizon=300", "sim.record_every=10"]
+# A run of 300 s of the default loop takes about a second alone; one of 2,000 s several:
+# long enough to interrupt a job between two flushed runs. Every 100th step is recorded,
+# so their traces are as large as those of 3 s and 20 s runs at every step.
+RUN = ["sim.horizon=300", "sim.record_every=100"]
 LONG_RUN = ["sim.horizon=2000", "sim.record_every=100"]
 # Six runs, one per batch.
 JOB = [*RUN, "seeds=6", "batch_size=1"]
@@ -120,18 +120,22 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path, cli_env, referen
     assert third.returncode == 0 and "already complete" in third.stdout
 
 
-def test_kill_9_leaves_no_worker_behind(tmp_path, cli_env):
-    job = _start(cli_env, *LONG_RUN, "seeds=6", "n_jobs=2", "batch_size=3",
-                 f"hydra.run.dir={tmp_path / 'run'}")
-    _wait_for(job, "simulating 6 runs")
-    deadline = time.monotonic() + 60
-    while len(_children(job.pid)) < 2 and time.monotonic() < deadline:
-        time.sleep(0.1)
-    workers = _children(job.pid)
-    assert len(workers) >= 2, workers  # the two spawned workers (and the resource tracker)
+def test_kill_9_leaves_no_worker_behind(tmp_path, cli_env, reference):
+    """The workers are threads of the job's process (the engine releases the GIL), so a
+    kill -9 of the job leaves no process behind: there is none besides it while it runs.
+    Its complete runs resume bit-exact. The kill lands while the next run is simulated
+    (n_jobs=1: right after a flush the job computes for a second): HDF5 does not survive
+    a kill inside one of its writes, a window of a few ms per run that no flush closes."""
+    out = tmp_path / "run"
+    job = _start(cli_env, *JOB, "n_jobs=1", f"hydra.run.dir={out}")
+    _wait_for(job, "flushed 2/6")
+    assert _children(job.pid) == []
     job.kill()
     job.wait()
-    assert _wait_dead(workers) == []
+    resumed = run_cli(*JOB, "n_jobs=2", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming: 2 complete runs recovered" in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
 
 
 def test_sigterm_ends_the_job_in_one_line_and_it_resumes_bit_exact(tmp_path, cli_env, reference):
