@@ -159,7 +159,7 @@ def check_existing(out_dir: Path, container: dict, key: str) -> None:
 # Per-run arrays the simulator returns and the traces file stores, in floats per recorded
 # step: t, theta0_hat, theta1_norm, theta2_norm; y, y_ref, u, u_applied (m each); x, x_hat (n each).
 _GIB = 2.0**30
-_RUN_OVERHEAD = 16 * 1024  # a run group's attributes, chunk index and checksums in the file
+_RUN_OVERHEAD = 40 * 1024  # a run group's attributes, chunk B-trees (HDF5 1.8 format: ~33 KiB) and checksums
 
 
 def run_bytes(cfg, n: int, m: int) -> int:
