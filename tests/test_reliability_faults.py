@@ -104,6 +104,14 @@ def reference(tmp_path_factory) -> Path:
     return out / "traces.h5"
 
 
+def _assert_resumes(out: Path, reference: Path, recovered: str, n_jobs: int) -> None:
+    """The same job again into `out` completes, says `recovered`, and holds the reference's runs."""
+    resumed = run_cli(*JOB, f"n_jobs={n_jobs}", f"hydra.run.dir={out}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert recovered in resumed.stdout
+    _assert_same_runs(out / "traces.h5", reference)
+
+
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path, cli_env, reference):
     out = tmp_path / "run"
     first = _start(cli_env, *JOB, "n_jobs=1", f"hydra.run.dir={out}")
@@ -132,29 +140,24 @@ def test_kill_9_leaves_no_worker_behind(tmp_path, cli_env, reference):
     assert _children(job.pid) == []
     job.kill()
     job.wait()
-    resumed = run_cli(*JOB, "n_jobs=2", f"hydra.run.dir={out}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert "resuming: 2 complete runs recovered" in resumed.stdout
-    _assert_same_runs(out / "traces.h5", reference)
+    _assert_resumes(out, reference, "resuming: 2 complete runs recovered", n_jobs=2)
 
 
 def test_sigterm_ends_the_job_in_one_line_and_it_resumes_bit_exact(tmp_path, cli_env, reference):
+    """On two worker threads; the job ends without waiting for the batches in flight."""
     out = tmp_path / "run"
     job = _start(cli_env, *JOB, "n_jobs=2", f"hydra.run.dir={out}")
-    _wait_for(job, "flushed 2/6")
+    assert "on 2 threads" in "".join(_wait_for(job, "flushed 2/6"))
     workers = _children(job.pid)
     job.send_signal(signal.SIGTERM)
-    _, err = job.communicate(timeout=60)
+    _, err = job.communicate(timeout=20)  # a batch takes ~1 s: the job does not wait for one
     assert job.returncode == 128 + signal.SIGTERM
     assert err.strip() == (f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; "
                            "rerun the same command to resume")
     assert _wait_dead(workers) == []
     assert (out / "traces.h5.tmp").is_file() and not (out / "traces.h5").exists()
     assert _leftovers(out) == []
-    resumed = run_cli(*JOB, "n_jobs=2", f"hydra.run.dir={out}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert "complete runs recovered" in resumed.stdout
-    _assert_same_runs(out / "traces.h5", reference)
+    _assert_resumes(out, reference, "complete runs recovered", n_jobs=2)
 
 
 def test_ctrl_c_to_the_process_group_is_one_line(tmp_path, cli_env, reference):
@@ -182,15 +185,22 @@ def _corrupt(path: Path, run: str, dataset: str) -> None:
         os.close(fd)
 
 
-def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, reference):
+def _refused_by_the_report(tmp_path: Path, reference: Path, run: str, dataset: str) -> Path:
+    """A copy of the reference job with 64 random bytes in one dataset: the report exits 2
+    naming the file, the run and the dataset. Returns the copy's directory."""
     out = tmp_path / "run"
     shutil.copytree(reference.parent, out)
-    _corrupt(out / "traces.h5", "seed_000003", "y")
+    _corrupt(out / "traces.h5", run, dataset)
     report = subprocess.run([str(CLI.with_name("it2exp-report")), str(out), "--out", str(tmp_path / "rep"),
                              "--no-figures"], capture_output=True, text=True, timeout=300)
     assert report.returncode == 2
     line, = report.stderr.strip().splitlines()
-    assert line.startswith(f"it2exp-report: error: {out / 'traces.h5'}: run seed_000003: dataset y fails its checksum")
+    assert line.startswith(f"it2exp-report: error: {out / 'traces.h5'}: run {run}: dataset {dataset} fails its checksum")
+    return out
+
+
+def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, reference):
+    out = _refused_by_the_report(tmp_path, reference, "seed_000003", "y")
     resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
     assert resumed.returncode == 0, resumed.stderr
     assert "recomputing a damaged run" in resumed.stdout and "seed_000003" in resumed.stdout
@@ -199,14 +209,7 @@ def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, r
 
 
 def test_a_damaged_dataset_no_table_reads_is_refused_by_the_report_too(tmp_path, reference):
-    out = tmp_path / "run"
-    shutil.copytree(reference.parent, out)
-    _corrupt(out / "traces.h5", "seed_000005", "theta1_norm")
-    report = subprocess.run([str(CLI.with_name("it2exp-report")), str(out), "--out", str(tmp_path / "rep"),
-                             "--no-figures"], capture_output=True, text=True, timeout=300)
-    assert report.returncode == 2
-    line, = report.stderr.strip().splitlines()
-    assert f"{out / 'traces.h5'}: run seed_000005: dataset theta1_norm fails its checksum" in line
+    _refused_by_the_report(tmp_path, reference, "seed_000005", "theta1_norm")
 
 
 @pytest.fixture
@@ -261,29 +264,7 @@ def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env
     assert line.startswith("error: seeds: 6 runs need ~") and " free for hydra.run.dir=" in line
     assert (out / "traces.h5.tmp").read_bytes() == kept and _leftovers(out) == []
     filler.unlink()
-    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert "complete runs recovered" in resumed.stdout
-    _assert_same_runs(out / "traces.h5", reference)
-
-
-def test_sigterm_ends_a_threaded_job_without_waiting_for_its_batches(tmp_path, cli_env, reference):
-    out = tmp_path / "run"
-    args = [*JOB, "n_jobs=2", f"hydra.run.dir={out}"]
-    job = _start(cli_env, *args)
-    assert "on 2 threads" in "".join(_wait_for(job, "flushed 2/6"))
-    job.send_signal(signal.SIGTERM)
-    _, err = job.communicate(timeout=20)  # a batch takes ~1 s: the job does not wait for one
-    assert job.returncode == 128 + signal.SIGTERM
-    assert err.strip().splitlines() == [f"interrupted (SIGTERM): the complete runs are kept in "
-                                        f"{out / 'traces.h5.tmp'}; rerun the same command to resume"]
-    resumed = subprocess.run([str(CLI), *args], env=cli_env, capture_output=True, text=True, timeout=300)
-    assert resumed.returncode == 0, resumed.stderr
-    assert "complete runs recovered" in resumed.stdout
-    with h5py.File(out / "traces.h5") as a, h5py.File(reference) as b:
-        for rid in b["runs"]:
-            for name in b["runs"][rid]:
-                assert a["runs"][rid][name][()].tobytes() == b["runs"][rid][name][()].tobytes(), (rid, name)
+    _assert_resumes(out, reference, "complete runs recovered", n_jobs=1)
 
 
 FILL_AFTER_RESERVING = """
@@ -321,7 +302,4 @@ def test_a_disk_filled_between_the_reservation_and_the_write_loses_nothing(tmpfs
     assert "flushed 3/6" in proc.stdout  # the run written into the reserved space is complete
     assert not (out / "traces.h5").exists() and _leftovers(out) == []
     (tmpfs / "filler").unlink()
-    resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
-    assert resumed.returncode == 0, resumed.stderr
-    assert "resuming: 3 complete runs recovered" in resumed.stdout
-    _assert_same_runs(out / "traces.h5", reference)
+    _assert_resumes(out, reference, "resuming: 3 complete runs recovered", n_jobs=1)
