@@ -12,6 +12,8 @@ alternated, on case 3 (20 s, dt = 0.01):
 3. the 1,000-run job as it2exp-run computes it, three times each (median, each printed),
    with the engine's first load; its peak memory. Goal: >= 0.9x the baseline's rate
    (target 500 runs/s).
+4. the whole `it2exp-run experiment=case3 seeds=1000` command, traces written (checksums,
+   lock and all), three times each.
 
 Every figure goes to benchmarks/RESULTS.md (date, CPU, cores), which this run rewrites.
 """
@@ -56,6 +58,18 @@ def probe(tree: Path, what: str, cache: str | None = None) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def cli_job(tree: Path, extra=()) -> float:
+    """Wall seconds of `it2exp-run experiment=case3 seeds=1000` into a fresh directory, with
+    `tree`'s code (its numba cache warm)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    env.pop("NUMBA_CACHE_DIR", None)
+    with tempfile.TemporaryDirectory() as out:
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "it2exp.runner", "experiment=case3", "seeds=1000", *extra,
+                        f"hydra.run.dir={out}/run"], cwd=tree, env=env, capture_output=True, check=True)
+        return time.perf_counter() - started
+
+
 def _cold(tree: Path) -> float:
     with tempfile.TemporaryDirectory() as cache:
         return probe(tree, "compile", cache)["seconds"]
@@ -95,6 +109,15 @@ def main():
         ours_rate, base_rate, f"this tree {each(ours_jobs)}; baseline {each(base_jobs)}; ratio {ratio:.2f}x, goal >= "
         f"{RATIO_GOAL}x: {'met' if ratio >= RATIO_GOAL else 'NOT met'}; target {RATE_TARGET}")
     rows["peak memory of the job (GiB)"] = (max(j["peak_gib"] for j in ours_jobs), max(j["peak_gib"] for j in base_jobs), "")
+    ours_cli, base_cli = [], []
+    for _ in range(JOBS):
+        ours_cli.append(cli_job(REPO))
+        base_cli.append(cli_job(baseline, ["sim.engine=numba"]))
+    ours_s, base_s = statistics.median(ours_cli), statistics.median(base_cli)
+    rows["it2exp-run, 1,000 runs into traces.h5 (s, median of 3)"] = (
+        ours_s, base_s, f"this tree {', '.join(f'{x:.1f}' for x in ours_cli)}; baseline "
+        f"{', '.join(f'{x:.1f}' for x in base_cli)}; the whole command: start-up, lock, checksummed writes, "
+        f"metrics.csv; ratio {base_s / ours_s:.2f}x")
     lines = [f"# Benchmark results ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
              f"Written by `make bench` (benchmarks/bench_closed_loop.py). CPU: {platform.processor() or _cpu()}, "
              f"{os.cpu_count()} cores; {load_line()}. Case 3, 20 s at dt = 0.01; baseline = commit "

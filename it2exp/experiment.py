@@ -341,12 +341,13 @@ def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, 
     return scenario, x0, np.broadcast_to(d.x_hat0, (N, n)).copy(), plant
 
 
-def run_batch(cfg, seeds) -> list[dict]:
-    """Simulate the runs of `seeds` in lockstep; one result dict per seed (see runner)."""
+def run_batch(cfg, seeds, progress=None) -> list[dict]:
+    """Simulate the runs of `seeds` in lockstep; one result dict per seed (see runner).
+    progress: as it2exp.compiled.simulate takes it."""
     from .compiled import simulate
 
     seeds = [int(s) for s in seeds]
-    return batch_results(seeds, simulate(*batch_inputs(cfg, design(cfg), seeds)))
+    return batch_results(seeds, simulate(*batch_inputs(cfg, design(cfg), seeds), progress=progress))
 
 
 def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:

@@ -357,10 +357,13 @@ def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
     return [seeds[i:i + batch_size] for i in range(0, len(seeds), batch_size)]
 
 
-def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int) -> Iterator[tuple[list[int], list[dict]]]:
+def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int,
+                     progress=None) -> Iterator[tuple[list[int], list[dict]]]:
     """Yield (batch, results) as batches finish, on min(n_jobs, batches) threads of this
     process (the engine releases the GIL), after the engine has been compiled or loaded
-    here once (`warm_up`), so that no two threads compile it. cfg: the job's typed config."""
+    here once (`warm_up`), so that no two threads compile it. cfg: the job's typed config;
+    progress: called with the runs' worth of steps simulated, as the engine goes (from the
+    simulating threads)."""
     from .compiled import warm_up
     from .experiment import run_batch
 
@@ -368,12 +371,13 @@ def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int) -> Ite
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:
-            yield batch, run_batch(cfg, list(batch))
+            yield batch, run_batch(cfg, list(batch), progress)
         return
-    yield from _threaded_batches(cfg, work, workers)
+    yield from _threaded_batches(cfg, work, workers, progress)
 
 
-def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> Iterator[tuple[list[int], list[dict]]]:
+def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int,
+                      progress=None) -> Iterator[tuple[list[int], list[dict]]]:
     """The batches on `workers` threads of this process.
 
     The engine releases the GIL, so threads use the cores as processes would, without a
@@ -393,7 +397,7 @@ def _threaded_batches(cfg: DictConfig, work: list[list[int]], workers: int) -> I
     def submit_next():
         batch = next(queued, None)
         if batch is not None:
-            pending[pool.submit(simulate, *batch_inputs(cfg, d, batch))] = batch
+            pending[pool.submit(simulate, *batch_inputs(cfg, d, batch), progress=progress)] = batch
 
     try:
         for _ in range(2 * workers):
@@ -622,14 +626,16 @@ def _interruptible() -> Iterator[None]:
 
 
 class Progress:
-    """Runs done: a bar on a terminal; elsewhere (CI, SLURM) a log line every `interval`
-    seconds with runs done / total, rate and ETA, from a timer thread, so a job is seen to
-    be alive while a long batch runs."""
+    """Runs simulated, in fractions of a run as the engine reports its steps: a bar on a
+    terminal; elsewhere (CI, SLURM) a log line every `interval` seconds with runs done /
+    total, rate and ETA, from a timer thread, so a job is seen to be alive while a long
+    batch runs. `advance` may be called from any thread."""
 
     def __init__(self, total: int, desc: str, interval: float = PROGRESS_INTERVAL):
         from tqdm import tqdm
 
-        self.total, self.done, self.start = total, 0, time.monotonic()
+        self.total, self.done, self.start = total, 0.0, time.monotonic()
+        self._lock = threading.Lock()
         tty = sys.stderr.isatty()
         self.bar = tqdm(total=total, unit="run", desc=desc, file=sys.stderr, disable=not tty)
         self._stop = threading.Event()
@@ -638,15 +644,17 @@ class Progress:
             self._thread = threading.Thread(target=self._beat, args=(interval,), name="it2exp-progress", daemon=True)
             self._thread.start()
 
-    def update(self, count: int) -> None:
-        self.done += count
-        self.bar.update(count)
+    def advance(self, runs: float) -> None:
+        with self._lock:
+            self.done += runs
+            self.bar.update(runs)
 
     def line(self) -> str:
         elapsed = time.monotonic() - self.start
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = f"{(self.total - self.done) / rate:.0f} s" if rate > 0 else "unknown"
-        return f"progress: {self.done}/{self.total} runs, {rate:.3g} runs/s, {elapsed:.0f} s elapsed, ETA {eta}"
+        return (f"progress: {round(self.done, 1):g}/{self.total} runs, {rate:.3g} runs/s, {elapsed:.0f} s elapsed, "
+                f"ETA {eta}")
 
     def _beat(self, interval: float) -> None:
         while not self._stop.wait(interval):
@@ -714,13 +722,12 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
                              f"{workers} threads" if workers > 1 else "this process", out_dir)
                 progress = Progress(len(todo), str(cfg.name))
                 try:
-                    with contextlib.closing(simulate_batches(cfg, work, int(cfg.n_jobs))) as results_of:
+                    with contextlib.closing(simulate_batches(cfg, work, int(cfg.n_jobs), progress.advance)) as results_of:
                         for batch, results in results_of:
                             for result in _checked(batch, results):
                                 _make_room(out_dir, tmp, room)
                                 traces.write_run(h5, result, {"code_fingerprint": fingerprint})
                                 written += 1
-                            progress.update(len(results))
                             log.info("flushed %d/%d runs (seeds %s)", written, len(todo), _span(batch))
                 finally:
                     progress.close()

@@ -414,3 +414,25 @@ def test_preflight_refuses_a_plant_the_loop_has_no_code_for(monkeypatch, tmp_pat
     with pytest.raises(ConfigError, match="CustomArm.*not supported by the engine") as info:
         experiment.check(compose(["experiment=case1"]))
     assert info.value.key == "plant"
+
+
+def test_progress_comes_in_fractions_of_a_batch_and_chunks_change_no_bit(monkeypatch):
+    """simulate reports its steps as it goes (several calls for one batch, adding up to the
+    batch's runs, with a run that diverges midway counted whole), and integrating in chunks
+    of 7 steps gives the bits of the default chunks (the same path: the state carried
+    between calls is the state carried between steps)."""
+    from it2exp.compiled import engine
+
+    calls = []
+    simulate(*prepared(["experiment=case3"], seeds=(0, 1, 2), horizon=10.0), progress=calls.append)
+    assert len(calls) == 5 and sum(calls) == pytest.approx(3.0) and all(0 < c < 1 for c in calls)  # 1,001 steps
+    calls.clear()
+    diverging = simulate(*prepared(["errata.kc=printed", "controller.nominal=exact", "plant.x0_noise_std=0.05",
+                                    "sim.divergence_bound=20"], seeds=(0, 1, 2), horizon=10.0), progress=calls.append)
+    assert diverging.diverged.all() and sum(calls) == pytest.approx(3.0)  # the steps not taken counted at once
+    monkeypatch.setattr(engine, "CHUNK", 7)
+    chunked = simulate(*prepared(["experiment=case3", "plant.x0_noise_std=0.05"], seeds=(0, 1), horizon=0.5))
+    monkeypatch.setattr(engine, "CHUNK", 250)
+    whole = simulate(*prepared(["experiment=case3", "plant.x0_noise_std=0.05"], seeds=(0, 1), horizon=0.5))
+    for field in dataclasses.fields(Result):
+        assert np.array_equal(getattr(chunked, field.name), getattr(whole, field.name), equal_nan=True), field.name

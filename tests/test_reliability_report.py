@@ -86,7 +86,7 @@ def test_the_disk_estimate_bounds_a_real_traces_file(run_dir):
 def test_progress_is_logged_at_a_steady_interval_off_a_terminal(caplog):
     caplog.set_level(logging.INFO, logger="it2exp.runner")
     progress = runner.Progress(total=8, desc="test", interval=0.05)
-    progress.update(2)
+    progress.advance(2)
     time.sleep(0.3)
     progress.close()
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("progress:")]

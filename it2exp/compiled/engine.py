@@ -29,6 +29,8 @@ from .plants import UnsupportedError, pack_parameters, plant_kernel
 # Runs advanced together, one per lane: wide enough for the vector units, small enough that
 # a block's working set stays in the L2 cache.
 BLOCK = 64
+# Steps per call of loop.run_block: a progress report every ~0.1 s of a block's work.
+CHUNK = 250
 
 Model = namedtuple("Model", (
     "dt", "n_steps", "record_every", "zoh", "divergence_bound",
@@ -191,11 +193,13 @@ TRACE_ROWS = ("y", "u", "u_applied", "x", "x_hat", "theta0_hat", "theta1_norm", 
 
 
 def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.ndarray,
-             Theta0: np.ndarray, theta0_hat0=None) -> Result:
+             Theta0: np.ndarray, theta0_hat0=None, progress=None) -> Result:
     """N closed loops for settings.n_steps steps of settings.dt (loop.run_block).
 
     x0, x_hat0: (N, n); Theta0: (N, K, p); theta0_hat0: (N,) (default 0). A run's numbers
-    do not depend on the other runs of the batch or on its block."""
+    do not depend on the other runs of the batch or on its block. progress: called (from
+    this thread) with the runs' worth of work done after every CHUNK steps of a block; the
+    calls of one simulate add up to N."""
     warm_up()
     N, n = x0.shape
     _, K, p = Theta0.shape
@@ -222,7 +226,13 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
         trace = np.full((T, rows, runs.size), np.nan)
         alive = np.ones(runs.size, dtype=np.bool_)
         block_time = np.full(runs.size, np.nan)
-        loop.run_block(md, c, runs, X, ws, trace, alive, block_time)
+        for k_start in range(0, md.n_steps + 1, CHUNK):
+            k_end = min(k_start + CHUNK, md.n_steps + 1)
+            running = loop.run_block(md, c, runs, X, ws, trace, alive, block_time, k_start, k_end)
+            if progress is not None:  # runs' worth of steps done (all of them once every lane stopped)
+                progress(runs.size * ((k_end if running else md.n_steps + 1) - k_start) / (md.n_steps + 1))
+            if not running:
+                break
         traces[runs] = trace.transpose(2, 0, 1)
         diverged[runs], diverged_time[runs] = ~alive, block_time
         Theta_final[runs] = X[2 * n + 1:].T.reshape(runs.size, K, p)

@@ -574,20 +574,23 @@ def record(c, j, X, ws, trace):
 
 
 @jit
-def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
-    """Integrate the block's runs (X: their packed initial states (size, L), updated in place)
-    for md.n_steps steps of classical RK4, the control law evaluated at every stage.
+def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
+    """Steps k_start … k_end − 1 of the block's runs (X: their packed states (size, L), updated
+    in place; k_end = md.n_steps + 1 takes the last record) of classical RK4, the control
+    law evaluated at every stage. Everything a step carries to the next is in X and ws, so
+    consecutive calls compute what one call over all steps computes.
 
     After each step Θ is clipped to the balls (46)–(47); a lane whose state turns
     non-finite or leaves md.divergence_bound is frozen at its last state, marked diverged
     at t + dt (alive[l] = False, diverged_time[l]) and no longer recorded (trace comes
-    filled with NaN). Returns when every lane has stopped or the horizon is reached."""
+    filled with NaN). Returns the number of lanes still running (0 once all have stopped)."""
     n, m, p = c.n, c.m, c.p
     size, L = X.shape
     dt = md.dt
     Theta = 2 * n + 1
     F, X_stage, X_new = ws.stages, ws.X_stage, ws.X_new
-    for k in range(md.n_steps + 1):
+    running = L
+    for k in range(k_start, k_end):
         t = k * dt
         derivative(md, c, lanes, k, t, 3 * k, 0, X, ws, F[0])
         if md.delayed_any:  # the history's grid point t_k: (x, ẋ) of stage 0
@@ -633,3 +636,4 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time):
                     diverged_time[l] = t + dt
         if running == 0:  # the records not reached keep their NaN
             break
+    return running
