@@ -126,18 +126,13 @@ def main():
     lines += [f"| {name} | {ours:.3g} | {base:.3g} | {note} |" for name, (ours, base, note) in rows.items()]
     text = "\n".join(lines) + "\n"
     print(text)
-    RESULTS.write_text(text + _other_results())
+    RESULTS.write_text(text)
     return {name: {"ours": ours, "baseline": base} for name, (ours, base, _) in rows.items()}
 
 
 def _cpu() -> str:
     with open("/proc/cpuinfo") as info:
         return next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), "unknown")
-
-
-def _other_results() -> str:
-    """Sections other benchmarks appended to RESULTS.md in this run are kept (none yet)."""
-    return ""
 
 
 if __name__ == "__main__":

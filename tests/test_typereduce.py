@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, basis, eiasc, km, nie_tan
+from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, basis, km, nie_tan
 
 TOL = 1e-12
 KINDS = ("generic", "ties", "zero_lower", "type1", "unfired_rules", "wide_range")

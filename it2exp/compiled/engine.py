@@ -213,8 +213,9 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     nominal_P = pack_parameters(owner, N) if owner is not None else np.zeros((N, 1))
     history_size = HistoryBuffer(x0, md.dt, scenario.delay.max_delay).capacity if md.delayed_any else 1
     T = md.n_steps // md.record_every + 1
-    rows = 3 * m + 2 * n + 3
-    traces = np.empty((N, T, rows))
+    widths = dict(zip(TRACE_ROWS, (m, m, m, n, n, 1, 1, 1)))  # the rows of loop.record, in order
+    ends = dict(zip(TRACE_ROWS, np.cumsum(list(widths.values()))))
+    out = {name: np.empty((N, T, width)) for name, width in widths.items()}
     diverged = np.zeros(N, dtype=np.bool_)
     diverged_time = np.full(N, np.nan)
     Theta_final = np.empty((N, K, p))
@@ -223,7 +224,7 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
         X = np.ascontiguousarray(X0[runs].T)
         ws = _scratch(md, c, np.ascontiguousarray(plant_P[runs].T), np.ascontiguousarray(nominal_P[runs].T),
                       np.ascontiguousarray(x0[runs].T), history_size, X.shape[0])
-        trace = np.full((T, rows, runs.size), np.nan)
+        trace = np.full((T, ends[TRACE_ROWS[-1]], runs.size), np.nan)
         alive = np.ones(runs.size, dtype=np.bool_)
         block_time = np.full(runs.size, np.nan)
         for k_start in range(0, md.n_steps + 1, CHUNK):
@@ -233,17 +234,16 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
                 progress(runs.size * ((k_end if running else md.n_steps + 1) - k_start) / (md.n_steps + 1))
             if not running:
                 break
-        traces[runs] = trace.transpose(2, 0, 1)
+        for name, width in widths.items():  # (T, rows, L) -> each dataset's (L, T, width), one copy
+            out[name][runs] = trace[:, ends[name] - width:ends[name]].transpose(2, 0, 1)
         diverged[runs], diverged_time[runs] = ~alive, block_time
         Theta_final[runs] = X[2 * n + 1:].T.reshape(runs.size, K, p)
-    columns = np.cumsum([0, m, m, m, n, n, 1, 1, 1])
-    out = {name: traces[:, :, columns[i]:columns[i + 1]] for i, name in enumerate(TRACE_ROWS)}
     for name in ("theta0_hat", "theta1_norm", "theta2_norm"):
         out[name] = out[name][:, :, 0]
     k = np.arange(T) * md.record_every
     y_ref = md.reference[3 * k][:, list(plant.output_indices)]  # Reference.output(t_k): y_i,m in x_d
     return Result(t=k * md.dt, y_ref=y_ref, diverged=diverged, diverged_time=diverged_time,
-                  Theta_final=Theta_final, **{name: np.ascontiguousarray(v) for name, v in out.items()})
+                  Theta_final=Theta_final, **out)
 
 
 def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
@@ -280,11 +280,6 @@ def warm_up() -> None:
     with _compile_lock():
         _smoke_run()
     _WARM.append(time.perf_counter() - started)
-
-
-def compile_seconds() -> float:
-    """How long this process's warm_up took (compile or cache load), for the benchmarks."""
-    return _WARM[-1] if _WARM else float("nan")
 
 
 @contextlib.contextmanager

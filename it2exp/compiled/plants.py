@@ -1,13 +1,11 @@
 """The plant table of the engine: which kernel computes a plant's F(x), G(x), and
 its parameters packed for that kernel.
 
-`PLANT_KERNELS` maps a plant class to its kernel id (kernels.py) and its packer;
+`PLANT_KERNELS` maps a plant class to its kernel id (loop.py) and its packer;
 `pack_parameters(plant, N)` gives the (N, P) parameter rows (per-run values where the plant
 holds (N,) arrays). Terms that depend only on the parameters (a_1 … a_4, m_c + m, …) are
-computed by the packers with the plant's own numpy expressions, so they are the
-reference's bits; the kernels repeat the state-dependent rest operation for operation.
-Only difference from the reference: belt_mass's p³ uses the C library's pow, numpy its own
-SIMD power (they differ in the last bit for a few per cent of arguments).
+computed by the packers with the plant's own expressions; loop.drift_and_gain computes the
+state-dependent rest.
 """
 from __future__ import annotations
 
@@ -32,8 +30,7 @@ def _pendulum_parameters(plant, p):
 
 
 def _belt_mass_parameters(plant, p):
-    one = np.ones(())
-    return [p.b_c, p.b_b, p.m_b, p.k, p.k3, p.m_s, one / p.m_b, -one / p.m_b, one / p.m_s]
+    return [p.b_c, p.b_b, p.m_b, p.k, p.k3, p.m_s]
 
 
 PLANT_KERNELS = {
