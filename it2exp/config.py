@@ -84,7 +84,7 @@ class HysteresisConf:
 
 @dataclass
 class ApproximatorConf:
-    kind: str = "it2"  # it2 | type1
+    kind: str = "it2"  # it2 | type1 | none (for the comparators, which use no fuzzy system)
     centres: List[float] = field(default_factory=lambda: [-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0])
     layout: str = "diagonal"  # diagonal | grid
     sigma: float = 2.0
@@ -95,8 +95,19 @@ class ApproximatorConf:
 
 
 @dataclass
+class SlotineLiConf:
+    # Slotine & Li, Applied Nonlinear Control (1991), Sect. 9.2: s = dq~ + Lambda q~,
+    # u = Y a_hat - K_D s, a_hat' = -Gamma Y^T s. Lambda, K_D per joint, Gamma per parameter
+    # (a_1 ... a_4 of (64), then the vertical arm's 3 gravity parameters).
+    Lambda: List[float] = field(default_factory=lambda: [2.0, 2.0])
+    K_D: List[float] = field(default_factory=lambda: [5.0, 5.0])
+    Gamma: List[float] = field(default_factory=lambda: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+    a_hat0: Optional[List[float]] = None  # initial estimates; None: all 0 (nothing known)
+
+
+@dataclass
 class ControllerConf:
-    kind: str = "iait2f"  # iait2f | baseline (our reading of [24]: no u_a, u_s, theta0)
+    kind: str = "iait2f"  # iait2f | baseline (our reading of [24]: no u_a, u_s, theta0) | pd | computed_torque | slotine_li
     rho: float = 0.04
     R_scale: float = 2.0  # R = R_scale * rho^2 * I  (Sec. 5.1)
     gamma0: float = 2.0
@@ -109,6 +120,9 @@ class ControllerConf:
     regularization: str = "tikhonov"  # tikhonov | none  (Remark 3)
     epsilon: float = 1.0e-2  # Tikhonov weight: (G^T G + eps I)^-1 G^T
     nominal: str = "zero"  # zero (Remark 2) | exact (F01 = F, G0 = G)
+    g_min: Optional[float] = None  # errata 9b: project G_hat onto {sym(G_hat) >= g_min I}; None: no projection
+    feedback: str = "observer"  # observer | state: what a comparator (pd, computed_torque, slotine_li) feeds back
+    slotine_li: SlotineLiConf = field(default_factory=SlotineLiConf)
 
 
 @dataclass
@@ -167,11 +181,12 @@ class AppConfig:
 CHOICES = {
     "delay.kind": ("none", "constant", "sinusoidal"),
     "delay.negative": ("abs", "clip"),
-    "approximator.kind": ("it2", "type1"),
+    "approximator.kind": ("it2", "type1", "none"),
     "approximator.layout": ("diagonal", "grid"),
     "approximator.sigma_is": ("std", "variance"),
     "approximator.reducer": ("km", "ekm", "eiasc", "exhaustive", "nie_tan"),
-    "controller.kind": ("iait2f", "baseline"),
+    "controller.kind": ("iait2f", "baseline", "pd", "computed_torque", "slotine_li"),
+    "controller.feedback": ("observer", "state"),
     "controller.regularization": ("tikhonov", "none"),
     "controller.nominal": ("zero", "exact"),
     "disturbance.kind": ("none", "sinusoids", "bandlimited"),

@@ -141,6 +141,52 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     return np.concatenate([f, g.reshape(m * m, M)], axis=0)
 
 
+# The plants whose manipulator equations (64) Slotine–Li's regressor writes out.
+_SLOTINE_LI_PARAMETERS = {"robot2dof": 4, "robot2dof_vertical": 7}
+
+
+def _law_parts(cfg, plant) -> tuple:
+    """The approximator, the initial adaptive parameters Θ(0) (K, p) and the extra gains of
+    controller.kind: the fuzzy systems and their consequents for iait2f and baseline, â(0)
+    (1, P) for slotine_li, nothing (0, 0) for pd and computed_torque."""
+    c, kind = cfg.controller, cfg.controller.kind
+    fuzzy = kind in Controller.FUZZY
+    if fuzzy == (cfg.approximator.kind == "none"):
+        need = "approximator=it2 or type1" if fuzzy else "approximator=none (conf/controller/%s.yaml selects it)" % kind
+        raise ConfigError("approximator.kind", f"controller {kind} needs {need}, got {cfg.approximator.kind}")
+    if c.feedback != "observer" and fuzzy:
+        raise ConfigError("controller.feedback", f"must be observer for controller {kind} (output feedback by design)")
+    if c.g_min is not None:
+        if not fuzzy:
+            raise ConfigError("controller.g_min", f"projects the fuzzy G_hat; controller {kind} has none (use null)")
+        if not (math.isfinite(c.g_min) and c.g_min > 0):
+            raise ConfigError("controller.g_min", f"must be finite and > 0 (the floor on the eigenvalues of "
+                              f"(G_hat + G_hat^T)/2), or null for no projection; got {c.g_min}")
+        if plant.m > 2:
+            raise ConfigError("controller.g_min", f"is implemented for m <= 2 outputs, plant {plant.name} has {plant.m}")
+    if fuzzy:
+        approximator = _approximator(cfg, plant.n)
+        consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
+        return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), {}
+    if kind != "slotine_li":
+        return None, np.zeros((0, 0)), {}
+    P = _SLOTINE_LI_PARAMETERS.get(plant.name)
+    if P is None or cfg.errata.drift_sign != "eq64":
+        raise ConfigError("controller.kind", f"slotine_li has the regressor of (64) for plants "
+                          f"{', '.join(_SLOTINE_LI_PARAMETERS)} with errata.drift_sign=eq64; got plant "
+                          f"{plant.name}, drift_sign {cfg.errata.drift_sign}")
+    sl = c.slotine_li
+    gains = {}
+    for key, size in (("Lambda", plant.m), ("K_D", plant.m), ("Gamma", P)):
+        values = np.asarray(list(sl[key] if isinstance(sl, dict) else getattr(sl, key)), dtype=float)
+        if values.shape[0] < size or not np.all(np.isfinite(values[:size]) & (values[:size] > 0)):
+            raise ConfigError(f"controller.slotine_li.{key}", f"must hold {size} finite values > 0 (Λ, K_D > 0 make "
+                              f"s = q~' + Λq~ and its dynamics Hurwitz, Γ > 0 a gradient law), got {values.tolist()}")
+        gains[key] = values[:size]
+    a_hat0 = np.zeros(P) if _get(sl, "a_hat0") is None else _matrix("controller.slotine_li.a_hat0", [list(_get(sl, "a_hat0"))], (1, P))[0]
+    return None, a_hat0[None, :], gains
+
+
 def _delay(cfg):
     d = cfg.delay
     if d.kind == "none":
@@ -164,32 +210,32 @@ def design(cfg) -> Design:
             raise ConfigError(f"plant.{key}", f"must be finite, got {value.tolist()}")
     K_C = _gain(cfg, "K_C", "controller_poles", controller_gain_from_poles, plant)
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
-    try:
-        eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T, allow_unstable=cfg.errata.kc == "printed")
+    c = cfg.controller
+    fuzzy = c.kind in Controller.FUZZY
+    try:  # a comparator's error dynamics are A − B K_Cᵀ: the printed K_C runs only under the fuzzy law
+        eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T,
+                              allow_unstable=fuzzy and cfg.errata.kc == "printed")
         eig_o = check_hurwitz("A - K_O C^T (plant.gains.K_O)", A - K_O @ C.T)
     except ValueError as exc:
-        raise ConfigError("plant.gains", str(exc)) from None
-    c = cfg.controller
+        raise ConfigError("plant.gains", str(exc) if fuzzy else f"controller {c.kind}: {exc}") from None
     P1 = lyapunov(A - B @ K_C.T, c.Q1_scale * np.eye(n))  # (13)
     R = c.R_scale * c.rho**2 * np.eye(m)
     P2 = observer_riccati(A - K_O @ C.T, C, c.Q2_scale * np.eye(n), R, c.rho)  # (38)
-    approximator = _approximator(cfg, n)
-    M = approximator.rules.centres.shape[0]
-    consequents = _initial_consequents(cfg, plant, M)
-    Theta0 = approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset)
-    nominal = c.nominal == "exact"
+    approximator, Theta0, gains = _law_parts(cfg, plant)
+    nominal = c.nominal == "exact" or c.kind == "computed_torque"
     controller = Controller(
         A=A, B=B, C=C, K_C=K_C, K_O=K_O, P1=P1.P, R_inv=np.linalg.inv(R),
         gamma0=c.gamma0, gamma1=c.gamma1, gamma2=c.gamma2, D1=c.D1, D2=c.D2,
         adapt_sign=1.0 if cfg.errata.adapt_sign == "derived" else -1.0,
-        compensators=c.kind == "iait2f",
+        kind=c.kind,
         epsilon=c.epsilon if c.regularization == "tikhonov" else None,
         approximator=approximator,
         nominal_drift=plant.drift_unchecked if nominal else None,
         nominal_gain=plant.input_gain_unchecked if nominal else None,
+        g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == "state", **gains,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
-    if not controller.epsilon:  # no regularization, or a Tikhonov weight of 0: the plain inverse
+    if fuzzy and not controller.epsilon and not controller.g_min:  # the plain inverse of an unprojected Ĝ
         _, G_hat, _, _ = controller.approximations(x_hat0[None], Theta0[None])
         cond = np.linalg.cond(G_hat[0])
         if not math.isfinite(cond) or cond > 1e12:
@@ -213,7 +259,8 @@ def design(cfg) -> Design:
                         divergence_bound=s.divergence_bound, record_every=s.record_every)
     # The observer error's fastest linear part, e' = (A − K_OCᵀ − BR⁻¹Cᵀ)e ((32) with (41)),
     # must lie in RK4's stability region at this dt, or the integration itself diverges.
-    eig_fast = np.linalg.eigvals(A - K_O @ C.T - B @ np.linalg.inv(R) @ C.T)
+    robust = B @ np.linalg.inv(R) @ C.T if fuzzy else 0.0 * A  # u_inf (41) is part of the fuzzy law only
+    eig_fast = np.linalg.eigvals(A - K_O @ C.T - robust)
     growth = rk4_amplification(eig_fast, s.dt)
     if s.method == "rk4" and growth > 1:
         raise ConfigError("sim.dt", f"RK4 at dt={s.dt} amplifies the observer mode "

@@ -24,6 +24,9 @@ OURS = [
     (["plant.gains.K_C=[[1,2]]"], "plant.gains.K_C", "shape"),
     (["hysteresis=case3", "hysteresis.c=0"], "hysteresis.c", "> 0"),
     (["hysteresis.c=-1"], "hysteresis.c", "> 0"),
+    (["controller=slotine_li", "controller.slotine_li.Lambda=[0,2]"], "controller.slotine_li.Lambda", "> 0"),
+    (["controller=baseline", "controller.g_min=0"], "controller.g_min", "> 0"),
+    (["controller=pd", "errata.kc=printed"], "plant.gains", "not Hurwitz"),
 ]
 HYDRAS = [
     (["plant=nope"], "plant", "nope"),

@@ -41,7 +41,8 @@ Model = namedtuple("Model", (
     "noise"))  # measurement noise on y held over step k, (n_steps + 1, N, m), or (0, N, m)
 Controller = namedtuple("Controller", (
     "n", "m", "K", "p", "A", "B", "C", "K_C", "K_O", "P1_K_O", "R_inv", "gamma0", "gain1", "gain2",
-    "D1", "D2", "compensators", "regularised", "epsilon", "nominal",
+    "D1", "D2", "split", "law", "regularised", "epsilon", "nominal", "g_min", "state_feedback",
+    "Lambda", "K_D", "Gamma", "regressor",
     "approximator", "weight", "centres", "delta", "sigma"))
 Scratch = namedtuple("Scratch", (
     "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
@@ -51,10 +52,14 @@ Scratch = namedtuple("Scratch", (
 
 
 def _array(value) -> np.ndarray:
-    return np.ascontiguousarray(value, dtype=float)
+    """A writable C-contiguous float copy: numba types a read-only array apart, and one
+    type for every config keeps one compiled specialisation."""
+    return np.array(value, dtype=float, order="C")
 
 
-def _approximator_fields(approximator) -> dict:
+def _approximator_fields(approximator, n: int) -> dict:
+    if approximator is None:  # a comparator: `approximate` is never called
+        return dict(approximator=-1, weight=1.0, centres=np.zeros((0, n)), delta=np.zeros((0, n)), sigma=np.ones((0, n)))
     if type(approximator) is IT2Approximator:
         kind = loop.IT2_EXACT if approximator.reducer in EXACT_METHODS else loop.IT2_NIE_TAN
         weight = 0.5 if approximator.half else 1.0  # (24) with or without the 1/2
@@ -81,16 +86,37 @@ def _nominal_owner(controller):
     return owner
 
 
-def controller_constants(controller, n: int, K: int, p: int) -> Controller:
+# controller.kind -> the loop's law id (each a function of loop.py).
+LAWS = {"iait2f": loop.IAIT2F, "baseline": loop.BASELINE, "pd": loop.PD,
+        "computed_torque": loop.COMPUTED_TORQUE, "slotine_li": loop.SLOTINE_LI}
+
+
+def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Controller:
     c = controller
+    if c.kind not in LAWS:
+        raise UnsupportedError("controller.kind", f"the controller {c.kind!r}")
     owner = _nominal_owner(c)
+    if c.g_min and c.m > 2:
+        raise UnsupportedError("controller.g_min", f"the G_hat projection for m = {c.m} > 2 outputs")
+    fuzzy = c.fuzzy
+    regressor = -1
+    if c.kind == "slotine_li":
+        regressor = plant_kernel(plant, "plant")
+        if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != (4 if regressor == loop.ROBOT2DOF else 7):
+            raise UnsupportedError("controller.kind", f"slotine_li on the plant {type(plant).__name__} with {K * p} parameters")
+    vector = lambda value, size: np.zeros(size) if value is None else _array(value)  # noqa: E731
     return Controller(
         n=n, m=c.m, K=K, p=p, A=_array(c.A), B=_array(c.B), C=_array(c.C), K_C=_array(c.K_C), K_O=_array(c.K_O),
         P1_K_O=_array(c.P1 @ c.K_O), R_inv=_array(c.R_inv), gamma0=float(c.gamma0),
         gain1=float(c.adapt_sign * c.gamma1), gain2=float(c.adapt_sign * c.gamma2),  # (44), (45), errata 2
-        D1=float(c.D1), D2=float(c.D2), compensators=bool(c.compensators), regularised=c.epsilon is not None,
+        # the fuzzy law's balls (46)–(47) hold Θ₁ (the first m·p) and Θ₂; Slotine–Li's â has none
+        D1=float(c.D1) if fuzzy else np.inf, D2=float(c.D2) if fuzzy else np.inf,
+        split=c.m * p if fuzzy else K * p, law=LAWS[c.kind], regularised=c.epsilon is not None,
         epsilon=0.0 if c.epsilon is None else float(c.epsilon),
-        nominal=-1 if owner is None else plant_kernel(owner, "controller.nominal"), **_approximator_fields(c.approximator))
+        nominal=-1 if owner is None else plant_kernel(owner, "controller.nominal"),
+        g_min=float(c.g_min), state_feedback=bool(c.state_feedback),
+        Lambda=vector(c.Lambda, 2), K_D=vector(c.K_D, 2), Gamma=vector(c.Gamma, 7), regressor=regressor,
+        **_approximator_fields(c.approximator, n))
 
 
 def _delay_fields(plant, scenario) -> dict:
@@ -158,7 +184,7 @@ def build(plant, controller, scenario, settings, N: int, K: int, p: int) -> tupl
                **_delay_fields(plant, scenario), **_backlash_fields(scenario.backlash),
                reference=_reference_table(scenario.reference, times),
                disturbance=_disturbance_table(scenario.disturbance, times, N, plant.m), noise=noise)
-    return md, controller_constants(controller, plant.n, K, p)
+    return md, controller_constants(controller, plant.n, K, p, plant)
 
 
 def _scratch(md: Model, c: Controller, plant_P, nominal_P, x0, history_size: int, size: int) -> Scratch:
@@ -178,10 +204,11 @@ def _check_shapes(plant, controller, scenario, settings, x0, x_hat0, Theta0):
     unchecked)."""
     N, n, m, steps = x0.shape[0], plant.n, plant.m, int(settings.n_steps)
     expected = {"x0": (x0.shape, (N, n)), "x_hat0": (x_hat0.shape, (N, n)),
-                "Theta0": (Theta0.shape, (N, m + m * m, controller.approximator.n_params)),
                 "controller.C": (controller.C.shape, (n, m)),
-                "approximator inputs": ((controller.approximator.n_inputs,), (n,)),
                 "reference.relative_degrees": (tuple(scenario.reference.relative_degrees), tuple(plant.relative_degrees))}
+    if controller.approximator is not None:
+        expected["Theta0"] = (Theta0.shape, (N, m + m * m, controller.approximator.n_params))
+        expected["approximator inputs"] = ((controller.approximator.n_inputs,), (n,))
     if scenario.noise is not None:
         expected["noise"] = (np.shape(scenario.noise), (steps + 1, N, m))
     for name, (got, want) in expected.items():
@@ -249,7 +276,7 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
 def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     """approximator.evaluate(x, theta) by the loop's `approximate`: values (..., K) and
     regressor (..., K, p) (validated as `evaluate` validates its inputs)."""
-    fields = _approximator_fields(approximator)
+    fields = _approximator_fields(approximator, np.shape(x)[-1])
     x, theta = _checked_evaluation(x, theta, approximator.n_inputs, approximator.n_params)
     leading = np.broadcast_shapes(x.shape[:-1], theta.shape[:-2])
     K, p = theta.shape[-2:]

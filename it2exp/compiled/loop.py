@@ -33,6 +33,7 @@ jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
 IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
+IAIT2F, BASELINE, PD, COMPUTED_TORQUE, SLOTINE_LI = 0, 1, 2, 3, 4
 
 
 # ===================================================================== the fuzzy systems
@@ -317,14 +318,65 @@ def clip_to_ball(X, start, count, radius, sums):
 
 @jit
 def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
-    """The controller at one stage, in every lane: u (40) into u (or u_hold when `hold`),
-    and the rates of x̂ (29), θ̂₀ (31) and Θ (44)–(47) into dX (rows n … size − 1).
+    """The controller at one stage, in every lane: its law (engine.Controller.law) puts u
+    into u (u_hold when `hold`), the observer's input term into ws.applied and the rates of
+    its adaptive states into dX (rows 2n … size − 1, zero unless the law sets them); then
+    the observer (29) into dX rows n … 2n − 1.
 
     c: the controller's constants (engine.Controller); y_measured (m, L); x_d (n,),
     y_m_r (m,): the reference; ws: the stage's scratch (engine.Scratch)."""
+    n, m = c.n, c.m
+    L = X.shape[1]
+    e_y = ws.e_y
+    for i in range(m):
+        for l in range(L):
+            e_y[i, l] = y_measured[i, l]
+        for a in range(n):
+            C_ai = c.C[a, i]
+            for l in range(L):
+                e_y[i, l] -= C_ai * X[n + a, l]  # y − Cᵀx̂ = Cᵀe, measurable
+    for r in range(2 * n, X.shape[0]):
+        for l in range(L):
+            dX[r, l] = 0.0
+    if c.law == PD:
+        pd_law(c, X, x_d, hold, u_hold, ws, u)
+    elif c.law == COMPUTED_TORQUE:
+        computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u)
+    elif c.law == SLOTINE_LI:
+        slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX)
+    else:
+        fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX)
+    observer(c, X, ws.applied, e_y, dX)
+
+
+@jit
+def observer(c, X, applied, e_y, dX):
+    """(29): x̂̇ = A x̂ + B·applied + K_O Cᵀe, applied = the law's model of the input
+    channel (F̂ + Ĝu − u_r + ½ θ̂₀ Cᵀe for the fuzzy law, 0 for a linear differentiator)."""
+    n, m = c.n, c.m
+    L = X.shape[1]
+    for a in range(n):
+        for l in range(L):
+            dX[n + a, l] = 0.0
+        for b in range(n):
+            A_ab = c.A[a, b]
+            if A_ab != 0.0:  # A and B are the sparse canonical form (10)
+                for l in range(L):
+                    dX[n + a, l] += A_ab * X[n + b, l]
+        for i in range(m):
+            B_ai, K_O_ai = c.B[a, i], c.K_O[a, i]
+            for l in range(L):
+                dX[n + a, l] += B_ai * applied[i, l] + K_O_ai * e_y[i, l]
+
+
+@jit
+def fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
+    """The IAIT2F law (40)–(47), or without u_a, u_s, θ̂₀ the baseline of [24] (errata 9):
+    u (40), the observer's input term of (29), the rates of θ̂₀ (31) and Θ (44)–(47)."""
     n, m, K, p = c.n, c.m, c.K, c.p
     L = X.shape[1]
     x_hat, theta0_row, Theta = n, 2 * n, 2 * n + 1
+    compensators = c.law == IAIT2F
     values, regressor = ws.values, ws.regressor
     approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma,
                 ws.lower, ws.upper, values, regressor, ws.ys, ws.scan, ws.switch)
@@ -338,14 +390,9 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
         for j in range(m):
             for l in range(L):
                 G_hat[i, j, l] = values[m + i * m + j, l] + (G_hat[i, j, l] if nominal else 0.0)  # (28) (+ G₀)
+    if c.g_min > 0.0:  # errata 9b: Ĝ projected onto {½(Ĝ + Ĝᵀ) ⪰ g_min I}
+        floor_symmetric_part(G_hat, c.g_min)
     e_y, robust, theta0_term, v = ws.e_y, ws.robust, ws.theta0_term, ws.v
-    for i in range(m):
-        for l in range(L):
-            e_y[i, l] = y_measured[i, l]
-        for a in range(n):
-            C_ai = c.C[a, i]
-            for l in range(L):
-                e_y[i, l] -= C_ai * X[x_hat + a, l]  # y − Cᵀx̂ = Cᵀe, measurable
     norm_sq = 0.0
     for a in range(n):
         norm_sq += x_d[a] * x_d[a]
@@ -363,10 +410,10 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
             for l in range(L):
                 e_hat = x_d_a - X[x_hat + a, l]  # ê = x_d − x̂
                 v[i, l] += K_C_ai * e_hat  # K_Cᵀ ê
-                if c.compensators:
+                if compensators:
                     robust[i, l] += P1_K_O_ai * e_hat  # (43): u_s = K_Oᵀ P₁ ê
         for l in range(L):
-            if c.compensators:
+            if compensators:
                 robust[i, l] -= e_y[i, l] * y_m_norm  # (42): u_a
                 theta0_term[i, l] = 0.5 * X[theta0_row, l] * e_y[i, l]
             else:  # the baseline of [24] (errata 9): no u_a, u_s, θ̂₀
@@ -377,27 +424,13 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
     else:
         solve_gain(G_hat, v, c.regularised, c.epsilon, u, ws.solve)  # (40): u = [Ĝ + G₀]⁻¹ (…)
     applied = ws.applied
-    for i in range(m):
+    for i in range(m):  # (29): F̂ + Ĝ u − u_r + ½ θ̂₀ Cᵀe
         for l in range(L):
             applied[i, l] = F_hat[i, l] - robust[i, l] + theta0_term[i, l]
         for j in range(m):
             for l in range(L):
                 applied[i, l] += G_hat[i, j, l] * u[j, l]
-    for a in range(n):  # (29): x̂̇ = A x̂ + B (F̂ + Ĝ u − u_r + ½ θ̂₀ Cᵀe) + K_O Cᵀe
-        for l in range(L):
-            dX[x_hat + a, l] = 0.0
-        for b in range(n):
-            A_ab = c.A[a, b]
-            if A_ab != 0.0:  # A and B are the sparse canonical form (10)
-                for l in range(L):
-                    dX[x_hat + a, l] += A_ab * X[x_hat + b, l]
-        for i in range(m):
-            B_ai, K_O_ai = c.B[a, i], c.K_O[a, i]
-            for l in range(L):
-                dX[x_hat + a, l] += B_ai * applied[i, l] + K_O_ai * e_y[i, l]
-    for l in range(L):
-        dX[theta0_row, l] = 0.0
-    if c.compensators:
+    if compensators:
         for i in range(m):
             for l in range(L):
                 dX[theta0_row, l] += c.gamma0 * e_y[i, l] * e_y[i, l]  # (31)
@@ -412,6 +445,145 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
                     dX[Theta + row + e, l] = c.gain2 * regressor[row + e, l] * e_y[i, l] * u[j, l]
     project(X, dX, Theta, m * p, c.D1, ws.scan)  # (46)
     project(X, dX, Theta + m * p, m * m * p, c.D2, ws.scan)  # (47)
+
+
+@jit
+def floor_symmetric_part(G, g_min):
+    """G ← the Frobenius-nearest matrix whose symmetric part S = ½(G + Gᵀ) has every
+    eigenvalue ≥ g_min, per lane: S's eigenvalues below g_min are raised to it, the skew
+    part kept. Then σ_min(G) ≥ λ_min(S) ≥ g_min, and the map is continuous (a projection
+    onto a convex set), so det G never changes sign. m ≤ 2 (engine.py refuses more)."""
+    m = G.shape[0]
+    L = G.shape[2]
+    if m == 1:
+        for l in range(L):
+            G[0, 0, l] = max(G[0, 0, l], g_min)
+        return
+    for l in range(L):
+        a, d, b = G[0, 0, l], G[1, 1, l], 0.5 * (G[0, 1, l] + G[1, 0, l])
+        half_gap = math.sqrt(0.25 * (a - d) * (a - d) + b * b)
+        low, high = 0.5 * (a + d) - half_gap, 0.5 * (a + d) + half_gap  # S's eigenvalues
+        if low >= g_min:
+            continue
+        if half_gap == 0.0:  # S = low·I: any basis
+            for i in range(2):
+                G[i, i, l] += g_min - low
+            continue
+        # unit eigenvector (cos, sin) of `high`: S − low·I = 2·half_gap·(cos, sin)(cos, sin)ᵀ
+        c_sq = (a - low) / (2.0 * half_gap)
+        cs = b / (2.0 * half_gap)
+        s_sq = (d - low) / (2.0 * half_gap)
+        raise_low = g_min - low
+        raise_high = max(g_min - high, 0.0)
+        # S' = S + raise_low·(I − vvᵀ) + raise_high·vvᵀ, v the eigenvector of `high`
+        G[0, 0, l] += raise_low * (1.0 - c_sq) + raise_high * c_sq
+        G[1, 1, l] += raise_low * (1.0 - s_sq) + raise_high * s_sq
+        G[0, 1, l] += (raise_high - raise_low) * cs
+        G[1, 0, l] += (raise_high - raise_low) * cs
+
+
+# ===================================================================== the comparators
+
+
+@jit
+def feedback_row(c):
+    """Where a comparator reads the state: x̂ (rows n …, output feedback through the
+    observer (29)) or, with controller.feedback=state, the plant's x (rows 0 …)."""
+    return 0 if c.state_feedback else c.n
+
+
+@jit
+def pd_law(c, X, x_d, hold, u_hold, ws, u):
+    """Decentralised PD without a model: u = K_Cᵀ (x_d − x̂), i.e. on each joint
+    u_i = k_p,i (y_m,i − ŷ_i) + k_d,i (ẏ_m,i − ŷ̇_i) with the gains of K_C (13) (the K_C
+    poles for a unit-inertia joint); the observer is a linear differentiator (applied = 0)."""
+    n, m = c.n, c.m
+    L = X.shape[1]
+    row = feedback_row(c)
+    for i in range(m):
+        for l in range(L):
+            u[i, l] = 0.0
+            ws.applied[i, l] = 0.0
+        for a in range(n):
+            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
+            for l in range(L):
+                u[i, l] += K_C_ai * (x_d_a - X[row + a, l])
+    if hold:
+        copy(u_hold, u)
+
+
+@jit
+def computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u):
+    """Computed torque (exact feedback linearisation): u = G(x̂)⁻¹ (y_m^(r) + K_Cᵀ ê − F(x̂))
+    with the nominal plant's F, G (10), so the error obeys ê^(r) + K_Cᵀ ê = 0 (13) once x̂ = x;
+    the observer (29) runs with the same model (applied = F + G u)."""
+    n, m = c.n, c.m
+    L = X.shape[1]
+    row = feedback_row(c)
+    F_hat, G_hat, v = ws.F_hat, ws.G_hat, ws.v
+    drift_and_gain(c.nominal, nominal_P, X, row, F_hat, G_hat)
+    for i in range(m):
+        for l in range(L):
+            v[i, l] = y_m_r[i] - F_hat[i, l]
+        for a in range(n):
+            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
+            for l in range(L):
+                v[i, l] += K_C_ai * (x_d_a - X[row + a, l])
+    if hold:
+        copy(u_hold, u)
+    else:
+        solve_gain(G_hat, v, False, 0.0, u, ws.solve)
+    for i in range(m):
+        for l in range(L):
+            ws.applied[i, l] = F_hat[i, l]
+        for j in range(m):
+            for l in range(L):
+                ws.applied[i, l] += G_hat[i, j, l] * u[j, l]
+
+
+@jit
+def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
+    """Slotine & Li's adaptive manipulator controller for the arm (64) (Applied Nonlinear
+    Control, Sect. 9.2), the estimates â at the Θ rows:
+
+        s = q̃̇ + Λ q̃,  q̇_r = q̇_d − Λ q̃,  q̈_r = q̈_d − Λ q̃̇,  q̃ = q − q_d,
+        u = Y(q, q̇, q̇_r, q̈_r) â − K_D s,  â̇ = −Γ Yᵀ s,
+
+    Y â = M(q) q̈_r + C(q, q̇) q̇_r (+ g(q) for the vertical arm) linear in
+    â = (a_1 … a_4) of (64) (+ (g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e)).
+    q, q̇ from x̂ (the observer (29) a linear differentiator, applied = 0) or, with
+    controller.feedback=state, from x."""
+    n = c.n
+    L = X.shape[1]
+    row, a_row = feedback_row(c), 2 * n + 1
+    gravity = c.regressor == ROBOT2DOF_VERTICAL
+    lam1, lam2, kd1, kd2 = c.Lambda[0], c.Lambda[1], c.K_D[0], c.K_D[1]
+    for l in range(L):
+        q1, dq1, q2, dq2 = X[row, l], X[row + 1, l], X[row + 2, l], X[row + 3, l]
+        e1, de1, e2, de2 = q1 - x_d[0], dq1 - x_d[1], q2 - x_d[2], dq2 - x_d[3]
+        vr1, vr2 = x_d[1] - lam1 * e1, x_d[3] - lam2 * e2  # q̇_r
+        ar1, ar2 = y_m_r[0] - lam1 * de1, y_m_r[1] - lam2 * de2  # q̈_r
+        s1, s2 = de1 + lam1 * e1, de2 + lam2 * e2
+        cos2, sin2 = math.cos(q2), math.sin(q2)
+        w = dq2 * vr1 + (dq1 + dq2) * vr2  # −(C q̇_r)₁ / h
+        Y1 = (ar1, ar2, 2.0 * cos2 * ar1 + cos2 * ar2 - sin2 * w, 2.0 * sin2 * ar1 + sin2 * ar2 + cos2 * w)
+        Y2 = (0.0, ar1 + ar2, cos2 * ar1 + sin2 * dq1 * vr1, sin2 * ar1 - cos2 * dq1 * vr1)
+        u1, u2 = -kd1 * s1, -kd2 * s2
+        for k in range(4):
+            u1 += Y1[k] * X[a_row + k, l]
+            u2 += Y2[k] * X[a_row + k, l]
+            dX[a_row + k, l] = -c.Gamma[k] * (Y1[k] * s1 + Y2[k] * s2)
+        if gravity:  # g(q) = (a_5 cos q_1 + a_6 cos q_12 + a_7 sin q_12, a_6 cos q_12 + a_7 sin q_12)
+            cos12, sin12 = math.cos(q1 + q2), math.sin(q1 + q2)
+            u1 += math.cos(q1) * X[a_row + 4, l] + cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
+            u2 += cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
+            dX[a_row + 4, l] = -c.Gamma[4] * math.cos(q1) * s1
+            dX[a_row + 5, l] = -c.Gamma[5] * cos12 * (s1 + s2)
+            dX[a_row + 6, l] = -c.Gamma[6] * sin12 * (s1 + s2)
+        u[0, l], u[1, l] = u1, u2
+        ws.applied[0, l], ws.applied[1, l] = 0.0, 0.0
+    if hold:
+        copy(u_hold, u)
 
 
 # ===================================================================== actuator and delay
@@ -565,9 +737,9 @@ def record(c, j, X, ws, trace):
             trace[j, 3 * m + a, l] = X[a, l]
     for l in range(L):
         first, second = 0.0, 0.0
-        for e in range(m * p):
+        for e in range(c.split):
             first += X[Theta + e, l] * X[Theta + e, l]
-        for e in range(m * p, c.K * p):
+        for e in range(c.split, c.K * p):
             second += X[Theta + e, l] * X[Theta + e, l]
         trace[j, 3 * m + 2 * n + 1, l] = math.sqrt(first)
         trace[j, 3 * m + 2 * n + 2, l] = math.sqrt(second)
@@ -618,8 +790,8 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
         for a in range(size):
             for l in range(L):
                 X_new[a, l] = X[a, l] + dt / 6.0 * (F[0, a, l] + 2.0 * F[1, a, l] + 2.0 * F[2, a, l] + F[3, a, l])
-        clip_to_ball(X_new, Theta, m * p, c.D1, ws.scan)
-        clip_to_ball(X_new, Theta + m * p, m * m * p, c.D2, ws.scan)
+        clip_to_ball(X_new, Theta, c.split, c.D1, ws.scan)
+        clip_to_ball(X_new, Theta + c.split, c.K * p - c.split, c.D2, ws.scan)
         running = 0
         for l in range(L):
             if alive[l]:

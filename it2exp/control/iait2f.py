@@ -7,10 +7,15 @@ fuzzy system, K = m + m² fuzzy systems):
 - x̂ (N, n), y (N, m), θ̂₀ (N,);
 - Θ (N, K, p): rows 0..m−1 are θ_{f_i} (Θ₁ of (27)); row m + i·m + j is θ_{g_ij} (Θ₂ of (28)).
 
-Two variants share one law:
+Two variants share the fuzzy law:
 - ``iait2f``: the paper's controller, (40) with u_inf, u_a, u_s and the adaptive θ̂₀.
 - ``baseline``: our reading of the type-1 method of [24] (errata 9): the same observer
   and indirect adaptive law without u_a, u_s and θ̂₀ (held at 0).
+
+Three comparators use no fuzzy system (each one law function in it2exp.compiled.loop):
+- ``pd``: decentralised PD, u = K_Cᵀ(x_d − x̂), no model;
+- ``computed_torque``: u = G(x̂)⁻¹(y_m^(r) + K_Cᵀê − F(x̂)) with the nominal plant's F, G;
+- ``slotine_li``: Slotine & Li's adaptive controller with the regressor of (64).
 """
 from __future__ import annotations
 
@@ -31,12 +36,20 @@ class Controller:
     D1, D2: radii of Ω₁, Ω₂ (36)–(37) for the projection;
     adapt_sign: +1 for Θ̇ = +γΓCᵀe (derived from V̇ with (39) written with −Θ̃,
       errata 2), −1 for the sign printed in (44)–(45);
-    compensators: True for the paper's u_a, u_s, θ̂₀ (iait2f), False for the baseline;
+    kind: the law (see the module docstring);
     epsilon: Tikhonov weight of the regularised inverse of Ĝ + G₀ (Remark 3), None for
       the plain inverse;
     approximator: evaluates all K fuzzy systems at x̂ (see it2exp.fuzzy.approximator);
     nominal_drift, nominal_gain: F₀₁(x̂) (N, m) and G₀(x̂) (N, m, m), None for zero
-      (Remark 2: fully unknown model).
+      (Remark 2: fully unknown model); computed torque's model F, G;
+    g_min: > 0 projects Ĝ onto {½(Ĝ + Ĝᵀ) ⪰ g_min I} before it is inverted (errata 9b);
+      0 for none;
+    state_feedback: a comparator reads x instead of x̂ (controller.feedback=state);
+    Lambda, K_D, Gamma: Slotine–Li's Λ, K_D (per joint) and Γ (per parameter).
+
+    References
+    ----------
+    J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991, Sect. 9.2.
     """
 
     A: np.ndarray
@@ -52,11 +65,27 @@ class Controller:
     D1: float
     D2: float
     adapt_sign: float
-    compensators: bool
+    kind: str
     epsilon: Optional[float]
-    approximator: object
+    approximator: Optional[object]
     nominal_drift: Optional[Callable] = None
     nominal_gain: Optional[Callable] = None
+    g_min: float = 0.0
+    state_feedback: bool = False
+    Lambda: Optional[np.ndarray] = None
+    K_D: Optional[np.ndarray] = None
+    Gamma: Optional[np.ndarray] = None
+
+    FUZZY = ("iait2f", "baseline")
+
+    @property
+    def compensators(self) -> bool:
+        """The paper's u_a, u_s and θ̂₀ (iait2f), absent from the baseline of [24]."""
+        return self.kind == "iait2f"
+
+    @property
+    def fuzzy(self) -> bool:
+        return self.kind in self.FUZZY
 
     @property
     def m(self) -> int:
