@@ -91,6 +91,22 @@ montecarlo: $(STAMP)
 	    'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}' $(MC_ARGS)
 	$(REPORT) montecarlo $(MC_DIR) --out $(MC_OUT)
 
+# `make comparators`: the extended Table 1 (issue 21): every controller (IAIT2F, the two
+# readings of [24], PD, computed torque, Slotine-Li) x approximator where one applies x
+# cases 1-3, MC_SEEDS seeds of the Monte Carlo randomness each, into MC_DIR beside (and
+# resuming) the cells of `make montecarlo`; then reports/comparators/. A cell's directory
+# is named by the controller option chosen, so the two readings of [24] stay apart.
+CMP_OUT ?= reports/comparators
+CMP_SWEEP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
+	    'experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]' seeds=$(MC_SEEDS) \
+	    hydra.sweep.dir=$(MC_DIR) 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${hydra:runtime.choices.controller}'
+
+.PHONY: comparators
+comparators: $(STAMP)
+	$(CMP_SWEEP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
+	$(CMP_SWEEP) controller=pd,computed_torque,slotine_li $(MC_ARGS)
+	$(REPORT) comparators $(MC_DIR) --out $(CMP_OUT)
+
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra
 # multirun each, into ABL_ROOT/<name>/; reruns resume) and its page reports/ablations/<name>.md,
 # then the index reports/ablations/README.md. `make ablation-<name>` does one of them.

@@ -98,10 +98,11 @@ class ApproximatorConf:
 class SlotineLiConf:
     # Slotine & Li, Applied Nonlinear Control (1991), Sect. 9.2: s = dq~ + Lambda q~,
     # u = Y a_hat - K_D s, a_hat' = -Gamma Y^T s. Lambda, K_D per joint, Gamma per parameter
-    # (a_1 ... a_4 of (64), then the vertical arm's 3 gravity parameters).
-    Lambda: List[float] = field(default_factory=lambda: [2.0, 2.0])
-    K_D: List[float] = field(default_factory=lambda: [5.0, 5.0])
-    Gamma: List[float] = field(default_factory=lambda: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+    # (a_1 ... a_4 of (64), then the vertical arm's 3 gravity parameters); one value is
+    # used for all. Lambda, K_D slow enough for the linear differentiator's velocities.
+    Lambda: List[float] = field(default_factory=lambda: [2.0])
+    K_D: List[float] = field(default_factory=lambda: [5.0])
+    Gamma: List[float] = field(default_factory=lambda: [2.0])
     a_hat0: Optional[List[float]] = None  # initial estimates; None: all 0 (nothing known)
 
 

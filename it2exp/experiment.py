@@ -167,24 +167,39 @@ def _law_parts(cfg, plant) -> tuple:
     if fuzzy:
         approximator = _approximator(cfg, plant.n)
         consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
-        return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), {}
+        return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), None
     if kind != "slotine_li":
-        return None, np.zeros((0, 0)), {}
+        return None, np.zeros((0, 0)), _law_gains(cfg, plant, kind, 0)
     P = _SLOTINE_LI_PARAMETERS.get(plant.name)
     if P is None or cfg.errata.drift_sign != "eq64":
         raise ConfigError("controller.kind", f"slotine_li has the regressor of (64) for plants "
                           f"{', '.join(_SLOTINE_LI_PARAMETERS)} with errata.drift_sign=eq64; got plant "
                           f"{plant.name}, drift_sign {cfg.errata.drift_sign}")
-    sl = c.slotine_li
-    gains = {}
-    for key, size in (("Lambda", plant.m), ("K_D", plant.m), ("Gamma", P)):
-        values = np.asarray(list(sl[key] if isinstance(sl, dict) else getattr(sl, key)), dtype=float)
-        if values.shape[0] < size or not np.all(np.isfinite(values[:size]) & (values[:size] > 0)):
-            raise ConfigError(f"controller.slotine_li.{key}", f"must hold {size} finite values > 0 (Λ, K_D > 0 make "
-                              f"s = q~' + Λq~ and its dynamics Hurwitz, Γ > 0 a gradient law), got {values.tolist()}")
-        gains[key] = values[:size]
-    a_hat0 = np.zeros(P) if _get(sl, "a_hat0") is None else _matrix("controller.slotine_li.a_hat0", [list(_get(sl, "a_hat0"))], (1, P))[0]
-    return None, a_hat0[None, :], gains
+    a_hat0 = _get(c.slotine_li, "a_hat0")
+    a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
+    return None, a_hat0[None, :], _law_gains(cfg, plant, kind, P)
+
+
+def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
+    """The gains of controller.<kind> (a group of the schema, if the law has one) in the
+    order the law reads them: each list holds one value > 0 per joint (per adapted
+    parameter for Gamma), or one value for all of them; > 0 is what makes the law's error dynamics Hurwitz (s = q̃̇ + Λq̃
+    with K_D > 0) or its adaptation a gradient flow (Γ > 0)."""
+    node = _get(cfg.controller, kind)
+    if node is None:
+        return np.zeros(0)
+    gains = []
+    for key in node.keys():
+        if key == "a_hat0":  # initial estimates, not a gain
+            continue
+        size = parameters if key == "Gamma" else plant.m
+        values = np.asarray(list(node[key]), dtype=float)
+        if values.shape not in ((1,), (size,)) or not np.all(np.isfinite(values) & (values > 0)):
+            raise ConfigError(f"controller.{kind}.{key}", f"must hold 1 or {size} finite values > 0 "
+                              f"({'one per parameter' if key == 'Gamma' else 'one per joint'}: "
+                              f"> 0 keeps the error dynamics Hurwitz), got {values.tolist()}")
+        gains.append(np.broadcast_to(values, (size,)))
+    return np.concatenate(gains)
 
 
 def _delay(cfg):
@@ -232,7 +247,7 @@ def design(cfg) -> Design:
         approximator=approximator,
         nominal_drift=plant.drift_unchecked if nominal else None,
         nominal_gain=plant.input_gain_unchecked if nominal else None,
-        g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == "state", **gains,
+        g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == "state", gains=gains,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
     if fuzzy and not controller.epsilon and not controller.g_min:  # the plain inverse of an unprojected Ĝ

@@ -71,6 +71,12 @@ def test_computed_torque_error_is_the_rk4_propagator_of_its_linear_dynamics(feed
     assert np.abs(res.x[0, -1] - x_d).max() < 1e-2  # and the error did decay (poles −1.06 … −18.9)
 
 
+def _slotine_li_gains(controller):
+    """Λ, K_D (per joint) and Γ (per parameter) of controller.gains."""
+    g = controller.gains
+    return g[:2], g[2:4], g[4:]
+
+
 def _slotine_li_energy(plant, x, x_d, lam, a_tilde, gamma):
     """V = ½ sᵀ M(q) s + ½ ãᵀ Γ⁻¹ ã of Slotine & Li (1991), (9.22)."""
     e = x - x_d
@@ -85,13 +91,14 @@ def _slotine_li_balance(dt, T=60.0):
                  "reference.amplitude=[1.0,0.8]", "reference.omega=[1.0,2.3]", "reference.phase=[0,0.7]"]
     cfg, d, inputs, res = _run(overrides)
     assert not res.diverged[0]
-    c, plant = d.controller, inputs[0]
+    plant = inputs[0]
+    lam, K_D, Gamma = _slotine_li_gains(d.controller)
     a = np.array(plant._coefficients(plant._prepare(np.zeros((1, 4)))[1]), dtype=float)
     x_d = np.stack([np.asarray(r) for r in _desired(cfg, res.t)])
-    V0, _ = _slotine_li_energy(plant, res.x[0, 0], x_d[0], c.Lambda, inputs[6][0, 0] - a, c.Gamma)
-    VT, _ = _slotine_li_energy(plant, res.x[0, -1], x_d[-1], c.Lambda, res.Theta_final[0, 0] - a, c.Gamma)
-    s = np.array([_slotine_li_energy(plant, x, xd, c.Lambda, a, c.Gamma)[1] for x, xd in zip(res.x[0], x_d)])
-    dissipated = integrate.trapezoid(np.einsum("ti,i,ti->t", s, c.K_D, s), res.t)
+    V0, _ = _slotine_li_energy(plant, res.x[0, 0], x_d[0], lam, inputs[6][0, 0] - a, Gamma)
+    VT, _ = _slotine_li_energy(plant, res.x[0, -1], x_d[-1], lam, res.Theta_final[0, 0] - a, Gamma)
+    s = np.array([_slotine_li_energy(plant, x, xd, lam, a, Gamma)[1] for x, xd in zip(res.x[0], x_d)])
+    dissipated = integrate.trapezoid(np.einsum("ti,i,ti->t", s, K_D, s), res.t)
     return V0, V0 - VT - dissipated, res, d, a, x_d
 
 
@@ -110,7 +117,7 @@ def test_slotine_li_estimates_stay_bounded_and_the_error_vanishes_under_excitati
     with a persistently exciting reference the tracking error → 0 and â → a of (64)."""
     T = 120.0
     V0, _, res, d, a, x_d = _slotine_li_balance(0.01, T)
-    bound = np.linalg.norm(a) + np.sqrt(2 * d.controller.Gamma.max() * V0)
+    bound = np.linalg.norm(a) + np.sqrt(2 * _slotine_li_gains(d.controller)[2].max() * V0)
     assert res.theta1_norm[0].max() <= bound  # theta1_norm is ‖â‖ for slotine_li
     error = np.abs(res.x[0] - x_d).max(axis=1)
     windows = [error[(res.t > t0) & (res.t <= t0 + 20)].max() for t0 in (20, 60, 100)]

@@ -42,7 +42,7 @@ Model = namedtuple("Model", (
 Controller = namedtuple("Controller", (
     "n", "m", "K", "p", "A", "B", "C", "K_C", "K_O", "P1_K_O", "R_inv", "gamma0", "gain1", "gain2",
     "D1", "D2", "split", "law", "regularised", "epsilon", "nominal", "g_min", "state_feedback",
-    "Lambda", "K_D", "Gamma", "regressor",
+    "gains", "regressor",
     "approximator", "weight", "centres", "delta", "sigma"))
 Scratch = namedtuple("Scratch", (
     "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
@@ -104,7 +104,6 @@ def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Cont
         regressor = plant_kernel(plant, "plant")
         if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != (4 if regressor == loop.ROBOT2DOF else 7):
             raise UnsupportedError("controller.kind", f"slotine_li on the plant {type(plant).__name__} with {K * p} parameters")
-    vector = lambda value, size: np.zeros(size) if value is None else _array(value)  # noqa: E731
     return Controller(
         n=n, m=c.m, K=K, p=p, A=_array(c.A), B=_array(c.B), C=_array(c.C), K_C=_array(c.K_C), K_O=_array(c.K_O),
         P1_K_O=_array(c.P1 @ c.K_O), R_inv=_array(c.R_inv), gamma0=float(c.gamma0),
@@ -115,7 +114,7 @@ def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Cont
         epsilon=0.0 if c.epsilon is None else float(c.epsilon),
         nominal=-1 if owner is None else plant_kernel(owner, "controller.nominal"),
         g_min=float(c.g_min), state_feedback=bool(c.state_feedback),
-        Lambda=vector(c.Lambda, 2), K_D=vector(c.K_D, 2), Gamma=vector(c.Gamma, 7), regressor=regressor,
+        gains=np.zeros(0) if c.gains is None else _array(c.gains), regressor=regressor,
         **_approximator_fields(c.approximator, n))
 
 

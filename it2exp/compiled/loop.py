@@ -552,12 +552,13 @@ def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
     Y â = M(q) q̈_r + C(q, q̇) q̇_r (+ g(q) for the vertical arm) linear in
     â = (a_1 … a_4) of (64) (+ (g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e)).
     q, q̇ from x̂ (the observer (29) a linear differentiator, applied = 0) or, with
-    controller.feedback=state, from x."""
+    controller.feedback=state, from x. c.gains = [Λ₁, Λ₂, K_D,1, K_D,2, Γ₁ … Γ_P]."""
     n = c.n
     L = X.shape[1]
     row, a_row = feedback_row(c), 2 * n + 1
     gravity = c.regressor == ROBOT2DOF_VERTICAL
-    lam1, lam2, kd1, kd2 = c.Lambda[0], c.Lambda[1], c.K_D[0], c.K_D[1]
+    lam1, lam2, kd1, kd2 = c.gains[0], c.gains[1], c.gains[2], c.gains[3]
+    Gamma = c.gains[4:]
     for l in range(L):
         q1, dq1, q2, dq2 = X[row, l], X[row + 1, l], X[row + 2, l], X[row + 3, l]
         e1, de1, e2, de2 = q1 - x_d[0], dq1 - x_d[1], q2 - x_d[2], dq2 - x_d[3]
@@ -572,14 +573,14 @@ def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
         for k in range(4):
             u1 += Y1[k] * X[a_row + k, l]
             u2 += Y2[k] * X[a_row + k, l]
-            dX[a_row + k, l] = -c.Gamma[k] * (Y1[k] * s1 + Y2[k] * s2)
+            dX[a_row + k, l] = -Gamma[k] * (Y1[k] * s1 + Y2[k] * s2)
         if gravity:  # g(q) = (a_5 cos q_1 + a_6 cos q_12 + a_7 sin q_12, a_6 cos q_12 + a_7 sin q_12)
             cos12, sin12 = math.cos(q1 + q2), math.sin(q1 + q2)
             u1 += math.cos(q1) * X[a_row + 4, l] + cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
             u2 += cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
-            dX[a_row + 4, l] = -c.Gamma[4] * math.cos(q1) * s1
-            dX[a_row + 5, l] = -c.Gamma[5] * cos12 * (s1 + s2)
-            dX[a_row + 6, l] = -c.Gamma[6] * sin12 * (s1 + s2)
+            dX[a_row + 4, l] = -Gamma[4] * math.cos(q1) * s1
+            dX[a_row + 5, l] = -Gamma[5] * cos12 * (s1 + s2)
+            dX[a_row + 6, l] = -Gamma[6] * sin12 * (s1 + s2)
         u[0, l], u[1, l] = u1, u2
         ws.applied[0, l], ws.applied[1, l] = 0.0, 0.0
     if hold:

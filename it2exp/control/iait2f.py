@@ -45,7 +45,8 @@ class Controller:
     g_min: > 0 projects Ĝ onto {½(Ĝ + Ĝᵀ) ⪰ g_min I} before it is inverted (errata 9b);
       0 for none;
     state_feedback: a comparator reads x instead of x̂ (controller.feedback=state);
-    Lambda, K_D, Gamma: Slotine–Li's Λ, K_D (per joint) and Γ (per parameter).
+    gains: a comparator's own gains, flat, in the order its law reads them (controller.<kind>:
+      Slotine–Li's Λ, K_D per joint then Γ per parameter), None for the fuzzy law.
 
     References
     ----------
@@ -72,9 +73,7 @@ class Controller:
     nominal_gain: Optional[Callable] = None
     g_min: float = 0.0
     state_feedback: bool = False
-    Lambda: Optional[np.ndarray] = None
-    K_D: Optional[np.ndarray] = None
-    Gamma: Optional[np.ndarray] = None
+    gains: Optional[np.ndarray] = None
 
     FUZZY = ("iait2f", "baseline")
 

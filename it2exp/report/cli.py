@@ -162,7 +162,8 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
 
 
 # `it2exp-report <page> ...`: the pages of the studies beyond the paper (their own options).
-PAGES = {"montecarlo": "montecarlo", "ablation": "ablation", "calibration": "calibration", "guard": "guard"}
+PAGES = {"montecarlo": "montecarlo", "ablation": "ablation", "calibration": "calibration", "guard": "guard",
+         "comparators": "comparators"}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
