@@ -96,16 +96,24 @@ montecarlo: $(STAMP)
 # cases 1-3, MC_SEEDS seeds of the Monte Carlo randomness each, into MC_DIR beside (and
 # resuming) the cells of `make montecarlo`; then reports/comparators/. A cell's directory
 # is named by the controller option chosen, so the two readings of [24] stay apart.
+# The cells also run as REPRO_REPLICAS replicas (x(0) moved by 1e-12, as `make reproduce`)
+# into CMP_REPLICAS, which classifies each stable or erratic.
 CMP_OUT ?= reports/comparators
-CMP_SWEEP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
+CMP_REPLICAS ?= experiments/comparators-replicas
+CMP_CELL = 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${hydra:runtime.choices.controller}'
+CMP_MC = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
 	    'experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]' seeds=$(MC_SEEDS) \
-	    hydra.sweep.dir=$(MC_DIR) 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${hydra:runtime.choices.controller}'
+	    hydra.sweep.dir=$(MC_DIR) $(CMP_CELL)
+CMP_REP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) experiment=case1,case2,case3 \
+	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(CMP_REPLICAS) $(CMP_CELL)
 
 .PHONY: comparators
-comparators: $(STAMP)
-	$(CMP_SWEEP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
-	$(CMP_SWEEP) controller=pd,computed_torque,slotine_li $(MC_ARGS)
-	$(REPORT) comparators $(MC_DIR) --out $(CMP_OUT)
+comparators: check-replicas $(STAMP)
+	$(CMP_MC) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
+	$(CMP_MC) controller=pd,computed_torque,slotine_li $(MC_ARGS)
+	$(CMP_REP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
+	$(CMP_REP) controller=pd,computed_torque,slotine_li $(MC_ARGS)
+	$(REPORT) comparators $(MC_DIR) --replicas $(CMP_REPLICAS) --out $(CMP_OUT)
 
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra
 # multirun each, into ABL_ROOT/<name>/; reruns resume) and its page reports/ablations/<name>.md,

@@ -298,12 +298,18 @@ def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
     overrides = OverridesParser.create(config_loader=loader).parse_overrides(arguments)
     jobs = [list(job) for batch in BasicSweeper.split_arguments(overrides, None) for job in batch]
     dirs = []
-    for num, job in enumerate(jobs):
-        job_cfg = loader.load_sweep_config(config, job)
-        with open_dict(job_cfg):
-            job_cfg.hydra.job.id = num
-            job_cfg.hydra.job.num = num
-        dirs.append((job, Path(str(job_cfg.hydra.sweep.dir), str(job_cfg.hydra.sweep.subdir)).absolute()))
+    hydra_config = HydraConfig.instance()
+    launcher_config = hydra_config.cfg
+    try:
+        for num, job in enumerate(jobs):
+            job_cfg = loader.load_sweep_config(config, job)
+            with open_dict(job_cfg):
+                job_cfg.hydra.job.id = num
+                job_cfg.hydra.job.num = num
+            hydra_config.set_config(job_cfg)  # as the launcher does: `${hydra:runtime.choices.…}` resolves
+            dirs.append((job, Path(str(job_cfg.hydra.sweep.dir), str(job_cfg.hydra.sweep.subdir)).absolute()))
+    finally:
+        hydra_config.cfg = launcher_config
     return dirs
 
 

@@ -12,6 +12,11 @@ Slotine–Li, each on the same seeds of conf/experiment/montecarlo.yaml) and wri
 - comparators.png: per case, IAE against IAU for every cell, with the intervals as bars;
 - README.md: the table and what it shows, every sentence computed from summary.csv.
 
+With --replicas DIR (the same cells run as 32 replicas whose x(0) moves by 1e-12,
+conf/perturbation/replicas.yaml), each cell is also classified as `make reproduce`
+classifies Table 1's: stable when no replica diverged and every IAE/IAU relative spread is
+below STABLE_THRESHOLD, erratic otherwise (it2exp/report/replicas.py).
+
 Intervals: scipy.stats.bootstrap (method="percentile", 2000 resamples, a fixed seed, so the
 page regenerates byte for byte) and scipy.stats.binomtest(...).proportion_ci.
 
@@ -30,6 +35,7 @@ import pandas as pd
 from scipy import stats
 
 from . import atomic_write_text
+from .replicas import STABLE_THRESHOLD, relative_spread
 
 PROG = "it2exp-report comparators"
 REFERENCE = ("it2", "iait2f")  # the cell every other one is paired with
@@ -89,6 +95,20 @@ def _paired_interval(reference: np.ndarray, other: np.ndarray) -> tuple:
     return float(np.mean(b - a)), float(ci.low), float(ci.high), int(a.size)
 
 
+def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
+    """Per cell: replicas, diverged replicas, the largest IAE/IAU relative spread over the
+    replicas that finished, and stable/erratic (see the module docstring)."""
+    rows = []
+    for (case, controller, approximator), cell in replicas.groupby(["case", "controller", "approximator"]):
+        ok = cell[cell.status == "ok"]
+        spread = max((relative_spread(ok[m].to_numpy(float)) for m in METRICS), default=np.nan) if len(ok) else np.inf
+        diverged = int((cell.status != "ok").sum())
+        rows.append({"case": case, "controller": controller, "approximator": approximator,
+                     "replicas": len(cell), "replicas_diverged": diverged, "replica_spread": spread,
+                     "replica_class": "stable" if diverged == 0 and spread < STABLE_THRESHOLD else "erratic"})
+    return pd.DataFrame(rows)
+
+
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per cell (case, controller, approximator): see the module docstring."""
     rows = []
@@ -107,11 +127,11 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
         paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
         for metric in ("IAE", "IAU"):
             (row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"],
-             row["paired_seeds"]) = _paired_interval(paired[f"{metric}_reference"].to_numpy(float),
-                                                      paired[metric].to_numpy(float))
+             row["paired_seeds"]) = (np.nan, np.nan, np.nan, len(cell)) if (approximator, controller) == REFERENCE \
+                else _paired_interval(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float))
         row["order"] = order[controller]
         rows.append(row)
-    table = pd.DataFrame(rows).sort_values(["case", "order", "approximator"], ascending=[True, True, False])
+    table = pd.DataFrame(rows).sort_values(["case", "order", "approximator"])
     return table.drop(columns="order").reset_index(drop=True)
 
 
@@ -143,7 +163,7 @@ def findings(table: pd.DataFrame) -> list[str]:
                   if (r.controller, r.approximator) != REFERENCE and r.dIAE_high < 0 and r.dIAU_high < 0]
         worse = [f"{CONTROLLERS[r.controller]} ({r.approximator})" for r in rows.itertuples()
                  if (r.controller, r.approximator) != REFERENCE and r.dIAE_low > 0 and r.dIAU_low > 0]
-        out.append(f"**{case}.** IAIT2F (it2): IAE {_number(reference.IAE)}, IAU {_number(reference.IAU)}, "
+        out.append(f"- **{case}.** IAIT2F (it2): IAE {_number(reference.IAE)}, IAU {_number(reference.IAU)}, "
                    f"{reference.diverged} of {reference.runs} diverged. Lower on both (paired 95 % intervals below 0): "
                    f"{', '.join(better) or 'none'}. Higher on both: {', '.join(worse) or 'none'}.")
         for approximator in ("type1", "it2"):
@@ -151,10 +171,18 @@ def findings(table: pd.DataFrame) -> list[str]:
             second = rows[(rows.controller == "baseline_projected") & (rows.approximator == approximator)]
             if len(first) and len(second):
                 f, s = first.iloc[0], second.iloc[0]
-                out.append(f"  [24] ({approximator}): diverged {f.diverged}/{f.runs} in the first reading, "
+                out.append(f"  - [24] ({approximator}): diverged {f.diverged}/{f.runs} in the first reading, "
                            f"{s.diverged}/{s.runs} with Ĝ projected; IAE {_number(f.IAE)} → {_number(s.IAE)}, "
                            f"IAU {_number(f.IAU)} → {_number(s.IAU)} (means over the runs that finished).")
     return out
+
+
+def _replica_mark(row) -> str:
+    if "replica_class" not in row or not isinstance(row["replica_class"], str):
+        return "—"
+    if row["replica_class"] == "stable":
+        return f"stable ({row['replica_spread']:.0e})"
+    return f"erratic ({row['replicas_diverged']}/{row['replicas']} div., spread {row['replica_spread']:.2g})"
 
 
 def markdown(table: pd.DataFrame, figure: str | None) -> str:
@@ -168,17 +196,20 @@ def markdown(table: pd.DataFrame, figure: str | None) -> str:
         "share with its Clopper–Pearson 95 % interval; ΔIAE, ΔIAU: the paired mean difference against IAIT2F "
         "(it2) of the same case, IAE = IAE₁ + IAE₂ and IAU = IAU₁ + IAU₂, over the seeds where both finished "
         "(negative: lower than IAIT2F). The controllers and their gains: README.md, \"Composing a run\"; "
-        "computed torque uses the nominal parameters, so the ±10 % payload is the error of its model.",
+        "computed torque uses the nominal parameters, so the ±10 % payload is the error of its model. "
+        "Replicas: the cell without the Monte Carlo randomness, run as 32 replicas with x(0) moved by 1e-12, "
+        "classified as Table 1's cells are (stable: the largest IAE/IAU relative spread; erratic: diverged "
+        "replicas and the spread of the rest).",
         "",
-        "| case | controller | approximator | diverged | IAE₁ | IAE₂ | IAU₁ | IAU₂ | ΔIAE | ΔIAU |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| case | controller | approximator | diverged | IAE₁ | IAE₂ | IAU₁ | IAU₂ | ΔIAE | ΔIAU | replicas |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table.itertuples():
         row = table.loc[r.Index]
         lines.append(
             f"| {r.case} | {CONTROLLERS[r.controller]} | {r.approximator} | {r.diverged}/{r.runs} "
             f"[{r.diverged_low:.2f}, {r.diverged_high:.2f}] | "
-            + " | ".join(_with_interval(row, m) for m in METRICS + ("dIAE", "dIAU")) + " |")
+            + " | ".join(_with_interval(row, m) for m in METRICS + ("dIAE", "dIAU")) + f" | {_replica_mark(row)} |")
     lines += ["", "## What it shows", ""] + findings(table)
     if figure:
         lines += ["", f"![IAE against IAU per case]({figure})"]
@@ -210,8 +241,10 @@ def plot(table: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
-def write(root: Path, out: Path, figures: bool = True) -> pd.DataFrame:
+def write(root: Path, out: Path, figures: bool = True, replicas: Path | None = None) -> pd.DataFrame:
     table = summarise(load(root))
+    if replicas is not None:
+        table = table.merge(replica_classes(load(replicas)), on=["case", "controller", "approximator"], how="left")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     figure = None
@@ -226,10 +259,12 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("root", metavar="DIR", help="the Monte Carlo directory of `make comparators`")
     p.add_argument("--out", default="reports/comparators", help="output directory (default reports/comparators)")
+    p.add_argument("--replicas", metavar="DIR", help="the same cells as replicas (perturbation=replicas)")
     p.add_argument("--no-figures", action="store_true")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        table = write(Path(args.root), Path(args.out), figures=not args.no_figures)
+        table = write(Path(args.root), Path(args.out), figures=not args.no_figures,
+                      replicas=Path(args.replicas) if args.replicas else None)
     except ComparatorError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
