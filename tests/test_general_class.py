@@ -1,8 +1,9 @@
 """The general class (1): every registered plant runs through the same controller,
 simulator, traces and report, with no plant-specific code.
 
-Oracles: convergence of the exact-model loop to zero error (as (53) implies), and the
-report's figure files for plants with m = 1, 2 and r = (1, 2).
+Oracles: convergence of the exact-model loop to zero error (as (53) implies), the
+report's figure files for plants with m = 1, 2 and r = (1, 2), and every plant's default
+run holding its full default horizon (issue 21, item 4).
 """
 import h5py
 import numpy as np
@@ -55,6 +56,36 @@ def test_fuzzy_loops_run_to_the_end_and_the_report_draws_them(name, tmp_path):
         for ext in ("png", "pdf"):
             assert fig[ext].stat().st_size > 1000
     assert m == len(result["datasets"]["y"][0])
+
+
+# Seeds of each perturbation for the full-horizon check: x(0) moved by N(0, 0.05^2 I), and
+# by 1e-12 (a last-bit replica of the nominal run, conf/perturbation/replicas.yaml).
+HORIZON_SEEDS = {"small": [0, 1, 2, 3], "replicas": [0, 1]}
+
+
+@pytest.mark.parametrize("perturbation", sorted(HORIZON_SEEDS))
+@pytest.mark.parametrize("approximator", ["it2", "type1"])
+@pytest.mark.parametrize("name", sorted(PLANTS))
+def test_default_run_holds_its_full_default_horizon(name, approximator, perturbation):
+    """`it2exp-run plant=<name>` with the plant's own defaults (IAIT2F, its sim horizon,
+    not a shortened one) ends ok on every seed and still tracks at the end.
+
+    Bound: over the last 5 s, |y_i - y_mi| < A_i / 2, with A_i the reference's amplitude
+    (conf/reference/*.yaml). An output that has lost the reference (stalled at 0, drifted
+    off, the pendulum fallen over) misses it by at least A_i at the reference's peaks, so
+    this separates tracking from a run that merely stayed below the divergence bound
+    (belt_mass used to end "ok" with a late |e| of 28)."""
+    cfg = compose([f"plant={name}", f"approximator={approximator}", f"perturbation={perturbation}"])
+    assert cfg.controller.kind == "iait2f"
+    horizon = cfg.sim.horizon
+    assert horizon == 20.0  # the default horizon of conf/sim (no plant file shortens it)
+    amplitude = np.abs(np.asarray(cfg.reference.amplitude, dtype=float))
+    for r in run_batch(cfg, HORIZON_SEEDS[perturbation]):
+        assert r["status"] == "ok", (name, approximator, perturbation, r["seed"], r["diverged_time"])
+        t = r["datasets"]["t"]
+        assert t[-1] == pytest.approx(horizon) and np.all(np.isfinite(r["datasets"]["y"]))
+        late = r["metrics"]["max_err_last5"]
+        assert np.all(late < amplitude / 2), (name, approximator, perturbation, r["seed"], late, amplitude)
 
 
 def test_canonical_form_blocks_written_out_by_hand():

@@ -18,9 +18,9 @@ theta0:
   # to learn the RMS (2.2, 3.0) variation, as on the horizontal arm) keeps all 16 seeds of
   # perturbation=small and of replicas ok for it2 and type1 (late |e| ~ 0.4 rad, as K_C's
   # slow channel s^2+5s+5 lets through), and still does at 0.75x and 1.5x this prior
-  # (0.5x: 6 and 8 of 16 ok, it2 and type1). A consistent theta_g(0) = mean M^-1 made it worse (1 of 6 ok: the
-  # paper's larger theta_g keeps the loop gain low), and so did K_C with s^2+20s+20 on
-  # joint 2 (all diverge by 5.6 s), so both stay as on the horizontal arm.
+  # (0.5x: 6 and 8 of 16 ok, it2 and type1). A consistent theta_g(0) = mean M^-1 made it
+  # worse (1 of 6 ok: the paper's larger theta_g keeps the loop gain low), and so did K_C
+  # with s^2+20s+20 on joint 2 (all diverge by 5.6 s), so both stay as on the horizontal arm.
   f:
     - [-10.27, -10.27, -10.27, -10.27, -10.27, -10.27, -10.27]
     - [17.12, 17.12, 17.12, 17.12, 17.12, 17.12, 17.12]
