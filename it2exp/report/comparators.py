@@ -220,23 +220,31 @@ def plot(table: pd.DataFrame, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
     cases = sorted(table.case.unique())
-    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.4), squeeze=False)
-    markers = dict(zip(CONTROLLERS, "osDv^P"))
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.6), squeeze=False)
+    style = {name: (f"C{k}", marker) for k, (name, marker) in enumerate(zip(CONTROLLERS, "osDv^P"))}
     for ax, case in zip(axes[0], cases):
         for r in table[table.case == case].itertuples():
             if not np.isfinite(r.IAE):
                 continue
+            colour, marker = style[r.controller]
             ax.errorbar(r.IAE, r.IAU, xerr=[[r.IAE - r.IAE_low], [r.IAE_high - r.IAE]],
-                        yerr=[[r.IAU - r.IAU_low], [r.IAU_high - r.IAU]], marker=markers[r.controller],
-                        linestyle="none", capsize=3, fillstyle="full" if r.approximator != "type1" else "none",
-                        label=f"{r.controller} ({r.approximator})")
+                        yerr=[[r.IAU - r.IAU_low], [r.IAU_high - r.IAU]], marker=marker, color=colour,
+                        linestyle="none", capsize=3, fillstyle="none" if r.approximator == "type1" else "full",
+                        label=f"{CONTROLLERS[r.controller]} ({r.approximator})")
         ax.set(xscale="log", yscale="log", xlabel="IAE = IAE₁ + IAE₂", ylabel="IAU = IAU₁ + IAU₂", title=case)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="best")
-    fig.suptitle("Mean over the Monte Carlo seeds that finished, 95 % bootstrap intervals (lower left is better)")
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.suptitle("Mean over the Monte Carlo seeds that finished, 95 % bootstrap intervals (lower left is better; "
+                 "open marks: type-1)")
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=120, metadata={"Software": None})
     plt.close(fig)
 
