@@ -107,6 +107,18 @@ class SlotineLiConf:
 
 
 @dataclass
+class SlidingModeConf:
+    # Slotine & Li (1991), Sect. 7.2, without a model: s = dq~ + Lambda q~,
+    # u = -K_D s - K sat(s / phi); one value each, or one per joint. K = 5 trades the
+    # boundary-layer guarantee (K above |M q_r'' + C q_r'|, about 10 here) for less chatter
+    # on the linear differentiator's velocities (K = 20 doubles IAU on joint 2).
+    Lambda: List[float] = field(default_factory=lambda: [2.0])
+    K_D: List[float] = field(default_factory=lambda: [5.0])
+    K: List[float] = field(default_factory=lambda: [5.0])
+    phi: List[float] = field(default_factory=lambda: [0.5])
+
+
+@dataclass
 class ControllerConf:
     kind: str = "iait2f"  # iait2f | baseline (our reading of [24]: no u_a, u_s, theta0) | pd | computed_torque | slotine_li
     rho: float = 0.04
@@ -124,6 +136,7 @@ class ControllerConf:
     g_min: Optional[float] = None  # errata 9b: project G_hat onto {sym(G_hat) >= g_min I}; None: no projection
     feedback: str = "observer"  # observer | state: what a comparator (pd, computed_torque, slotine_li) feeds back
     slotine_li: SlotineLiConf = field(default_factory=SlotineLiConf)
+    sliding_mode: SlidingModeConf = field(default_factory=SlidingModeConf)
 
 
 @dataclass
@@ -186,7 +199,7 @@ CHOICES = {
     "approximator.layout": ("diagonal", "grid"),
     "approximator.sigma_is": ("std", "variance"),
     "approximator.reducer": ("km", "ekm", "eiasc", "exhaustive", "nie_tan"),
-    "controller.kind": ("iait2f", "baseline", "pd", "computed_torque", "slotine_li"),
+    "controller.kind": ("iait2f", "baseline", "pd", "computed_torque", "slotine_li", "sliding_mode"),
     "controller.feedback": ("observer", "state"),
     "controller.regularization": ("tikhonov", "none"),
     "controller.nominal": ("zero", "exact"),

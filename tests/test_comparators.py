@@ -136,6 +136,24 @@ def _desired(cfg, t):
         yield row
 
 
+def test_sliding_mode_holds_s_in_its_boundary_layer_and_the_error_within_phi_over_lambda():
+    """With a switching gain that dominates the arm's M q̈_r + C q̇_r (K = 20), the sliding
+    variable s = q̃̇ + Λq̃ enters |s| ≤ φ and stays there, so |q̃| ≤ φ/Λ once the first-order
+    filter q̃̇ = −Λq̃ + s has forgotten its start (Slotine & Li 1991, Sect. 7.2)."""
+    lam, phi = 2.0, 0.5
+    overrides = ["controller=sliding_mode", "controller.feedback=state", "controller.sliding_mode.K=[20]",
+                 f"controller.sliding_mode.phi=[{phi}]", f"controller.sliding_mode.Lambda=[{lam}]"]
+    cfg, d, _, res = _run(overrides)
+    assert not res.diverged[0]
+    error = res.x[0] - np.stack([np.asarray(r) for r in _desired(cfg, res.t)])
+    s = error[:, [1, 3]] + lam * error[:, [0, 2]]
+    inside = np.all(np.abs(s) <= phi, axis=1)
+    reached = np.argmax(inside)
+    assert inside[reached:].all() and res.t[reached] < 5.0
+    late = res.t > res.t[reached] + 5.0 / lam  # e^{-10}: the start forgotten
+    assert np.abs(error[late][:, [0, 2]]).max() <= phi / lam
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_the_g_hat_projection_is_the_nearest_matrix_with_its_symmetric_part_floored(seed):
     """loop.floor_symmetric_part against numpy: eigen-decompose ½(G + Gᵀ), raise the
@@ -183,6 +201,7 @@ def test_the_arms_true_g_lies_in_the_projection_set_of_the_9b_config():
     (["controller=baseline", "controller.g_min=-0.5"], "controller.g_min", "> 0"),
     (["controller=pd", "controller.g_min=0.1"], "controller.g_min", "has none"),
     (["controller=pd", "approximator=it2"], "approximator.kind", "approximator=none"),
+    (["controller=sliding_mode", "controller.sliding_mode.phi=[0]"], "controller.sliding_mode.phi", "> 0"),
     (["controller=iait2f", "approximator=none"], "approximator.kind", "it2 or type1"),
     (["controller=iait2f", "controller.feedback=state"], "controller.feedback", "observer"),
 ])

@@ -88,7 +88,7 @@ def _nominal_owner(controller):
 
 # controller.kind -> the loop's law id (each a function of loop.py).
 LAWS = {"iait2f": loop.IAIT2F, "baseline": loop.BASELINE, "pd": loop.PD,
-        "computed_torque": loop.COMPUTED_TORQUE, "slotine_li": loop.SLOTINE_LI}
+        "computed_torque": loop.COMPUTED_TORQUE, "slotine_li": loop.SLOTINE_LI, "sliding_mode": loop.SLIDING_MODE}
 
 
 def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Controller:
@@ -100,6 +100,9 @@ def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Cont
         raise UnsupportedError("controller.g_min", f"the G_hat projection for m = {c.m} > 2 outputs")
     fuzzy = c.fuzzy
     regressor = -1
+    if c.kind == "sliding_mode" and tuple(plant.relative_degrees) != (2,) * c.m:
+        raise UnsupportedError("controller.kind", f"sliding_mode on relative degrees {tuple(plant.relative_degrees)} "
+                               "(it needs 2 on every channel)")
     if c.kind == "slotine_li":
         regressor = plant_kernel(plant, "plant")
         if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != (4 if regressor == loop.ROBOT2DOF else 7):

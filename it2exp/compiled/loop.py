@@ -33,7 +33,7 @@ jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
 IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
-IAIT2F, BASELINE, PD, COMPUTED_TORQUE, SLOTINE_LI = 0, 1, 2, 3, 4
+IAIT2F, BASELINE, PD, COMPUTED_TORQUE, SLOTINE_LI, SLIDING_MODE = 0, 1, 2, 3, 4, 5
 
 
 # ===================================================================== the fuzzy systems
@@ -344,6 +344,8 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
         computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u)
     elif c.law == SLOTINE_LI:
         slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX)
+    elif c.law == SLIDING_MODE:
+        sliding_mode_law(c, X, x_d, hold, u_hold, ws, u)
     else:
         fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX)
     observer(c, X, ws.applied, e_y, dX)
@@ -583,6 +585,26 @@ def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
             dX[a_row + 6, l] = -Gamma[6] * sin12 * (s1 + s2)
         u[0, l], u[1, l] = u1, u2
         ws.applied[0, l], ws.applied[1, l] = 0.0, 0.0
+    if hold:
+        copy(u_hold, u)
+
+
+@jit
+def sliding_mode_law(c, X, x_d, hold, u_hold, ws, u):
+    """Sliding mode with a boundary layer, no model (Slotine & Li 1991, Sect. 7.2), on
+    every channel of relative degree 2: s_i = q̃̇_i + Λ_i q̃_i (q̃ = y − y_m),
+    u_i = −K_D,i s_i − K_i sat(s_i / φ_i); the observer a linear differentiator (applied = 0).
+    c.gains = [Λ (m), K_D (m), K (m), φ (m)]."""
+    m = c.m
+    L = X.shape[1]
+    row = feedback_row(c)
+    for i in range(m):
+        lam, kd, k, phi = c.gains[i], c.gains[m + i], c.gains[2 * m + i], c.gains[3 * m + i]
+        a = 2 * i  # channel i's block [y_i, ẏ_i] of (10)
+        for l in range(L):
+            s = (X[row + a + 1, l] - x_d[a + 1]) + lam * (X[row + a, l] - x_d[a])
+            u[i, l] = -kd * s - k * max(-1.0, min(1.0, s / phi))
+            ws.applied[i, l] = 0.0
     if hold:
         copy(u_hold, u)
 
