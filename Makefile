@@ -92,7 +92,7 @@ montecarlo: $(STAMP)
 	$(REPORT) montecarlo $(MC_DIR) --out $(MC_OUT)
 
 # `make comparators`: the extended Table 1 (issue 21): every controller (IAIT2F, the two
-# readings of [24], PD, computed torque, Slotine-Li) x approximator where one applies x
+# readings of [24], PD, computed torque, Slotine-Li, sliding mode) x approximator where one applies x
 # cases 1-3, MC_SEEDS seeds of the Monte Carlo randomness each, into MC_DIR beside (and
 # resuming) the cells of `make montecarlo`; then reports/comparators/. A cell's directory
 # is named by the controller option chosen, so the two readings of [24] stay apart.
@@ -110,9 +110,9 @@ CMP_REP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) experiment=case1,case2
 .PHONY: comparators
 comparators: check-replicas $(STAMP)
 	$(CMP_MC) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
-	$(CMP_MC) controller=pd,computed_torque,slotine_li $(MC_ARGS)
+	$(CMP_MC) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
 	$(CMP_REP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
-	$(CMP_REP) controller=pd,computed_torque,slotine_li $(MC_ARGS)
+	$(CMP_REP) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
 	$(REPORT) comparators $(MC_DIR) --replicas $(CMP_REPLICAS) --out $(CMP_OUT)
 
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra

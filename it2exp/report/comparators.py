@@ -3,7 +3,7 @@
 `it2exp-report comparators DIR --out reports/comparators` reads the cells
 DIR/<case>/<approximator>-<controller option>/metrics.csv that `make comparators` writes
 (cases 1–3 × IAIT2F, the two readings of [24] (errata 9, 9b), PD, computed torque and
-Slotine–Li, each on the same seeds of conf/experiment/montecarlo.yaml) and writes:
+Slotine–Li and sliding mode, each on the same seeds of conf/experiment/montecarlo.yaml) and writes:
 
 - summary.csv: per cell, the share of diverged runs with its Clopper–Pearson 95 % interval,
   the mean of IAE₁, IAE₂, IAU₁, IAU₂ over the runs that finished with its 95 % percentile
@@ -47,6 +47,7 @@ CONTROLLERS = {
     "pd": "PD (K_C gains)",
     "computed_torque": "computed torque (exact model)",
     "slotine_li": "Slotine–Li adaptive",
+    "sliding_mode": "sliding mode (boundary layer)",
 }
 METRICS = ("IAE_1", "IAE_2", "IAU_1", "IAU_2")
 LEVEL = 0.95
@@ -224,7 +225,7 @@ def plot(table: pd.DataFrame, path: Path) -> None:
 
     cases = sorted(table.case.unique())
     fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.6), squeeze=False)
-    style = {name: (f"C{k}", marker) for k, (name, marker) in enumerate(zip(CONTROLLERS, "osDv^P"))}
+    style = {name: (f"C{k}", marker) for k, (name, marker) in enumerate(zip(CONTROLLERS, "osDv^PX"))}
     for ax, case in zip(axes[0], cases):
         for r in table[table.case == case].itertuples():
             if not np.isfinite(r.IAE):
