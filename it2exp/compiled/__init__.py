@@ -5,7 +5,9 @@ systems alone).
 Supported: every plant of it2exp.plants (the table in plants.py; any other plant is refused),
 the IT2 approximator with any reducer (every exact one computes the same exact switch
 points; Nie–Tan its mid-firing basis), with or without the 1/2 of (24), and the type-1 one;
-the iait2f and baseline laws, Tikhonov or plain gain inversion, a zero or exact nominal model
+the iait2f and baseline laws (with or without the Ĝ projection of errata 9b), the
+comparators pd, computed_torque, slotine_li (the arms) and sliding_mode (relative degree 2),
+Tikhonov or plain gain inversion, a zero or exact nominal model
 (a plant's drift and input_gain), no / constant / sinusoidal delay on any channels, backlash
 hysteresis with scalar parameters, any disturbance callable (tabulated at the stage times),
 held measurement noise, rk4 and zoh, projection, divergence freezing and record_every.

@@ -2,7 +2,9 @@
 delay and the RK4 integrator, for a block of runs advanced together.
 
 Read top-down: `run_block` (the step loop) → `derivative` (one RK4 stage) → `laws` (the
-controller, (29)–(31), (40)–(47)) → `approximate` (the fuzzy systems, (17)–(28)) and
+controller: one law function each, `fuzzy_law` (31), (40)–(47) for IAIT2F and the baseline
+of [24], then the comparators `pd_law`, `computed_torque_law`, `slotine_li_law`,
+`sliding_mode_law`; and the observer (29)) → `approximate` (the fuzzy systems, (17)–(28)) and
 `drift_and_gain` (the plant, (10), (64)–(66)) → the actuator (`backlash`, (5)–(6)) and
 the delay (`history_query`).
 
