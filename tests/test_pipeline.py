@@ -23,8 +23,9 @@ from conftest import CLI, CONF, TINY
 
 GROUPS = sorted(p.name for p in CONF.iterdir() if p.is_dir() and p.name != "hydra")
 OPTIONS = [(g, f.stem) for g in GROUPS for f in sorted((CONF / g).glob("*.yaml"))]
-# An option that only makes sense with another one (its channel count is the plant's m).
-COMPANIONS = {("reference", "pendulum"): ["plant=inverted_pendulum"]}
+# Options that only make sense with another one (the pendulum reference has the pendulum's m;
+# no approximator is what a comparator takes).
+COMPANIONS = {("reference", "pendulum"): ["plant=inverted_pendulum"], ("approximator", "none"): ["controller=pd"]}
 
 
 def _compose(overrides=()):
