@@ -1,9 +1,13 @@
 """Structured config schema (Hydra/OmegaConf dataclasses) and its validation.
 
-The schema is the contract between `conf/` and the core: every key a YAML file may set
-is declared here with its type, so a wrong type or an unknown key fails at composition
-with Hydra's message. `validate(cfg)` then checks the constraints types cannot express
-and raises `ConfigError` naming the key, before any work starts.
+The schema is the contract between `conf/` and the core, and the one home of every
+config default: each key a YAML file may set is declared here with its type, its
+default and, where types cannot say it, its constraint (``constrained(default,
+POSITIVE)``). The files under `conf/` state only what differs from these defaults (and
+the key that names their option, e.g. ``kind: type1``). A wrong type, an unknown key or
+an option outside its set (it2exp.options) fails at composition with Hydra's message;
+`validate(cfg)` then checks the declared constraints and those between keys and raises
+`ConfigError` naming the key, before any work starts.
 
 Paper ambiguities (reports/ERRATA.md) each have a switch; the defaults are our readings.
 """
@@ -11,10 +15,18 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
-
+import enum
+import functools
 import math
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional
+
+from omegaconf import MISSING
+
+from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
+                      KcReading, Layout, Method, MetricReading, NegativeDelay, Nominal, Reducer,
+                      Regularization, SigmaConvention)
 
 
 class ConfigError(ValueError):
@@ -27,6 +39,32 @@ class ConfigError(ValueError):
 
     def __reduce__(self):  # picklable: launchers send a job's error back to the sweep
         return (type(self), (self.key, self.constraint))
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """What a number must be: `holds(value)`, and the words for it in the error message
+    (``<key>: must be <text>, got <value>``)."""
+
+    text: str
+    holds: Callable[[float], bool]
+
+
+POSITIVE = Constraint("finite and > 0", lambda v: math.isfinite(v) and v > 0)
+NONNEGATIVE = Constraint("finite and >= 0", lambda v: math.isfinite(v) and v >= 0)
+FINITE = Constraint("finite", math.isfinite)
+AT_LEAST_ONE = Constraint(">= 1", lambda v: v >= 1)
+
+_CONSTRAINT = "constraint"  # the field metadata key
+
+
+def constrained(default, constraint: Constraint):
+    """A schema field with its default and the constraint its value must meet; for a list
+    or a mapping, every element (every value) must meet it."""
+    metadata = {_CONSTRAINT: constraint}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=functools.partial(type(default), default), metadata=metadata)
+    return field(default=default, metadata=metadata)
 
 
 # Matrices are nested lists of Any: OmegaConf 2.3 cannot merge an int into a nested
@@ -47,103 +85,115 @@ class ThetaConf:
     # Initial consequents: f (m, M), g (m, m, M). None -> f all ones, G diagonal ones.
     f: Optional[List[List[Any]]] = None
     g: Optional[List[List[List[Any]]]] = None
-    lr_offset: float = 0.0  # IT2: theta_l = v - offset, theta_r = v + offset (paper silent; 0 = equal)
+    # IT2: theta_l = v - offset, theta_r = v + offset (paper silent; 0 = equal)
+    lr_offset: float = constrained(0.0, FINITE)
 
 
 @dataclass
 class PlantConf:
-    name: str = "robot2dof"
-    params: Dict[str, float] = field(default_factory=dict)
-    x0: List[float] = field(default_factory=lambda: [1.0, 1.0, 0.5, 0.0])
-    xhat0: List[float] = field(default_factory=lambda: [1.0, 0.0, 0.5, 0.0])
+    # What is particular to a plant (its name, parameters, initial states, gains and
+    # theta0) has no schema default: each conf/plant/<name>.yaml states it.
+    name: str = MISSING  # a key of it2exp.plants.PLANTS
+    params: Dict[str, float] = field(default_factory=dict)  # over the plant class's DEFAULTS
+    x0: List[float] = MISSING
+    xhat0: List[float] = MISSING
     gains: GainsConf = field(default_factory=GainsConf)
     theta0: ThetaConf = field(default_factory=ThetaConf)
     # relative parameter uncertainty drawn per run: {param: half-width}, uniform +-
-    uncertainty: Dict[str, float] = field(default_factory=dict)
-    x0_noise_std: float = 0.0  # initial-state perturbation drawn per run
+    uncertainty: Dict[str, float] = constrained({}, NONNEGATIVE)
+    x0_noise_std: float = constrained(0.0, NONNEGATIVE)  # initial-state perturbation drawn per run
 
 
 @dataclass
 class DelayConf:
-    kind: str = "none"  # none | constant | sinusoidal
-    amplitude: float = 0.04  # tau(t) = amplitude * sin(omega t)  (Sec. 5.2)
-    omega: float = 1.0
-    tau: float = 0.0  # constant delay
-    negative: str = "abs"  # abs | clip  (errata 6: tau(t) < 0 half the time)
-    channels: List[int] = field(default_factory=lambda: [1])  # 0-based outputs whose drift is delayed (67)
+    kind: DelayKind = DelayKind.none
+    amplitude: float = constrained(0.04, NONNEGATIVE)  # tau(t) = amplitude * sin(omega t)  (Sec. 5.2)
+    omega: float = constrained(1.0, FINITE)
+    tau: float = constrained(0.0, NONNEGATIVE)  # constant delay
+    negative: NegativeDelay = NegativeDelay.abs  # errata 6: tau(t) < 0 half the time
+    channels: List[int] = field(default_factory=lambda: [1])  # 0-based outputs whose drift is delayed: f_2 in (67)
 
 
 @dataclass
 class HysteresisConf:
+    # Sec. 5.3's backlash (4)-(6): alpha = 0.3, c = 1, B1 = 1. c = B1 violates c > B1 of
+    # Remark 1 (errata 7).
     enabled: bool = False
-    alpha: float = 0.3
-    c: float = 1.0
-    b1: float = 1.0
-    w0: float = 0.0  # initial actuator output omega(0) (errata 7)
+    alpha: float = constrained(0.3, POSITIVE)
+    c: float = constrained(1.0, POSITIVE)
+    b1: float = constrained(1.0, FINITE)
+    w0: float = constrained(0.0, FINITE)  # initial actuator output omega(0) (errata 7)
 
 
 @dataclass
 class ApproximatorConf:
-    kind: str = "it2"  # it2 | type1
+    # Sec. 5.1: 7 rules, Gaussian sets with uncertain mean (centre -/+ delta), sigma = 2.
+    kind: ApproximatorKind = ApproximatorKind.it2
+    # not given in the paper (errata 8a)
     centres: List[float] = field(default_factory=lambda: [-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0])
-    layout: str = "diagonal"  # diagonal | grid
-    sigma: float = 2.0
-    sigma_is: str = "std"  # std | variance  (the paper says "variance sigma = 2")
-    delta: float = 0.5  # uncertain-mean half width (+-0.5 displacement)
-    reducer: str = "km"  # km | ekm | eiasc | exhaustive | nie_tan
+    layout: Layout = Layout.diagonal
+    sigma: float = constrained(2.0, POSITIVE)
+    sigma_is: SigmaConvention = SigmaConvention.std  # the paper says "variance sigma = 2" (errata 8b)
+    delta: float = constrained(0.5, NONNEGATIVE)  # uncertain-mean half width (+-0.5 displacement)
+    reducer: Reducer = Reducer.km
     half: bool = True  # the 1/2 of (24) in the regressor (vs (25)-(26) without it)
 
 
 @dataclass
 class ControllerConf:
-    kind: str = "iait2f"  # iait2f | baseline (our reading of [24]: no u_a, u_s, theta0)
-    rho: float = 0.04
-    R_scale: float = 2.0  # R = R_scale * rho^2 * I  (Sec. 5.1)
-    gamma0: float = 2.0
-    gamma1: float = 5.0
-    gamma2: float = 15.0
-    D1: float = 1.0e3  # projection radius for Theta1 (36); unstated in the paper
-    D2: float = 1.0e3  # projection radius for Theta2 (37); unstated in the paper
-    Q1_scale: float = 1.0  # Q1 = Q1_scale * I in (13); unstated
-    Q2_scale: float = 1.0  # Q2 = Q2_scale * I in (38); unstated
-    regularization: str = "tikhonov"  # tikhonov | none  (Remark 3)
-    epsilon: float = 1.0e-2  # Tikhonov weight: (G^T G + eps I)^-1 G^T
-    nominal: str = "zero"  # zero (Remark 2) | exact (F01 = F, G0 = G)
+    # Sec. 5.1's gains: R = 2 rho^2 I, rho = 0.04, gamma0 = 2, gamma1 = 5, gamma2 = 15.
+    kind: ControllerKind = ControllerKind.iait2f
+    rho: float = constrained(0.04, POSITIVE)
+    R_scale: float = constrained(2.0, POSITIVE)  # R = R_scale * rho^2 * I
+    gamma0: float = constrained(2.0, NONNEGATIVE)
+    gamma1: float = constrained(5.0, NONNEGATIVE)
+    gamma2: float = constrained(15.0, NONNEGATIVE)
+    D1: float = constrained(1.0e3, POSITIVE)  # projection radius for Theta1 (36); unstated in the paper
+    D2: float = constrained(1.0e3, POSITIVE)  # projection radius for Theta2 (37); unstated in the paper
+    Q1_scale: float = constrained(1.0, POSITIVE)  # Q1 = Q1_scale * I in (13); unstated
+    Q2_scale: float = constrained(1.0, POSITIVE)  # Q2 = Q2_scale * I in (38); unstated
+    regularization: Regularization = Regularization.tikhonov  # Remark 3
+    epsilon: float = constrained(1.0e-2, NONNEGATIVE)  # Tikhonov weight: (G^T G + eps I)^-1 G^T
+    nominal: Nominal = Nominal.zero  # Remark 2
 
 
 @dataclass
 class ReferenceConf:
-    # y_m,i(t) = offset_i + amplitude_i * sin(omega_i t + phase_i)
-    amplitude: List[float] = field(default_factory=lambda: [1.0, 1.0])
-    omega: List[float] = field(default_factory=lambda: [1.0, 1.0])
-    phase: List[float] = field(default_factory=lambda: [0.0, 0.0])
-    offset: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    # y_m,i(t) = offset_i + amplitude_i * sin(omega_i t + phase_i); y_m = [sin t, sin t] (Sec. 5.1)
+    amplitude: List[float] = constrained([1.0, 1.0], FINITE)
+    omega: List[float] = constrained([1.0, 1.0], FINITE)
+    phase: List[float] = constrained([0.0, 0.0], FINITE)
+    offset: List[float] = constrained([0.0, 0.0], FINITE)
 
 
 @dataclass
 class DisturbanceConf:
-    kind: str = "none"  # none | sinusoids | bandlimited
-    amplitude: float = 0.0
-    n_components: int = 3  # random-phase sinusoids
-    bandwidth: float = 5.0  # rad/s, band-limited Gaussian
-    noise_std: float = 0.0  # measurement noise on y
+    # d(t) of (1); the paper does not state its d (errata 8)
+    kind: DisturbanceKind = DisturbanceKind.none
+    amplitude: float = constrained(0.0, NONNEGATIVE)
+    n_components: int = constrained(3, AT_LEAST_ONE)  # random-phase sinusoids
+    bandwidth: float = constrained(5.0, POSITIVE)  # rad/s, band-limited Gaussian
+    noise_std: float = constrained(0.0, NONNEGATIVE)  # measurement noise on y
 
 
 @dataclass
 class SimConf:
-    dt: float = 0.01
-    horizon: float = 20.0
-    method: str = "rk4"  # rk4 (control law at every stage) | zoh (control held over the step)
-    divergence_bound: float = 1.0e6
-    record_every: int = 1
+    # A fixed step of 0.01 s (Sec. 5); the horizon is not stated (errata 8), 20 s shows the figures.
+    dt: float = constrained(0.01, POSITIVE)
+    horizon: float = constrained(20.0, POSITIVE)
+    # rk4 evaluates the control law at every stage (a continuous-time controller); zoh holds
+    # it over each step (which destabilizes the high-gain loop)
+    method: Method = Method.rk4
+    divergence_bound: float = constrained(1.0e6, POSITIVE)
+    record_every: int = constrained(1, AT_LEAST_ONE)  # and it must divide the number of steps
 
 
 @dataclass
 class ErrataConf:
-    kc: str = "corrected"  # corrected | printed  (errata 1)
-    adapt_sign: str = "derived"  # derived | printed  (errata 2)
-    drift_sign: str = "eq64"  # eq64 | eq65  (errata 3)
-    metric: str = "integral"  # integral | mean  (errata 8: what Table 1's IAE is)
+    kc: KcReading = KcReading.corrected  # errata 1
+    adapt_sign: AdaptSign = AdaptSign.derived  # errata 2
+    drift_sign: DriftSign = DriftSign.eq64  # errata 3
+    metric: MetricReading = MetricReading.integral  # errata 8: what Table 1's IAE is
 
 
 @dataclass
@@ -157,43 +207,17 @@ class AppConfig:
     disturbance: DisturbanceConf = field(default_factory=DisturbanceConf)
     sim: SimConf = field(default_factory=SimConf)
     errata: ErrataConf = field(default_factory=ErrataConf)
-    name: str = "default"
-    seeds: Any = 1  # int (count: seeds 0..N-1) or list of ints
-    n_jobs: int = 2
-    batch_size: int = 64
-    overwrite: bool = False
+    # None of the keys below changes a result; they are left out of the config hash that
+    # guards an output directory (it2exp.traces.HASH_IGNORED_KEYS).
+    name: str = "default"  # the study: the first level of the output directory; experiment files set it
+    seeds: Any = 1  # an int N means seeds 0..N-1; a list means exactly those seeds, e.g. seeds=[3,7]
+    # Workers (threads of the it2exp-run process: the engine releases the GIL); a single
+    # batch, or n_jobs=1, runs in this process.
+    n_jobs: int = constrained(2, AT_LEAST_ONE)
+    batch_size: int = constrained(64, AT_LEAST_ONE)  # runs per batched simulator call
+    overwrite: bool = False  # replace a traces.h5 written with a different config in the output directory
 
 
-CHOICES = {
-    "delay.kind": ("none", "constant", "sinusoidal"),
-    "delay.negative": ("abs", "clip"),
-    "approximator.kind": ("it2", "type1"),
-    "approximator.layout": ("diagonal", "grid"),
-    "approximator.sigma_is": ("std", "variance"),
-    "approximator.reducer": ("km", "ekm", "eiasc", "exhaustive", "nie_tan"),
-    "controller.kind": ("iait2f", "baseline"),
-    "controller.regularization": ("tikhonov", "none"),
-    "controller.nominal": ("zero", "exact"),
-    "disturbance.kind": ("none", "sinusoids", "bandlimited"),
-    "sim.method": ("rk4", "zoh"),
-    "errata.kc": ("corrected", "printed"),
-    "errata.adapt_sign": ("derived", "printed"),
-    "errata.drift_sign": ("eq64", "eq65"),
-    "errata.metric": ("integral", "mean"),
-}
-
-POSITIVE = (
-    "sim.dt", "sim.horizon", "sim.divergence_bound", "approximator.sigma", "controller.rho",
-    "controller.R_scale",
-    "controller.D1", "controller.D2", "controller.Q1_scale", "controller.Q2_scale",
-    "hysteresis.alpha", "hysteresis.c", "disturbance.bandwidth",
-)
-NONNEGATIVE = (
-    "approximator.delta", "controller.epsilon", "controller.gamma0", "controller.gamma1", "controller.gamma2", "delay.amplitude", "delay.tau",
-    "disturbance.amplitude", "disturbance.noise_std", "plant.x0_noise_std",
-)
-FINITE = ("hysteresis.b1", "hysteresis.w0", "delay.omega", "plant.theta0.lr_offset")
-FINITE_LISTS = ("reference.amplitude", "reference.omega", "reference.phase", "reference.offset")
 # Seeds are stored as int64 (the `seeds` root attribute and each run's `seed`).
 MAX_SEED = 2**63 - 1
 
@@ -261,36 +285,61 @@ def check_keys(cfg, schema=None, prefix: str = "") -> None:
             check_keys(cfg[key], kind, f"{prefix}{key}.")
 
 
+def _schema_leaves(schema=AppConfig, prefix: str = ""):
+    """(dotted key, field type, dataclasses.Field) of every non-dataclass field of `schema`."""
+    hints = typing.get_type_hints(schema)
+    for f in dataclasses.fields(schema):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            yield from _schema_leaves(kind, f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", kind, f
+
+
+@functools.lru_cache(maxsize=None)
+def option_fields() -> Dict[str, type]:
+    """{dotted key: its option set (an it2exp.options enum)} for every option of the schema."""
+    return {key: kind for key, kind, _ in _schema_leaves() if isinstance(kind, type) and issubclass(kind, enum.Enum)}
+
+
+@functools.lru_cache(maxsize=None)
+def constrained_fields() -> Dict[str, Constraint]:
+    """{dotted key: its Constraint} for every field declared with `constrained`."""
+    return {key: f.metadata[_CONSTRAINT] for key, _, f in _schema_leaves() if _CONSTRAINT in f.metadata}
+
+
+def _check_constraint(key: str, value, constraint: Constraint) -> None:
+    if _is_mapping(value):  # each value under its own key: plant.uncertainty.m1
+        for name, element in dict(value).items():
+            _check_constraint(f"{key}.{name}", element, constraint)
+        return
+    sequence = hasattr(value, "__len__") and not isinstance(value, (str, bytes))
+    elements = list(value) if sequence else [value]
+    try:
+        ok = all(constraint.holds(float(v)) for v in elements)
+    except (TypeError, ValueError):  # not a number (a plain dict is not type-checked by OmegaConf)
+        ok = False
+    if not ok:
+        raise ConfigError(key, f"must be {constraint.text}, got {elements if sequence else value}")
+
+
 def validate(cfg) -> None:
     """Check every constraint of the schema that types cannot express; raise ConfigError.
 
-    Shape checks that need the plant (gain shapes, x0 length, theta shapes) are done by
-    `it2exp.build`, which raises ConfigError too, still before any simulation.
+    The option sets and the constraints declared on the fields are checked first (a
+    composed config has its options checked by OmegaConf already; an untyped one, made by
+    OmegaConf.create, has not),
+    then the constraints between keys. Shape checks that need the plant (gain shapes, x0
+    length, theta shapes) are done by `it2exp.build`, which raises ConfigError too, still
+    before any simulation.
     """
     check_keys(cfg)
-    for key, allowed in CHOICES.items():
+    for key, options in option_fields().items():
         value = _get(cfg, key)
-        if value not in allowed:
-            raise ConfigError(key, f"must be one of {', '.join(allowed)}; got {value!r}")
-    for key in POSITIVE:
-        value = float(_get(cfg, key))
-        if not (math.isfinite(value) and value > 0):
-            raise ConfigError(key, f"must be finite and > 0, got {value}")
-    for key in NONNEGATIVE:
-        value = float(_get(cfg, key))
-        if not (math.isfinite(value) and value >= 0):
-            raise ConfigError(key, f"must be finite and >= 0, got {value}")
-    for key in FINITE:
-        value = float(_get(cfg, key))
-        if not math.isfinite(value):
-            raise ConfigError(key, f"must be finite, got {value}")
-    for key in FINITE_LISTS:
-        values = [float(v) for v in _get(cfg, key)]
-        if not all(math.isfinite(v) for v in values):
-            raise ConfigError(key, f"must hold finite numbers, got {values}")
-    for name, width in dict(_get(cfg, "plant.uncertainty")).items():
-        if not (math.isfinite(float(width)) and float(width) >= 0):
-            raise ConfigError(f"plant.uncertainty.{name}", f"must be a finite relative half-width >= 0, got {width}")
+        if value not in {option.value for option in options}:
+            raise ConfigError(key, f"must be one of {', '.join(options)}; got {value!r}")
+    for key, constraint in constrained_fields().items():
+        _check_constraint(key, _get(cfg, key), constraint)
     if cfg.plant.x0_noise_std >= cfg.sim.divergence_bound:
         raise ConfigError("plant.x0_noise_std", f"must be below sim.divergence_bound={cfg.sim.divergence_bound} "
                           f"(a larger draw starts the run diverged), got {cfg.plant.x0_noise_std}")
@@ -299,12 +348,8 @@ def validate(cfg) -> None:
         raise ConfigError("sim.horizon", f"must be at least one step of sim.dt={cfg.sim.dt}, got {cfg.sim.horizon}")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
         raise ConfigError("sim.horizon", f"must be a whole multiple of sim.dt={cfg.sim.dt}, got {cfg.sim.horizon}")
-    if cfg.sim.record_every < 1 or round(steps) % cfg.sim.record_every:
-        raise ConfigError("sim.record_every", "must be >= 1 and divide the number of steps")
-    if cfg.n_jobs < 1:
-        raise ConfigError("n_jobs", f"must be >= 1, got {cfg.n_jobs}")
-    if cfg.batch_size < 1:
-        raise ConfigError("batch_size", f"must be >= 1, got {cfg.batch_size}")
+    if round(steps) % cfg.sim.record_every:
+        raise ConfigError("sim.record_every", f"must divide the number of steps ({round(steps)}), got {cfg.sim.record_every}")
     seed_count(cfg.seeds)
     m = len(cfg.reference.amplitude)
     for key in ("omega", "phase", "offset"):
@@ -312,8 +357,6 @@ def validate(cfg) -> None:
             raise ConfigError(f"reference.{key}", f"must have the same length as reference.amplitude ({m})")
     if len(cfg.approximator.centres) < 1:
         raise ConfigError("approximator.centres", "must hold at least one centre")
-    if cfg.disturbance.n_components < 1:
-        raise ConfigError("disturbance.n_components", "must be >= 1")
 
 
 def flatten(node, leaf=lambda value: value, prefix="") -> dict:

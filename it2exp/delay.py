@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .options import NegativeDelay
+
 
 def _finite_scalar(value, owner: str, field: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
@@ -63,13 +65,13 @@ class SinusoidalDelay:
 
     amplitude: float
     omega: float
-    negative: str = "abs"
+    negative: NegativeDelay = NegativeDelay.abs
 
     def __post_init__(self):
         _finite_scalar(self.amplitude, "SinusoidalDelay", "amplitude")
         _finite_scalar(self.omega, "SinusoidalDelay", "omega")
-        if self.negative not in ("abs", "clip"):
-            raise ValueError(f"SinusoidalDelay: negative must be 'abs' or 'clip', got {self.negative!r}")
+        if self.negative not in tuple(NegativeDelay):
+            raise ValueError(f"SinusoidalDelay: negative must be one of {', '.join(NegativeDelay)}, got {self.negative!r}")
 
     @property
     def max_delay(self) -> float:
@@ -77,7 +79,7 @@ class SinusoidalDelay:
 
     def tau(self, t) -> float:
         raw = self.amplitude * math.sin(self.omega * _finite_scalar(t, "SinusoidalDelay.tau", "t"))
-        return abs(raw) if self.negative == "abs" else max(raw, 0.0)
+        return abs(raw) if self.negative == NegativeDelay.abs else max(raw, 0.0)
 
 
 class HistoryBuffer:

@@ -22,8 +22,14 @@ from .delay import ConstantDelay, NoDelay, SinusoidalDelay
 from .fuzzy.approximator import IT2Approximator, Type1Approximator
 from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
+from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
+                      KcReading, Method, Nominal, Regularization)
 from .plants import PLANTS, canonical_form, make_plant
 from .sim import Backlash, Reference, Result, Scenario, Settings
+
+# Whether each control law has the delay and hysteresis terms u_a, u_s, θ̂₀ of (40)-(47)
+# (the baseline is (40)-(47) without them, errata 9).
+COMPENSATORS = {ControllerKind.iait2f: True, ControllerKind.baseline: False}
 
 # Streams spawned from each run's SeedSequence, by purpose (order fixed forever).
 _STREAMS = ("plant", "x0", "disturbance", "noise")
@@ -73,7 +79,7 @@ def _plant(cfg):
     options = {}
     if "drift_sign" in inspect.signature(PLANTS[name].__init__).parameters:
         options["drift_sign"] = cfg.errata.drift_sign
-    elif cfg.errata.drift_sign != "eq64":
+    elif cfg.errata.drift_sign != DriftSign.eq64:
         raise ConfigError("errata.drift_sign", f"plant {name} has no printed (65) reading; use eq64")
     try:
         return make_plant(name, **options, **dict(cfg.plant.params))
@@ -84,7 +90,7 @@ def _plant(cfg):
 def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
     gains = cfg.plant.gains
     shape = (plant.n, plant.m)
-    if key == "K_C" and cfg.errata.kc == "printed":
+    if key == "K_C" and cfg.errata.kc == KcReading.printed:
         if _get(gains, "K_C_printed") is None:
             raise ConfigError("plant.gains.K_C_printed", f"errata.kc=printed needs the printed K_C of plant {plant.name}")
         return _matrix("plant.gains.K_C_printed", _get(gains, "K_C_printed"), shape)
@@ -109,13 +115,13 @@ def _approximator(cfg, n: int):
     except ValueError as exc:
         raise ConfigError("approximator", str(exc)) from None
     limit = _UNDERFLOW_SIGMAS * float(np.min(sigma))
-    if a.kind == "it2" and a.delta >= limit:
+    if a.kind == ApproximatorKind.it2 and a.delta >= limit:
         raise ConfigError("approximator.delta", f"must be below {_UNDERFLOW_SIGMAS:.4g} standard deviations "
                           f"({limit:.4g}), where every lower membership is 0 in floating "
                           f"point; got {a.delta}")
     try:
         rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta)
-        if a.kind == "it2":
+        if a.kind == ApproximatorKind.it2:
             return IT2Approximator(rules, reducer=a.reducer, half=a.half)
         return Type1Approximator(rules)
     except ValueError as exc:
@@ -126,7 +132,7 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     """(K, M) consequents: θ_{f_i} then θ_{g_ij} row-major (Sec. 5.1 values for the arm)."""
     m = plant.m
     theta = cfg.plant.theta0
-    if cfg.controller.nominal == "exact":  # the fuzzy systems approximate ΔF = ΔG = 0
+    if cfg.controller.nominal == Nominal.exact:  # the fuzzy systems approximate ΔF = ΔG = 0
         return np.zeros((m + m * m, M))
     f = np.ones((m, M)) if _get(theta, "f") is None else _matrix("plant.theta0.f", _get(theta, "f"), (m, M))
     if _get(theta, "g") is None:
@@ -143,9 +149,9 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
 
 def _delay(cfg):
     d = cfg.delay
-    if d.kind == "none":
+    if d.kind == DelayKind.none:
         return NoDelay()
-    if d.kind == "constant":
+    if d.kind == DelayKind.constant:
         return ConstantDelay(d.tau)
     return SinusoidalDelay(d.amplitude, d.omega, negative=d.negative)
 
@@ -165,11 +171,13 @@ def design(cfg) -> Design:
     K_C = _gain(cfg, "K_C", "controller_poles", controller_gain_from_poles, plant)
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
     try:
-        eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T, allow_unstable=cfg.errata.kc == "printed")
+        eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T, allow_unstable=cfg.errata.kc == KcReading.printed)
         eig_o = check_hurwitz("A - K_O C^T (plant.gains.K_O)", A - K_O @ C.T)
     except ValueError as exc:
         raise ConfigError("plant.gains", str(exc)) from None
     c = cfg.controller
+    if c.kind not in COMPENSATORS:
+        raise ConfigError("controller.kind", f"{c.kind} has no implementation in it2exp.experiment.design")
     P1 = lyapunov(A - B @ K_C.T, c.Q1_scale * np.eye(n))  # (13)
     R = c.R_scale * c.rho**2 * np.eye(m)
     P2 = observer_riccati(A - K_O @ C.T, C, c.Q2_scale * np.eye(n), R, c.rho)  # (38)
@@ -177,13 +185,13 @@ def design(cfg) -> Design:
     M = approximator.rules.centres.shape[0]
     consequents = _initial_consequents(cfg, plant, M)
     Theta0 = approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset)
-    nominal = c.nominal == "exact"
+    nominal = c.nominal == Nominal.exact
     controller = Controller(
         A=A, B=B, C=C, K_C=K_C, K_O=K_O, P1=P1.P, R_inv=np.linalg.inv(R),
         gamma0=c.gamma0, gamma1=c.gamma1, gamma2=c.gamma2, D1=c.D1, D2=c.D2,
-        adapt_sign=1.0 if cfg.errata.adapt_sign == "derived" else -1.0,
-        compensators=c.kind == "iait2f",
-        epsilon=c.epsilon if c.regularization == "tikhonov" else None,
+        adapt_sign=1.0 if cfg.errata.adapt_sign == AdaptSign.derived else -1.0,
+        compensators=COMPENSATORS[c.kind],
+        epsilon=c.epsilon if c.regularization == Regularization.tikhonov else None,
         approximator=approximator,
         nominal_drift=plant.drift_unchecked if nominal else None,
         nominal_gain=plant.input_gain_unchecked if nominal else None,
@@ -203,7 +211,7 @@ def design(cfg) -> Design:
     if len(r.amplitude) != m:
         raise ConfigError("reference.amplitude", f"plant {plant.name} has {m} outputs, the reference gives {len(r.amplitude)}")
     reference = Reference(tuple(r.amplitude), tuple(r.omega), tuple(r.phase), tuple(r.offset), plant.relative_degrees)
-    channels = tuple(int(ch) for ch in cfg.delay.channels) if cfg.delay.kind != "none" else ()
+    channels = tuple(int(ch) for ch in cfg.delay.channels) if cfg.delay.kind != DelayKind.none else ()
     if any(not 0 <= ch < m for ch in channels):
         raise ConfigError("delay.channels", f"must be 0-based output channels below {m}, got {list(channels)}")
     h = cfg.hysteresis
@@ -215,7 +223,7 @@ def design(cfg) -> Design:
     # must lie in RK4's stability region at this dt, or the integration itself diverges.
     eig_fast = np.linalg.eigvals(A - K_O @ C.T - B @ np.linalg.inv(R) @ C.T)
     growth = rk4_amplification(eig_fast, s.dt)
-    if s.method == "rk4" and growth > 1:
+    if s.method == Method.rk4 and growth > 1:
         raise ConfigError("sim.dt", f"RK4 at dt={s.dt} amplifies the observer mode "
                           f"{eig_fast[np.argmax(np.abs(eig_fast))]:.4g} (|R(lambda dt)|={growth:.3g} > 1); "
                           "reduce sim.dt or raise controller.rho")
@@ -328,10 +336,10 @@ def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, 
     x0 = np.stack([d.x0 + cfg.plant.x0_noise_std * s["x0"].standard_normal(n) for s in streams])
     dist = cfg.disturbance
     disturbance = None
-    if dist.kind != "none" and dist.amplitude > 0:
-        count = dist.n_components if dist.kind == "sinusoids" else 64
+    if dist.kind != DisturbanceKind.none and dist.amplitude > 0:
+        count = dist.n_components if dist.kind == DisturbanceKind.sinusoids else 64
         banks = [_sinusoid_bank(s["disturbance"], m, count, dist.amplitude, dist.bandwidth,
-                                gaussian=dist.kind == "bandlimited") for s in streams]
+                                gaussian=dist.kind == DisturbanceKind.bandlimited) for s in streams]
         disturbance = SinusoidSum(*(np.stack(parts) for parts in zip(*banks)))
     noise = None
     if dist.noise_std > 0:

@@ -19,6 +19,7 @@ import numpy as np
 
 from .delay import NoDelay
 from .hysteresis import limits
+from .options import Method
 
 
 @dataclass(frozen=True)
@@ -80,11 +81,15 @@ class Scenario:
 
 @dataclass(frozen=True)
 class Settings:
-    dt: float = 0.01
-    n_steps: int = 2000
-    method: str = "rk4"
-    divergence_bound: float = 1.0e6
-    record_every: int = 1
+    """The integrator's settings, from the config's `sim` node (whose schema, it2exp.config.SimConf,
+    holds their defaults): n_steps steps of dt by `method`; a run is diverged once |X| exceeds
+    divergence_bound; every record_every-th step is recorded."""
+
+    dt: float
+    n_steps: int
+    method: Method
+    divergence_bound: float
+    record_every: int
 
 
 @dataclass

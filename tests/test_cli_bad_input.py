@@ -1,7 +1,8 @@
 """Bad input: exit code != 0, a message naming the key and the constraint, no traces.h5 left.
 
 Our own checks print exactly one line, `error: <key>: <constraint>`, and exit with 2;
-Hydra's composition errors (unknown option, wrong type, unknown key) keep Hydra's message.
+Hydra's composition errors (unknown option, wrong type, unknown key, a string outside its
+option set) keep Hydra's message.
 The CLI invocations are independent, so one module fixture starts them all concurrently.
 """
 from __future__ import annotations
@@ -29,6 +30,9 @@ HYDRAS = [
     (["plant=nope"], "plant", "nope"),
     (["sim.dt=abc"], "sim.dt", "abc"),
     (["sim.bogus=1"], "sim.bogus", "not in"),
+    (["approximator.kind=foo"], "approximator.kind", "Invalid value 'foo', expected one of [it2, type1]"),
+    (["controller=baseline", "controller.regularization=ridge"], "controller.regularization",
+     "Invalid value 'ridge', expected one of [tikhonov, none]"),
 ]
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
 from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_evaluation
 from ..fuzzy.typereduce import EXACT_METHODS
+from ..options import Method, NegativeDelay
 from ..plants import Plant
 from ..sim import Result
 from . import loop
@@ -31,6 +32,13 @@ from .plants import UnsupportedError, pack_parameters, plant_kernel
 BLOCK = 64
 # Steps per call of loop.run_block: a progress report every ~0.1 s of a block's work.
 CHUNK = 250
+
+# The loop's kernel for each policy of a sinusoidal delay (the loop's ids are its own
+# constants, in loop.py: numba's on-disk cache is invalidated by that file alone).
+SINUSOIDAL_KERNELS = {NegativeDelay.abs: loop.SINUSOIDAL_ABS, NegativeDelay.clip: loop.SINUSOIDAL_CLIP}
+# The integration methods the loop implements (Model.zoh holds u over the step; else RK4
+# with the law at every stage).
+LOOP_METHODS = (Method.rk4, Method.zoh)
 
 Model = namedtuple("Model", (
     "dt", "n_steps", "record_every", "zoh", "divergence_bound",
@@ -100,7 +108,7 @@ def _delay_fields(plant, scenario) -> dict:
     elif type(delay) is ConstantDelay:
         kind, amplitude, omega = loop.CONSTANT_DELAY, float(delay.tau(0.0)), 0.0
     elif type(delay) is SinusoidalDelay:
-        kind = loop.SINUSOIDAL_ABS if delay.negative == "abs" else loop.SINUSOIDAL_CLIP
+        kind = SINUSOIDAL_KERNELS[delay.negative]
         amplitude, omega = float(delay.amplitude), float(delay.omega)
     else:
         raise UnsupportedError("delay.kind", f"the delay {type(delay).__name__}")
@@ -147,13 +155,13 @@ def _disturbance_table(disturbance, times: np.ndarray, N: int, m: int) -> np.nda
 def build(plant, controller, scenario, settings, N: int, K: int, p: int) -> tuple[Model, Controller]:
     """The loop's constants for a batch of N runs; UnsupportedError for what it cannot run."""
     steps = int(settings.n_steps)
-    if settings.method not in ("rk4", "zoh"):
+    if settings.method not in LOOP_METHODS:
         raise UnsupportedError("sim.method", f"the method {settings.method!r}")
     plant_kernel(plant)
     times = stage_times(float(settings.dt), steps)
     noise = np.zeros((0, N, plant.m)) if scenario.noise is None else _array(scenario.noise)
     md = Model(dt=float(settings.dt), n_steps=steps, record_every=int(settings.record_every),
-               zoh=settings.method == "zoh", divergence_bound=float(settings.divergence_bound),
+               zoh=settings.method == Method.zoh, divergence_bound=float(settings.divergence_bound),
                plant=plant_kernel(plant), block_ends=np.cumsum(plant.relative_degrees).astype(np.int64) - 1,
                **_delay_fields(plant, scenario), **_backlash_fields(scenario.backlash),
                reference=_reference_table(scenario.reference, times),

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from it2exp.fuzzy.sets import RuleBase, _finite_array as _finite
+from it2exp.options import Reducer
 from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS, _basis, _dot, _type1_basis
 
 
@@ -58,10 +59,10 @@ class IT2Approximator:
     half: w = 1/2 (True, eq. (24)) or w = 1 (False, (25)-(26) without the 1/2).
     """
 
-    def __init__(self, rules, reducer="km", half=True):
+    def __init__(self, rules, reducer=Reducer.km, half=True):
         self.rules = _checked_rules(rules)
         if reducer not in REDUCERS:
-            raise ValueError(f"reducer must be one of {tuple(REDUCERS)}, got {reducer!r}")
+            raise ValueError(f"reducer must be one of {', '.join(REDUCERS)}, got {reducer!r}")
         if not isinstance(half, (bool, np.bool_)):
             raise ValueError(f"half must be True or False, got {half!r}")
         self.reducer = reducer

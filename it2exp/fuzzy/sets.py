@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SIGMA_CONVENTIONS = ("std", "variance")
-LAYOUTS = ("diagonal", "grid")
+from ..options import Layout, SigmaConvention
 
 
 def _finite_array(name, value):
@@ -94,15 +93,15 @@ def it2_gaussian_uncertain_mean(x, mean, delta, sigma):
     return np.exp(_log_lower(distance, delta, sigma)), np.exp(_log_upper(distance, delta, sigma))
 
 
-def sigma_from(value, convention="std"):
+def sigma_from(value, convention=SigmaConvention.std):
     """The Gaussian standard deviation sigma from the paper's "sigma = value".
 
     convention "std": sigma = value (default); "variance": sigma = sqrt(value).
     """
-    if convention not in SIGMA_CONVENTIONS:
-        raise ValueError(f"convention must be one of {SIGMA_CONVENTIONS}, got {convention!r}")
+    if convention not in tuple(SigmaConvention):
+        raise ValueError(f"convention must be one of {', '.join(SigmaConvention)}, got {convention!r}")
     value = _positive_array("value", value)
-    return value if convention == "std" else np.sqrt(value)
+    return value if convention == SigmaConvention.std else np.sqrt(value)
 
 
 def _frozen(array):
@@ -146,12 +145,12 @@ class RuleBase:
         """
         if isinstance(n_inputs, bool) or not isinstance(n_inputs, (int, np.integer)) or n_inputs < 1:
             raise ValueError(f"n_inputs must be an integer >= 1, got {n_inputs!r}")
-        if layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        if layout not in tuple(Layout):
+            raise ValueError(f"layout must be one of {', '.join(Layout)}, got {layout!r}")
         centres_1d = _finite_array("centres_1d", centres_1d)
         if centres_1d.ndim != 1 or centres_1d.size == 0:
             raise ValueError(f"centres_1d must be a non-empty 1-D array, got shape {centres_1d.shape}")
-        if layout == "diagonal":
+        if layout == Layout.diagonal:
             centres = np.repeat(centres_1d[:, None], n_inputs, axis=1)
         else:
             centres = np.array(list(itertools.product(centres_1d, repeat=n_inputs)))

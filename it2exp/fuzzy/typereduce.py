@@ -31,7 +31,10 @@ import functools
 
 import numpy as np
 
-EXACT_METHODS = ("km", "ekm", "eiasc", "exhaustive")
+from ..options import Reducer
+
+# The reducers that compute the exact type-reduced set (Nie-Tan approximates it).
+EXACT_METHODS = (Reducer.km, Reducer.ekm, Reducer.eiasc, Reducer.exhaustive)
 
 _ARGUMENT_NAMES = ("f_lower", "f_upper", "y_left", "y_right")
 
@@ -71,7 +74,7 @@ def _checked(f_lower, f_upper, y_left, y_right):
 
 def _check_method(method):
     if method not in REDUCERS:
-        raise ValueError(f"method must be one of {tuple(REDUCERS)}, got {method!r}")
+        raise ValueError(f"method must be one of {', '.join(REDUCERS)}, got {method!r}")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -298,7 +301,9 @@ def nie_tan(f_lower, f_upper, y_left, y_right):
     return _dot(xi, y_left), _dot(xi, y_right)
 
 
-REDUCERS = {"km": km, "ekm": ekm, "eiasc": eiasc, "exhaustive": exhaustive, "nie_tan": nie_tan}
+# One function per option of it2exp.options.Reducer.
+REDUCERS = {Reducer.km: km, Reducer.ekm: ekm, Reducer.eiasc: eiasc, Reducer.exhaustive: exhaustive,
+            Reducer.nie_tan: nie_tan}
 
 
 # --------------------------------------------------------------------------- fuzzy basis (22)-(23)

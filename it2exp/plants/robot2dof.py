@@ -26,6 +26,7 @@ import types
 
 import numpy as np
 
+from ..options import DriftSign
 from .base import Plant, inverse_2x2, matvec, stack_matrix, stack_vector
 
 
@@ -48,11 +49,11 @@ class Robot2Dof(Plant):
     input_units = ("N m", "N m")
     DEFAULTS = {"m1": 1.0, "me": 2.0, "l1": 1.0, "lc1": 0.5, "lce": 0.6, "I1": 0.12, "Ie": 0.25, "delta_e": np.pi / 6}
     POSITIVE = frozenset({"m1", "me", "l1", "lc1", "lce", "I1", "Ie"})
-    DRIFT_SIGNS = {"eq64": -1.0, "eq65": +1.0}
+    DRIFT_SIGNS = {DriftSign.eq64: -1.0, DriftSign.eq65: +1.0}  # the sign of F for each reading
 
-    def __init__(self, drift_sign: str = "eq64", **params):
+    def __init__(self, drift_sign: DriftSign = DriftSign.eq64, **params):
         if drift_sign not in self.DRIFT_SIGNS:
-            raise ValueError(f"plant {self.name!r}: drift_sign must be one of {sorted(self.DRIFT_SIGNS)}, got {drift_sign!r}")
+            raise ValueError(f"plant {self.name!r}: drift_sign must be one of {', '.join(self.DRIFT_SIGNS)}, got {drift_sign!r}")
         self.drift_sign = drift_sign
         super().__init__(**params)
 
@@ -129,7 +130,7 @@ class Robot2DofVertical(Robot2Dof):
 
     name = "robot2dof_vertical"
     DEFAULTS = {**Robot2Dof.DEFAULTS, "g": 9.81}
-    DRIFT_SIGNS = {"eq64": -1.0}
+    DRIFT_SIGNS = {DriftSign.eq64: -1.0}
 
     def _gravity(self, x, p) -> np.ndarray:
         load = p.g * p.me * p.lce * np.cos(x[..., 0] + x[..., 2] - p.delta_e)

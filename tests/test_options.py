@@ -1,0 +1,96 @@
+"""The option sets (it2exp.options) and the constraints declared on the schema's fields.
+
+Oracles: the option sets and constraints as the schema declares them, read back through
+the schema (`option_fields`, `constrained_fields`), and each option's documented meaning.
+What must hold: every option of every set composes, builds and is accepted by the engine
+(no option is declared without an implementation); a string outside the set is refused at
+composition with OmegaConf's message; an untyped config is refused by `validate` in the
+one-line shape; every table keyed by an option set covers exactly that set.
+"""
+from __future__ import annotations
+
+import pytest
+from omegaconf import OmegaConf
+from hydra.errors import ConfigCompositionException
+
+from it2exp import options
+from it2exp.compiled import engine
+from it2exp.compose import compose
+from it2exp.config import (AT_LEAST_ONE, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
+                           option_fields, validate)
+from it2exp.experiment import COMPENSATORS, check
+from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS
+from it2exp.plants import Robot2Dof
+
+OPTION_SETS = [value for value in vars(options).values()
+               if isinstance(value, type) and issubclass(value, options.Option) and value is not options.Option]
+EVERY_OPTION = [(key, member) for key, kind in option_fields().items() for member in kind]
+
+
+def test_every_option_set_is_a_field_of_the_schema():
+    assert sorted(kind.__name__ for kind in set(option_fields().values())) == sorted(k.__name__ for k in OPTION_SETS)
+
+
+@pytest.mark.parametrize("kind", OPTION_SETS, ids=lambda kind: kind.__name__)
+def test_an_option_is_its_name_and_its_string(kind):
+    for member in kind:
+        assert member.value == member.name == str(member) == f"{member}"
+        assert kind(member.name) is member and hash(member) == hash(member.name)
+
+
+@pytest.mark.parametrize("key,member", EVERY_OPTION, ids=[f"{k}={m}" for k, m in EVERY_OPTION])
+def test_every_option_composes_and_is_built(key, member):
+    # Case 2 (a sinusoidal delay, so that delay.negative acts); the grid layout on the
+    # pendulum, whose default theta0 fits any number of rules (the arm's is 7 rules)
+    extra = {"delay.kind": [], "approximator.layout": ["plant=inverted_pendulum"]}.get(key, ["experiment=case2"])
+    cfg = compose([*extra, f"{key}={member}", "sim.horizon=0.1"])
+    assert OmegaConf.select(cfg, key) is member
+    check(cfg)  # design + the engine's constants: raises for an option without an implementation
+
+
+@pytest.mark.parametrize("key", sorted(option_fields()))
+def test_a_string_outside_the_set_is_refused_at_composition(key):
+    allowed = ", ".join(option_fields()[key])
+    with pytest.raises(ConfigCompositionException) as info:
+        compose([f"{key}=not_an_option"])
+    message = str(info.value.__cause__)
+    assert f"Invalid value 'not_an_option', expected one of [{allowed}]" in message and key in message
+
+
+def test_validate_refuses_an_option_outside_the_set_in_an_untyped_config():
+    cfg = OmegaConf.create(OmegaConf.to_container(compose(), resolve=True))
+    cfg.approximator.kind = "it3"
+    with pytest.raises(ConfigError, match=r"^approximator.kind: must be one of it2, type1; got 'it3'$") as info:
+        validate(cfg)
+    assert info.value.key == "approximator.kind"
+
+
+@pytest.mark.parametrize("key,constraint,bad", [
+    ("sim.dt", POSITIVE, 0.0), ("controller.gamma1", NONNEGATIVE, -1.0), ("delay.omega", FINITE, float("inf")),
+    ("n_jobs", AT_LEAST_ONE, 0), ("reference.phase", FINITE, [0.0, float("nan")]),
+    ("plant.uncertainty", NONNEGATIVE, {"me": -0.1}),
+])
+def test_a_declared_constraint_is_checked_with_one_message_shape(key, constraint, bad):
+    assert constrained_fields()[key] is constraint
+    cfg = compose()
+    OmegaConf.update(cfg, key, bad, merge=False)
+    shown_key, shown = (f"{key}.me", -0.1) if isinstance(bad, dict) else (key, bad)
+    with pytest.raises(ConfigError) as info:
+        validate(cfg)
+    assert (info.value.key, info.value.constraint) == (shown_key, f"must be {constraint.text}, got {shown}")
+
+
+def test_the_default_config_meets_every_declared_constraint():
+    validate(compose())  # the schema's defaults with conf/'s choices
+
+
+# Every table keyed by an option set covers exactly its set: adding an option without its
+# implementation fails here (and at composition of that option, above).
+def test_tables_keyed_by_an_option_set_cover_it():
+    assert set(REDUCERS) == set(options.Reducer)
+    assert set(EXACT_METHODS) == set(options.Reducer) - {options.Reducer.nie_tan}
+    assert set(COMPENSATORS) == set(options.ControllerKind)
+    assert set(engine.SINUSOIDAL_KERNELS) == set(options.NegativeDelay)
+    assert set(engine.LOOP_METHODS) == set(options.Method)
+    assert set(Robot2Dof.DRIFT_SIGNS) == set(options.DriftSign)
+
