@@ -2,8 +2,9 @@
 # ConfigStore as `it2exp_schema` by it2exp.runner, so a wrong type or an unknown key fails
 # at composition). Print the composed result with `it2exp-run --cfg job`.
 #
-# Order: the schema first, then this file (_self_), then one option per group; the groups
-# override the values here, and `experiment` (last, `# @package _global_`) overrides all.
+# Order: the schema first (it holds every default), then this file (_self_), then one
+# option per group, each stating only what differs from the schema; `experiment` (last,
+# `# @package _global_`) overrides all.
 defaults:
   - it2exp_schema
   - _self_
@@ -21,19 +22,9 @@ defaults:
   - experiment: null
   - override hydra/help: it2exp
 
-# Study name: the first level of the output directory. Experiment files set it.
-name: default
-# An int N means seeds 0..N-1; a list means exactly those seeds, e.g. seeds=[3,7].
-seeds: 1
-# Workers (threads of the it2exp-run process: the engine releases the GIL), and runs per batched
-# simulator call; the batches are spread over the workers (a single batch, or n_jobs=1, runs
-# in this process).
-# Neither changes any result; nor do `seeds`, `overwrite` and `name` (they are left out
-# of the config hash that guards an output directory).
-n_jobs: 2
-batch_size: 64
-# Replace a traces.h5 written with a different config in the output directory.
-overwrite: false
+# The top-level keys (name, seeds, n_jobs, batch_size, overwrite) keep the schema's
+# defaults, documented there (it2exp.config.AppConfig); experiment files and the command
+# line set them.
 
 hydra:
   run:

@@ -79,7 +79,7 @@ def test_cfg_job_prints_the_resolved_config(cli):
 def test_other_conf_dir_by_env_var_and_config_dir(cli, cli_env, tmp_path):
     conf = tmp_path / "conf"
     shutil.copytree(CONF, conf)
-    (conf / "sim" / "default.yaml").write_text((CONF / "sim" / "default.yaml").read_text().replace("horizon: 20.0", "horizon: 7.0"))
+    (conf / "sim" / "default.yaml").write_text((CONF / "sim" / "default.yaml").read_text() + "horizon: 7.0\n")
     proc = subprocess.run([str(CLI), "--cfg", "job", "-p", "sim.horizon"], env={**cli_env, "IT2EXP_CONF_DIR": str(conf)},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "7.0", (proc.stdout, proc.stderr)

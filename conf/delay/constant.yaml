@@ -1,4 +1,3 @@
-# A constant delay tau on the drift of the same channel as (67).
+# A constant delay tau on the drift of the same channel as (67) (delay.channels).
 kind: constant
 tau: 0.04
-channels: [1]

@@ -1,4 +1,3 @@
-# d_i(t): a sum of n_components sinusoids with random phases drawn per seed.
+# d_i(t): a sum of disturbance.n_components sinusoids with random phases drawn per seed.
 kind: sinusoids
 amplitude: 0.1
-n_components: 3

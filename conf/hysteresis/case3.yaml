@@ -1,7 +1,3 @@
-# Sec. 5.3: backlash-like hysteresis (4)-(6) with alpha = 0.3, c = 1, B1 = 1.
-# c = B1 violates c > B1 of Remark 1 (errata 7); w0 is the initial actuator output.
+# Sec. 5.3: the backlash-like hysteresis (4)-(6), whose alpha, c and B1 are the schema's
+# defaults (it2exp.config.HysteresisConf, where errata 7 on c = B1 is noted).
 enabled: true
-alpha: 0.3
-c: 1.0
-b1: 1.0
-w0: 0.0

@@ -3,4 +3,3 @@ enabled: true
 alpha: 1.0
 c: 3.1635
 b1: 0.345
-w0: 0.0
