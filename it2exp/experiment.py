@@ -318,7 +318,7 @@ def _uncertain_plant(cfg, plant, seeds, streams):
 
 def check_draws(cfg, seeds, chunk: int = 4096) -> None:
     """Every seed's per-run draws validated before any run is simulated (only the plant
-    stream is drawn, as `_scenario` draws it; chunked to bound memory)."""
+    stream is drawn, as `draw_scenario` draws it; chunked to bound memory)."""
     if not dict(cfg.plant.uncertainty):
         return
     plant = _plant(cfg)
@@ -327,7 +327,7 @@ def check_draws(cfg, seeds, chunk: int = 4096) -> None:
         _uncertain_plant(cfg, plant, part, [_streams(seed) for seed in part])
 
 
-def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, object]:
+def draw_scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, object]:
     """Per-run pieces drawn from each seed's own streams, stacked into a batch."""
     streams = [_streams(seed) for seed in seeds]
     N, n, m = len(seeds), d.plant.n, d.plant.m
@@ -361,7 +361,7 @@ def run_batch(cfg, seeds, progress=None) -> list[dict]:
 def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:
     """The arguments of the engine for the runs of `seeds`: (plant, controller, scenario,
     settings, x0, x̂0, Θ0), as `it2exp.compiled.simulate` takes them."""
-    scenario, x0, x_hat0, plant = _scenario(cfg, d, seeds)
+    scenario, x0, x_hat0, plant = draw_scenario(cfg, d, seeds)
     Theta0 = np.broadcast_to(d.Theta0, (len(seeds),) + d.Theta0.shape).copy()
     return plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0
 

@@ -128,8 +128,8 @@ def _differing_keys(stored_yaml: str, container: dict, limit: int = 6) -> str:
     except Exception:  # an unparsable stored config: nothing to compare
         return ""
     ignored = set(traces.HASH_IGNORED_KEYS)
-    a = {k: v for k, v in flatten({k: v for k, v in stored.items() if k not in ignored}, traces._normalise).items()}
-    b = {k: v for k, v in flatten({k: v for k, v in container.items() if k not in ignored}, traces._normalise).items()}
+    a = {k: v for k, v in flatten({k: v for k, v in stored.items() if k not in ignored}, traces.normalise).items()}
+    b = {k: v for k, v in flatten({k: v for k, v in container.items() if k not in ignored}, traces.normalise).items()}
     keys = sorted(k for k in set(a) | set(b) if a.get(k, "<unset>") != b.get(k, "<unset>"))
     if not keys:
         return ""

@@ -75,23 +75,26 @@ def _plain(cfg) -> dict:
     return json.loads(json.dumps(dict(cfg)))
 
 
-def _normalise(value):
-    """ints as floats (a schema field typed Any may hold 20 or 20.0 for the same matrix)."""
+def normalise(value):
+    """A plain config value with every int as a float, for comparing two configs (the hash,
+    and the keys in which two configs differ): a schema field typed Any may hold 20 or 20.0
+    for the same matrix. Mappings and sequences are normalised element by element; bools,
+    None and strings (option enums among them) are kept as they are."""
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
     if isinstance(value, (int, float)):
         return float(value)
     if isinstance(value, Mapping):
-        return {str(k): _normalise(v) for k, v in value.items()}
+        return {str(k): normalise(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_normalise(v) for v in value]
+        return [normalise(v) for v in value]
     return value
 
 
 def config_hash(cfg, ignored: Iterable[str] = HASH_IGNORED_KEYS) -> str:
     """sha256 (hex) of the resolved config without the top-level keys in `ignored`."""
     plain = {k: v for k, v in _plain(cfg).items() if k not in set(ignored)}
-    text = json.dumps(_normalise(plain), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(normalise(plain), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 

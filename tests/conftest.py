@@ -16,7 +16,7 @@ CLI = Path(sys.executable).with_name("it2exp-run")
 TINY = ("sim.horizon=1.0", "n_jobs=1")
 
 
-def _env() -> dict:
+def cli_environment() -> dict:
     env = dict(os.environ)
     env.pop("HYDRA_FULL_ERROR", None)
     env.setdefault("PYTHONHASHSEED", "0")
@@ -25,7 +25,7 @@ def _env() -> dict:
 
 def run_cli(*args, cwd=None, timeout=600) -> subprocess.CompletedProcess:
     """Run `it2exp-run *args`; returns the completed process (text stdout/stderr)."""
-    return subprocess.run([str(CLI), *map(str, args)], cwd=cwd or REPO, env=_env(), capture_output=True,
+    return subprocess.run([str(CLI), *map(str, args)], cwd=cwd or REPO, env=cli_environment(), capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -38,7 +38,7 @@ def cli():
 @pytest.fixture(scope="session")
 def cli_env():
     """The environment the CLI runs with (for tests that start it with Popen)."""
-    return _env()
+    return cli_environment()
 
 
 @pytest.fixture(scope="session")

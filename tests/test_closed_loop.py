@@ -11,7 +11,7 @@ import pytest
 
 from it2exp.compose import compose
 from it2exp.config import ConfigError
-from it2exp.experiment import _scenario, design, run_batch
+from it2exp.experiment import draw_scenario, design, run_batch
 from it2exp.compiled import simulate
 
 EXACT = ["controller.nominal=exact", "controller.regularization=none",
@@ -124,7 +124,7 @@ def gain_estimate_error(sign):
     """Mean |Ĝ(x̂) − G(x)| along a 10 s case-1 run, with Θ(0) and with the adapted Θ."""
     cfg = compose(["experiment=case1", "sim.horizon=10", f"errata.adapt_sign={sign}"])
     d = design(cfg)
-    scenario, x0, x_hat0, plant = _scenario(cfg, d, [0])
+    scenario, x0, x_hat0, plant = draw_scenario(cfg, d, [0])
     r = simulate(plant, d.controller, scenario, d.settings, x0, x_hat0, d.Theta0[None].copy())
     x, x_hat = r.x[0], r.x_hat[0]
     G = plant.input_gain(x)
@@ -147,7 +147,7 @@ def test_adaptation_sign_moves_the_estimate_towards_the_plant():
 def test_a_diverging_run_is_frozen_and_the_rest_of_the_batch_goes_on():
     cfg = compose(["experiment=case3", "sim.horizon=1", "sim.divergence_bound=1e4"])
     d = design(cfg)
-    scenario, x0, x_hat0, plant = _scenario(cfg, d, [0, 1])
+    scenario, x0, x_hat0, plant = draw_scenario(cfg, d, [0, 1])
     x0[1] = [300.0, 0.0, -300.0, 0.0]  # far outside anything the loop can hold
     Theta0 = np.broadcast_to(d.Theta0, (2,) + d.Theta0.shape).copy()
     batch = simulate(plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0)

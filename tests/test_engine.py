@@ -29,7 +29,7 @@ import pytest
 from it2exp.compiled import UnsupportedError, evaluate, loop, simulate
 from it2exp.compose import compose
 from it2exp.delay import HistoryBuffer, NoDelay
-from it2exp.experiment import _scenario, batch_results, design
+from it2exp.experiment import draw_scenario, batch_results, design
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
 from it2exp.hysteresis import step_unchecked
 from it2exp.plants import PLANTS, Robot2Dof
@@ -46,7 +46,7 @@ def prepared(overrides, seeds=(0,), horizon=1.0):
     """(plant, controller, scenario, settings, x0, x_hat0, Theta0) as run_batch builds them."""
     cfg = compose([f"sim.horizon={horizon}"] + list(overrides))
     d = design(cfg)
-    scenario, x0, x_hat0, plant = _scenario(cfg, d, list(seeds))
+    scenario, x0, x_hat0, plant = draw_scenario(cfg, d, list(seeds))
     Theta0 = np.broadcast_to(d.Theta0, (len(seeds),) + d.Theta0.shape).copy()
     return plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0
 

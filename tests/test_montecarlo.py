@@ -42,13 +42,13 @@ def test_montecarlo_experiment_on_top_of_a_case_keeps_the_case():
 
 def test_a_seed_draws_the_same_randomness_in_every_cell():
     """Pairing: seed s gives every cell the same plant draw, x(0), disturbance and noise."""
-    from it2exp.experiment import _scenario, design
+    from it2exp.experiment import draw_scenario, design
 
     drawn = []
     for approx, ctrl in (("type1", "baseline"), ("it2", "iait2f")):
         cfg = compose(["experiment=[case3,montecarlo]", f"approximator={approx}", f"controller={ctrl}",
                        "sim.horizon=0.1"])
-        scenario, x0, _, plant = _scenario(cfg, design(cfg), [3, 4])
+        scenario, x0, _, plant = draw_scenario(cfg, design(cfg), [3, 4])
         drawn.append((x0, scenario.noise, scenario.disturbance(0.37), plant.params["me"]))
     for a, b in zip(*drawn):
         assert np.array_equal(np.asarray(a), np.asarray(b))

@@ -23,7 +23,7 @@ import h5py
 import pytest
 
 import slurm_cluster
-from conftest import CLI, _env, run_cli
+from conftest import CLI, cli_environment, run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -129,7 +129,7 @@ def test_montecarlo_batches_merge_into_the_local_page(slurm, tmp_path):
     for name, root in (("slurm", sweep), ("local", local)):
         out = tmp_path / f"page_{name}"
         done = subprocess.run([str(report), "montecarlo", str(root), "--out", str(out), "--no-figures"],
-                              env=_env(), capture_output=True, text=True, timeout=300)
+                              env=cli_environment(), capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
         text = (out / "README.md").read_text()
         body, sources = text.split("\n## Sources\n")
@@ -222,7 +222,7 @@ def test_a_job_cancelled_with_scancel_resumes_when_resubmitted(slurm, tmp_path, 
     command = [*SLURM, "hydra.launcher.timeout_min=10", *LONG, "batch_size=1", f"seeds={seeds}",
                f"hydra.sweep.dir={sweep}"]
     job = sweep / "0"
-    with subprocess.Popen([str(CLI), *command], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    with subprocess.Popen([str(CLI), *command], env=cli_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                           text=True) as sweeping:
         deadline = time.monotonic() + 120
         while not re.search(r"flushed 5/", _read(job / "it2exp-run.log")):
@@ -275,7 +275,7 @@ def test_without_root_the_tests_skip_or_with_IT2EXP_REQUIRE_SLURM_fail(tmp_path,
     """One of the tests above, in a pytest whose os.geteuid() says it is not root."""
     code = ("import os, sys, pytest; os.geteuid = lambda: 1000; "
             f"sys.exit(pytest.main(['-q', '-rsE', '-p', 'no:cacheprovider', '-k', 'seed_split', {__file__!r}]))")
-    env = dict(_env(), IT2EXP_REQUIRE_SLURM=required)
+    env = dict(cli_environment(), IT2EXP_REQUIRE_SLURM=required)
     env.pop("PYTEST_ADDOPTS", None)  # the outer run's arguments are not the inner one's
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=120)

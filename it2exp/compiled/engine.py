@@ -19,7 +19,7 @@ from collections import namedtuple
 import numpy as np
 
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
-from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_evaluation
+from ..fuzzy.approximator import IT2Approximator, Type1Approximator
 from ..fuzzy.typereduce import EXACT_METHODS
 from ..options import Method, NegativeDelay
 from ..plants import Plant
@@ -258,7 +258,7 @@ def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     """approximator.evaluate(x, theta) by the loop's `approximate`: values (..., K) and
     regressor (..., K, p) (validated as `evaluate` validates its inputs)."""
     fields = _approximator_fields(approximator)
-    x, theta = _checked_evaluation(x, theta, approximator.n_inputs, approximator.n_params)
+    x, theta = approximator.checked_inputs(x, theta)
     leading = np.broadcast_shapes(x.shape[:-1], theta.shape[:-2])
     K, p = theta.shape[-2:]
     n = x.shape[-1]

@@ -9,6 +9,8 @@ state-dependent rest.
 """
 from __future__ import annotations
 
+import types
+
 import numpy as np
 
 from ..plants import BeltMass, InvertedPendulum, Robot2Dof, Robot2DofVertical
@@ -16,7 +18,7 @@ from .loop import BELT_MASS, INVERTED_PENDULUM, ROBOT2DOF, ROBOT2DOF_VERTICAL
 
 
 def _arm_parameters(plant, p):
-    a1, a2, a3, a4 = plant._coefficients(p)
+    a1, a2, a3, a4 = plant.coefficients(p)
     return [a1, a2, a3, a4, plant.DRIFT_SIGNS[plant.drift_sign]]
 
 
@@ -62,6 +64,6 @@ def plant_kernel(plant, key: str = "plant") -> int:
 def pack_parameters(plant, N: int) -> np.ndarray:
     """(N, P) parameter rows of `plant` for its kernel (a float parameter is repeated N times)."""
     plant_kernel(plant)
-    _, p = plant._prepare(np.zeros((plant._batch_length() or 1, plant.n)))
+    p = types.SimpleNamespace(**plant.params)  # floats, or (N,) arrays of per-run values
     columns = PLANT_KERNELS[type(plant)][1](plant, p)
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(c, dtype=float), (N,)) for c in columns], axis=1))

@@ -16,7 +16,7 @@ import numpy as np
 from ..options import Layout, SigmaConvention
 
 
-def _finite_array(name, value):
+def finite_array(name, value):
     """`value` as a float array; ValueError naming `name` if it is not numeric or not finite."""
     try:
         array = np.asarray(value, dtype=float)
@@ -28,14 +28,14 @@ def _finite_array(name, value):
 
 
 def _positive_array(name, value):
-    array = _finite_array(name, value)
+    array = finite_array(name, value)
     if (array <= 0).any():
         raise ValueError(f"{name} must be > 0 (found {name} <= 0)")
     return array
 
 
 def _nonnegative_array(name, value):
-    array = _finite_array(name, value)
+    array = finite_array(name, value)
     if (array < 0).any():
         raise ValueError(f"{name} must be >= 0 (found {name} < 0)")
     return array
@@ -72,8 +72,8 @@ def _sum_over_inputs(a):
 
 def gaussian(x, mean, sigma):
     """Type-1 Gaussian MF exp(-((x - mean)/sigma)^2 / 2); sigma is the standard deviation (> 0)."""
-    x = _finite_array("x", x)
-    mean = _finite_array("mean", mean)
+    x = finite_array("x", x)
+    mean = finite_array("mean", mean)
     sigma = _positive_array("sigma", sigma)
     return np.exp(_log_gaussian(x - mean, sigma))
 
@@ -85,8 +85,8 @@ def it2_gaussian_uncertain_mean(x, mean, delta, sigma):
     Gaussian outside it; the lower MF is the smaller of the two Gaussians (they swap at x = mean).
     delta = 0 gives lower == upper == gaussian(x, mean, sigma).
     """
-    x = _finite_array("x", x)
-    mean = _finite_array("mean", mean)
+    x = finite_array("x", x)
+    mean = finite_array("mean", mean)
     delta = _nonnegative_array("delta", delta)
     sigma = _positive_array("sigma", sigma)
     distance = np.abs(x - mean)
@@ -124,7 +124,7 @@ class RuleBase:
     delta: np.ndarray
 
     def __post_init__(self):
-        centres = _finite_array("centres", self.centres)
+        centres = finite_array("centres", self.centres)
         if centres.ndim != 2 or 0 in centres.shape:
             raise ValueError(f"centres must have shape (M, n) with M, n >= 1, got {centres.shape}")
         sigma = _positive_array("sigma", self.sigma)
@@ -147,7 +147,7 @@ class RuleBase:
             raise ValueError(f"n_inputs must be an integer >= 1, got {n_inputs!r}")
         if layout not in tuple(Layout):
             raise ValueError(f"layout must be one of {', '.join(Layout)}, got {layout!r}")
-        centres_1d = _finite_array("centres_1d", centres_1d)
+        centres_1d = finite_array("centres_1d", centres_1d)
         if centres_1d.ndim != 1 or centres_1d.size == 0:
             raise ValueError(f"centres_1d must be a non-empty 1-D array, got shape {centres_1d.shape}")
         if layout == Layout.diagonal:
@@ -167,7 +167,7 @@ class RuleBase:
         return self.centres.shape[1]
 
     def _checked_x(self, x):
-        x = _finite_array("x", x)
+        x = finite_array("x", x)
         if x.ndim == 0 or x.shape[-1] != self.n_inputs:
             raise ValueError(f"x must have shape (..., n) with n = {self.n_inputs}, got {x.shape}")
         return x
@@ -176,16 +176,18 @@ class RuleBase:
         """|x_k - c_ik| of shape (..., M, n)."""
         return np.abs(x[..., None, :] - self.centres)
 
-    def _firing_interval(self, x):
-        """Unvalidated (18)-(19) for the hot path: x (..., n) float -> (f_lower, f_upper) (..., M)."""
+    def firing_interval_unchecked(self, x):
+        """`firing_interval` without validating x (float (..., n)), for the approximators' hot
+        path: (f_lower, f_upper) of (18)-(19), each (..., M)."""
         distance = self._distances(x)
         # (18)-(19): product over inputs of the lower / upper MFs, as exp of a sum of logs
         f_lower = np.exp(_sum_over_inputs(_log_lower(distance, self.delta, self.sigma)))
         f_upper = np.exp(_sum_over_inputs(_log_upper(distance, self.delta, self.sigma)))
         return f_lower, f_upper
 
-    def _firing_type1(self, x):
-        """Unvalidated type-1 firing: product of the Gaussians at the centres, (..., M)."""
+    def firing_type1_unchecked(self, x):
+        """`firing_type1` without validating x (float (..., n)): the product of the Gaussians
+        at the centres, (..., M)."""
         return np.exp(_sum_over_inputs(_log_gaussian(self._distances(x), self.sigma)))
 
     def firing_interval(self, x):
@@ -193,9 +195,9 @@ class RuleBase:
 
         x: (..., n) singleton inputs.  Returns (f_lower, f_upper), each (..., M).
         """
-        return self._firing_interval(self._checked_x(x))
+        return self.firing_interval_unchecked(self._checked_x(x))
 
     def firing_type1(self, x):
         """Type-1 firing f = prod_k exp(-((x_k - c_ik)/sigma)^2 / 2), (..., M); equals both
         ends of firing_interval when delta = 0."""
-        return self._firing_type1(self._checked_x(x))
+        return self.firing_type1_unchecked(self._checked_x(x))

@@ -118,8 +118,8 @@ def _ends(minimum):
 # several times faster than .sum(-1) / .min(-1), which pay a per-row overhead.
 
 
-def _dot(a, b):
-    """sum over the rule axis of a * b."""
+def rule_dot(a, b):
+    """Sum over the rule axis (the last) of a * b, broadcast over the leading axes."""
     return np.einsum("...i,...i->...", a, b)
 
 
@@ -138,7 +138,7 @@ def _normalised(f):
 
 
 def _weighted_average(y, f):
-    return _dot(y, f) / _total(f)
+    return rule_dot(y, f) / _total(f)
 
 
 def _smallest_fired(y, upper):
@@ -171,11 +171,11 @@ def _km_min(y, lower, upper):
     KM reaches it in at most M iterations)."""
     floor = _smallest_fired(y, upper)
     width = upper - lower
-    base_num, base_den, y_width = _dot(y, lower), _total(lower), y * width
+    base_num, base_den, y_width = rule_dot(y, lower), _total(lower), y * width
     threshold = np.maximum(_weighted_average(y, lower + 0.5 * width), floor)
     for _ in range(y.shape[-1] + 1):
         below = y <= threshold[..., None]
-        value = (base_num + _dot(below, y_width)) / (base_den + _dot(below, width))
+        value = (base_num + rule_dot(below, y_width)) / (base_den + rule_dot(below, width))
         if (value == threshold).all():
             break
         threshold = np.maximum(value, floor)
@@ -196,13 +196,13 @@ def _ekm_min(y, lower, upper, k0):
     below = (y <= np.maximum(np.where(k0 > 0, k_smallest, -np.inf), floor)[..., None]).astype(float)
     width = upper - lower
     y_width = y * width
-    a, b = _dot(y, lower) + _dot(below, y_width), _total(lower) + _dot(below, width)
+    a, b = rule_dot(y, lower) + rule_dot(below, y_width), _total(lower) + rule_dot(below, width)
     for _ in range(y.shape[-1] + 1):
         new_below = (y <= np.maximum(a / b, floor)[..., None]).astype(float)
         step = new_below - below  # +1: f_lower -> f_upper, -1: back, 0: unchanged
         if not step.any():
             break
-        a, b = a + _dot(step, y_width), b + _dot(step, width)
+        a, b = a + rule_dot(step, y_width), b + rule_dot(step, width)
         below = new_below
     return _weighted_average(y, np.where(below > 0, upper, lower))
 
@@ -210,7 +210,7 @@ def _ekm_min(y, lower, upper, k0):
 def _eiasc_min(y, lower, upper):
     """EIASC (Wu & Nie 2011): start from all-lower firing and switch rules to upper one at a
     time, in ascending y, until the average is at or below the next rule's y."""
-    a, b = _dot(y, lower), np.broadcast_to(_total(lower), y.shape[:-1])
+    a, b = rule_dot(y, lower), np.broadcast_to(_total(lower), y.shape[:-1])
     y, width = _sorted_with(y, upper - lower)
     m = y.shape[-1]
     value = np.zeros(a.shape)
@@ -244,7 +244,7 @@ def _exhaustive_min(y, lower, upper):
     "the rules with y <= t" are the same set; splitting a tie group never gives a smaller
     value (all of its rules move the average the same way).  A candidate with sum f = 0 gives
     NaN, which never compares smaller."""
-    numerator, denominator = _dot(y, lower), np.broadcast_to(_total(lower), y.shape[:-1])
+    numerator, denominator = rule_dot(y, lower), np.broadcast_to(_total(lower), y.shape[:-1])
     y_sorted, width = (_rules_first(a) for a in _sorted_with(y, upper - lower))
     value, threshold, den = np.full(numerator.shape, np.inf), np.empty(numerator.shape), np.empty(numerator.shape)
     m = y_sorted.shape[0]
@@ -298,7 +298,7 @@ def nie_tan(f_lower, f_upper, y_left, y_right):
     lower, upper, y_left, y_right = _checked(f_lower, f_upper, y_left, y_right)
     lower, upper = _uniform_if_unfired(lower, upper)
     xi = _normalised(0.5 * (lower + upper))
-    return _dot(xi, y_left), _dot(xi, y_right)
+    return rule_dot(xi, y_left), rule_dot(xi, y_right)
 
 
 # One function per option of it2exp.options.Reducer.
@@ -309,21 +309,37 @@ REDUCERS = {Reducer.km: km, Reducer.ekm: ekm, Reducer.eiasc: eiasc, Reducer.exha
 # --------------------------------------------------------------------------- fuzzy basis (22)-(23)
 
 
-def _basis(lower, upper, y_left, y_right, exact):
-    """Unvalidated `basis` for the hot path: float, finite inputs with 0 <= f_lower <= f_upper;
-    the firing may have fewer leading axes than the consequents (it is broadcast)."""
+def basis_unchecked(lower, upper, y_left, y_right, exact):
+    """`basis` without input validation, for the approximators' hot path.
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (..., M)
+        Float, finite firing with 0 <= lower <= upper; may have fewer leading axes than the
+        consequents (it is broadcast).
+    y_left, y_right : ndarray, shape (..., M)
+        The consequents.
+    exact : bool
+        An exact reducer's basis (any of EXACT_METHODS: they compute the same one) or
+        Nie-Tan's.
+
+    Returns
+    -------
+    (yl, yr, xi_l, xi_r) as `basis` returns them.
+    """
     lower, upper = _uniform_if_unfired(lower, upper)
     if not exact:
         xi = np.broadcast_to(_normalised(0.5 * (lower + upper)), np.broadcast_shapes(lower.shape, y_left.shape))
-        return _dot(xi, y_left), _dot(xi, y_right), xi, xi
+        return rule_dot(xi, y_left), rule_dot(xi, y_right), xi, xi
     y = _sides(y_left, y_right, lower.shape)
     value, threshold, den = _exhaustive_min(y, lower, upper)  # (20)-(21)
     xi = _corner(y, lower, upper, threshold) / den[..., None]  # (22)-(23)
     return value[0], -value[1], xi[0], xi[1]
 
 
-def _type1_basis(f):
-    """Unvalidated type-1 fuzzy basis f / sum f (xi = 1/M when every f is zero)."""
+def type1_basis_unchecked(f):
+    """The type-1 fuzzy basis f / sum f (..., M) of a float, finite, non-negative firing f
+    (..., M), without validation; xi = 1/M where every f is zero."""
     return _normalised(_uniform_if_unfired(f, f)[1])
 
 
@@ -343,4 +359,4 @@ def basis(f_lower, f_upper, y_left, y_right, method="km"):
     """
     _check_method(method)
     lower, upper, y_left, y_right = _checked(f_lower, f_upper, y_left, y_right)
-    return _basis(lower, upper, y_left, y_right, exact=method in EXACT_METHODS)
+    return basis_unchecked(lower, upper, y_left, y_right, exact=method in EXACT_METHODS)

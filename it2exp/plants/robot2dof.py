@@ -59,8 +59,9 @@ class Robot2Dof(Plant):
 
     # ----- model terms -----------------------------------------------------------
     @staticmethod
-    def _coefficients(p: types.SimpleNamespace):
-        """a_1 … a_4 of Sect. 5.1."""
+    def coefficients(p: types.SimpleNamespace):
+        """a_1 … a_4 of Sect. 5.1 from the parameters ``p`` (floats or (N,) arrays, as
+        `Plant.params` holds them); also what the engine's kernel is given for the arm."""
         a1 = p.I1 + p.m1 * p.lc1**2 + p.Ie + p.me * p.lce**2 + p.me * p.l1**2
         a2 = p.Ie + p.me * p.lce**2
         a3 = p.me * p.l1 * p.lce * np.cos(p.delta_e)
@@ -68,14 +69,14 @@ class Robot2Dof(Plant):
         return a1, a2, a3, a4
 
     def _mass(self, x, p) -> np.ndarray:
-        a1, a2, a3, a4 = self._coefficients(p)
+        a1, a2, a3, a4 = self.coefficients(p)
         cos2, sin2 = np.cos(x[..., 2]), np.sin(x[..., 2])
         m11 = a1 + 2 * a3 * cos2 + 2 * a4 * sin2  # (64): M_11
         m12 = a2 + a3 * cos2 + a4 * sin2  # M_12 = M_21
         return stack_matrix([[m11, m12], [m12, a2]])
 
     def _h(self, x, p) -> np.ndarray:
-        _, _, a3, a4 = self._coefficients(p)
+        _, _, a3, a4 = self.coefficients(p)
         return a3 * np.sin(x[..., 2]) - a4 * np.cos(x[..., 2])
 
     def _coriolis(self, x, p) -> np.ndarray:
