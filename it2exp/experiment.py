@@ -22,6 +22,8 @@ from .delay import ConstantDelay, NoDelay, SinusoidalDelay
 from .fuzzy.approximator import IT2Approximator, Type1Approximator
 from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
+from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
+                      Feedback, KcReading, Method, Nominal, Regularization)
 from .plants import PLANTS, canonical_form, make_plant
 from .sim import Backlash, Reference, Result, Scenario, Settings
 
@@ -73,7 +75,7 @@ def _plant(cfg):
     options = {}
     if "drift_sign" in inspect.signature(PLANTS[name].__init__).parameters:
         options["drift_sign"] = cfg.errata.drift_sign
-    elif cfg.errata.drift_sign != "eq64":
+    elif cfg.errata.drift_sign != DriftSign.eq64:
         raise ConfigError("errata.drift_sign", f"plant {name} has no printed (65) reading; use eq64")
     try:
         return make_plant(name, **options, **dict(cfg.plant.params))
@@ -84,7 +86,7 @@ def _plant(cfg):
 def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
     gains = cfg.plant.gains
     shape = (plant.n, plant.m)
-    if key == "K_C" and cfg.errata.kc == "printed":
+    if key == "K_C" and cfg.errata.kc == KcReading.printed:
         if _get(gains, "K_C_printed") is None:
             raise ConfigError("plant.gains.K_C_printed", f"errata.kc=printed needs the printed K_C of plant {plant.name}")
         return _matrix("plant.gains.K_C_printed", _get(gains, "K_C_printed"), shape)
@@ -109,13 +111,13 @@ def _approximator(cfg, n: int):
     except ValueError as exc:
         raise ConfigError("approximator", str(exc)) from None
     limit = _UNDERFLOW_SIGMAS * float(np.min(sigma))
-    if a.kind == "it2" and a.delta >= limit:
+    if a.kind == ApproximatorKind.it2 and a.delta >= limit:
         raise ConfigError("approximator.delta", f"must be below {_UNDERFLOW_SIGMAS:.4g} standard deviations "
                           f"({limit:.4g}), where every lower membership is 0 in floating "
                           f"point; got {a.delta}")
     try:
         rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta)
-        if a.kind == "it2":
+        if a.kind == ApproximatorKind.it2:
             return IT2Approximator(rules, reducer=a.reducer, half=a.half)
         return Type1Approximator(rules)
     except ValueError as exc:
@@ -126,7 +128,7 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     """(K, M) consequents: θ_{f_i} then θ_{g_ij} row-major (Sec. 5.1 values for the arm)."""
     m = plant.m
     theta = cfg.plant.theta0
-    if cfg.controller.nominal == "exact":  # the fuzzy systems approximate ΔF = ΔG = 0
+    if cfg.controller.nominal == Nominal.exact:  # the fuzzy systems approximate ΔF = ΔG = 0
         return np.zeros((m + m * m, M))
     f = np.ones((m, M)) if _get(theta, "f") is None else _matrix("plant.theta0.f", _get(theta, "f"), (m, M))
     if _get(theta, "g") is None:
@@ -151,10 +153,10 @@ def _law_parts(cfg, plant) -> tuple:
     (1, P) for slotine_li, nothing (0, 0) for pd and computed_torque."""
     c, kind = cfg.controller, cfg.controller.kind
     fuzzy = kind in Controller.FUZZY
-    if fuzzy == (cfg.approximator.kind == "none"):
+    if fuzzy == (cfg.approximator.kind == ApproximatorKind.none):
         need = "approximator=it2 or type1" if fuzzy else "approximator=none (conf/controller/%s.yaml selects it)" % kind
         raise ConfigError("approximator.kind", f"controller {kind} needs {need}, got {cfg.approximator.kind}")
-    if c.feedback != "observer" and fuzzy:
+    if c.feedback != Feedback.observer and fuzzy:
         raise ConfigError("controller.feedback", f"must be observer for controller {kind} (output feedback by design)")
     if c.g_min is not None:
         if not fuzzy:
@@ -168,10 +170,10 @@ def _law_parts(cfg, plant) -> tuple:
         approximator = _approximator(cfg, plant.n)
         consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
         return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), None
-    if kind != "slotine_li":
+    if kind != ControllerKind.slotine_li:
         return None, np.zeros((0, 0)), _law_gains(cfg, plant, kind, 0)
     P = _SLOTINE_LI_PARAMETERS.get(plant.name)
-    if P is None or cfg.errata.drift_sign != "eq64":
+    if P is None or cfg.errata.drift_sign != DriftSign.eq64:
         raise ConfigError("controller.kind", f"slotine_li has the regressor of (64) for plants "
                           f"{', '.join(_SLOTINE_LI_PARAMETERS)} with errata.drift_sign=eq64; got plant "
                           f"{plant.name}, drift_sign {cfg.errata.drift_sign}")
@@ -185,7 +187,7 @@ def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
     order the law reads them: each list holds one value > 0 per joint (per adapted
     parameter for Gamma), or one value for all of them; > 0 is what makes the law's error dynamics Hurwitz (s = q̃̇ + Λq̃
     with K_D > 0) or its adaptation a gradient flow (Γ > 0)."""
-    node = _get(cfg.controller, kind)
+    node = _get(cfg.controller, str(kind))
     if node is None:
         return np.zeros(0)
     gains = []
@@ -195,7 +197,7 @@ def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
         size = parameters if key == "Gamma" else plant.m
         values = np.asarray(list(node[key]), dtype=float)
         if values.shape not in ((1,), (size,)) or not np.all(np.isfinite(values) & (values > 0)):
-            raise ConfigError(f"controller.{kind}.{key}", f"must hold 1 or {size} finite values > 0 "
+            raise ConfigError(f"controller.{str(kind)}.{key}", f"must hold 1 or {size} finite values > 0 "
                               f"({'one per parameter' if key == 'Gamma' else 'one per joint'}: "
                               f"> 0 keeps the error dynamics Hurwitz), got {values.tolist()}")
         gains.append(np.broadcast_to(values, (size,)))
@@ -204,9 +206,9 @@ def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
 
 def _delay(cfg):
     d = cfg.delay
-    if d.kind == "none":
+    if d.kind == DelayKind.none:
         return NoDelay()
-    if d.kind == "constant":
+    if d.kind == DelayKind.constant:
         return ConstantDelay(d.tau)
     return SinusoidalDelay(d.amplitude, d.omega, negative=d.negative)
 
@@ -229,7 +231,7 @@ def design(cfg) -> Design:
     fuzzy = c.kind in Controller.FUZZY
     try:  # a comparator's error dynamics are A − B K_Cᵀ: the printed K_C runs only under the fuzzy law
         eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T,
-                              allow_unstable=fuzzy and cfg.errata.kc == "printed")
+                              allow_unstable=fuzzy and cfg.errata.kc == KcReading.printed)
         eig_o = check_hurwitz("A - K_O C^T (plant.gains.K_O)", A - K_O @ C.T)
     except ValueError as exc:
         raise ConfigError("plant.gains", str(exc) if fuzzy else f"controller {c.kind}: {exc}") from None
@@ -237,17 +239,17 @@ def design(cfg) -> Design:
     R = c.R_scale * c.rho**2 * np.eye(m)
     P2 = observer_riccati(A - K_O @ C.T, C, c.Q2_scale * np.eye(n), R, c.rho)  # (38)
     approximator, Theta0, gains = _law_parts(cfg, plant)
-    nominal = c.nominal == "exact" or c.kind == "computed_torque"
+    nominal = c.nominal == Nominal.exact or c.kind == ControllerKind.computed_torque
     controller = Controller(
         A=A, B=B, C=C, K_C=K_C, K_O=K_O, P1=P1.P, R_inv=np.linalg.inv(R),
         gamma0=c.gamma0, gamma1=c.gamma1, gamma2=c.gamma2, D1=c.D1, D2=c.D2,
-        adapt_sign=1.0 if cfg.errata.adapt_sign == "derived" else -1.0,
+        adapt_sign=1.0 if cfg.errata.adapt_sign == AdaptSign.derived else -1.0,
         kind=c.kind,
-        epsilon=c.epsilon if c.regularization == "tikhonov" else None,
+        epsilon=c.epsilon if c.regularization == Regularization.tikhonov else None,
         approximator=approximator,
         nominal_drift=plant.drift_unchecked if nominal else None,
         nominal_gain=plant.input_gain_unchecked if nominal else None,
-        g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == "state", gains=gains,
+        g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == Feedback.state, gains=gains,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
     if fuzzy and not controller.epsilon and not controller.g_min:  # the plain inverse of an unprojected Ĝ
@@ -264,7 +266,7 @@ def design(cfg) -> Design:
     if len(r.amplitude) != m:
         raise ConfigError("reference.amplitude", f"plant {plant.name} has {m} outputs, the reference gives {len(r.amplitude)}")
     reference = Reference(tuple(r.amplitude), tuple(r.omega), tuple(r.phase), tuple(r.offset), plant.relative_degrees)
-    channels = tuple(int(ch) for ch in cfg.delay.channels) if cfg.delay.kind != "none" else ()
+    channels = tuple(int(ch) for ch in cfg.delay.channels) if cfg.delay.kind != DelayKind.none else ()
     if any(not 0 <= ch < m for ch in channels):
         raise ConfigError("delay.channels", f"must be 0-based output channels below {m}, got {list(channels)}")
     h = cfg.hysteresis
@@ -277,7 +279,7 @@ def design(cfg) -> Design:
     robust = B @ np.linalg.inv(R) @ C.T if fuzzy else 0.0 * A  # u_inf (41) is part of the fuzzy law only
     eig_fast = np.linalg.eigvals(A - K_O @ C.T - robust)
     growth = rk4_amplification(eig_fast, s.dt)
-    if s.method == "rk4" and growth > 1:
+    if s.method == Method.rk4 and growth > 1:
         raise ConfigError("sim.dt", f"RK4 at dt={s.dt} amplifies the observer mode "
                           f"{eig_fast[np.argmax(np.abs(eig_fast))]:.4g} (|R(lambda dt)|={growth:.3g} > 1); "
                           "reduce sim.dt or raise controller.rho")
@@ -372,7 +374,7 @@ def _uncertain_plant(cfg, plant, seeds, streams):
 
 def check_draws(cfg, seeds, chunk: int = 4096) -> None:
     """Every seed's per-run draws validated before any run is simulated (only the plant
-    stream is drawn, as `_scenario` draws it; chunked to bound memory)."""
+    stream is drawn, as `draw_scenario` draws it; chunked to bound memory)."""
     if not dict(cfg.plant.uncertainty):
         return
     plant = _plant(cfg)
@@ -381,7 +383,7 @@ def check_draws(cfg, seeds, chunk: int = 4096) -> None:
         _uncertain_plant(cfg, plant, part, [_streams(seed) for seed in part])
 
 
-def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, object]:
+def draw_scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, object]:
     """Per-run pieces drawn from each seed's own streams, stacked into a batch."""
     streams = [_streams(seed) for seed in seeds]
     N, n, m = len(seeds), d.plant.n, d.plant.m
@@ -390,10 +392,10 @@ def _scenario(cfg, d: Design, seeds) -> tuple[Scenario, np.ndarray, np.ndarray, 
     x0 = np.stack([d.x0 + cfg.plant.x0_noise_std * s["x0"].standard_normal(n) for s in streams])
     dist = cfg.disturbance
     disturbance = None
-    if dist.kind != "none" and dist.amplitude > 0:
-        count = dist.n_components if dist.kind == "sinusoids" else 64
+    if dist.kind != DisturbanceKind.none and dist.amplitude > 0:
+        count = dist.n_components if dist.kind == DisturbanceKind.sinusoids else 64
         banks = [_sinusoid_bank(s["disturbance"], m, count, dist.amplitude, dist.bandwidth,
-                                gaussian=dist.kind == "bandlimited") for s in streams]
+                                gaussian=dist.kind == DisturbanceKind.bandlimited) for s in streams]
         disturbance = SinusoidSum(*(np.stack(parts) for parts in zip(*banks)))
     noise = None
     if dist.noise_std > 0:
@@ -415,7 +417,7 @@ def run_batch(cfg, seeds, progress=None) -> list[dict]:
 def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:
     """The arguments of the engine for the runs of `seeds`: (plant, controller, scenario,
     settings, x0, x̂0, Θ0), as `it2exp.compiled.simulate` takes them."""
-    scenario, x0, x_hat0, plant = _scenario(cfg, d, seeds)
+    scenario, x0, x_hat0, plant = draw_scenario(cfg, d, seeds)
     Theta0 = np.broadcast_to(d.Theta0, (len(seeds),) + d.Theta0.shape).copy()
     return plant, d.controller, scenario, d.settings, x0, x_hat0, Theta0
 

@@ -1,9 +1,11 @@
-"""The comparators (controller=pd, computed_torque, slotine_li) and the Ĝ projection of
+"""The comparators (controller=pd, computed_torque, slotine_li, sliding_mode) and the Ĝ projection of
 errata 9b, each against a property that defines it, on the exact plant with no delay or
 hysteresis, with an oracle independent of the loop: an equilibrium solved by scipy, the
 RK4 propagator of the linear error dynamics, an energy balance, a numpy eigen-projection.
 """
 from __future__ import annotations
+
+import types
 
 import numpy as np
 import pytest
@@ -93,7 +95,7 @@ def _slotine_li_balance(dt, T=60.0):
     assert not res.diverged[0]
     plant = inputs[0]
     lam, K_D, Gamma = _slotine_li_gains(d.controller)
-    a = np.array(plant._coefficients(plant._prepare(np.zeros((1, 4)))[1]), dtype=float)
+    a = np.array(plant.coefficients(types.SimpleNamespace(**plant.params)), dtype=float)  # (64)
     x_d = np.stack([np.asarray(r) for r in _desired(cfg, res.t)])
     V0, _ = _slotine_li_energy(plant, res.x[0, 0], x_d[0], lam, inputs[6][0, 0] - a, Gamma)
     VT, _ = _slotine_li_energy(plant, res.x[0, -1], x_d[-1], lam, res.Theta_final[0, 0] - a, Gamma)

@@ -19,8 +19,9 @@ from collections import namedtuple
 import numpy as np
 
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
-from ..fuzzy.approximator import IT2Approximator, Type1Approximator, _checked_evaluation
+from ..fuzzy.approximator import IT2Approximator, Type1Approximator
 from ..fuzzy.typereduce import EXACT_METHODS
+from ..options import ControllerKind, Method, NegativeDelay
 from ..plants import Plant
 from ..sim import Result
 from . import loop
@@ -31,6 +32,13 @@ from .plants import UnsupportedError, pack_parameters, plant_kernel
 BLOCK = 64
 # Steps per call of loop.run_block: a progress report every ~0.1 s of a block's work.
 CHUNK = 250
+
+# The loop's kernel for each policy of a sinusoidal delay (the loop's ids are its own
+# constants, in loop.py: numba's on-disk cache is invalidated by that file alone).
+SINUSOIDAL_KERNELS = {NegativeDelay.abs: loop.SINUSOIDAL_ABS, NegativeDelay.clip: loop.SINUSOIDAL_CLIP}
+# The integration methods the loop implements (Model.zoh holds u over the step; else RK4
+# with the law at every stage).
+LOOP_METHODS = (Method.rk4, Method.zoh)
 
 Model = namedtuple("Model", (
     "dt", "n_steps", "record_every", "zoh", "divergence_bound",
@@ -87,8 +95,9 @@ def _nominal_owner(controller):
 
 
 # controller.kind -> the loop's law id (each a function of loop.py).
-LAWS = {"iait2f": loop.IAIT2F, "baseline": loop.BASELINE, "pd": loop.PD,
-        "computed_torque": loop.COMPUTED_TORQUE, "slotine_li": loop.SLOTINE_LI, "sliding_mode": loop.SLIDING_MODE}
+LAWS = {ControllerKind.iait2f: loop.IAIT2F, ControllerKind.baseline: loop.BASELINE, ControllerKind.pd: loop.PD,
+        ControllerKind.computed_torque: loop.COMPUTED_TORQUE, ControllerKind.slotine_li: loop.SLOTINE_LI,
+        ControllerKind.sliding_mode: loop.SLIDING_MODE}
 
 
 def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Controller:
@@ -128,7 +137,7 @@ def _delay_fields(plant, scenario) -> dict:
     elif type(delay) is ConstantDelay:
         kind, amplitude, omega = loop.CONSTANT_DELAY, float(delay.tau(0.0)), 0.0
     elif type(delay) is SinusoidalDelay:
-        kind = loop.SINUSOIDAL_ABS if delay.negative == "abs" else loop.SINUSOIDAL_CLIP
+        kind = SINUSOIDAL_KERNELS[delay.negative]
         amplitude, omega = float(delay.amplitude), float(delay.omega)
     else:
         raise UnsupportedError("delay.kind", f"the delay {type(delay).__name__}")
@@ -175,13 +184,13 @@ def _disturbance_table(disturbance, times: np.ndarray, N: int, m: int) -> np.nda
 def build(plant, controller, scenario, settings, N: int, K: int, p: int) -> tuple[Model, Controller]:
     """The loop's constants for a batch of N runs; UnsupportedError for what it cannot run."""
     steps = int(settings.n_steps)
-    if settings.method not in ("rk4", "zoh"):
+    if settings.method not in LOOP_METHODS:
         raise UnsupportedError("sim.method", f"the method {settings.method!r}")
     plant_kernel(plant)
     times = stage_times(float(settings.dt), steps)
     noise = np.zeros((0, N, plant.m)) if scenario.noise is None else _array(scenario.noise)
     md = Model(dt=float(settings.dt), n_steps=steps, record_every=int(settings.record_every),
-               zoh=settings.method == "zoh", divergence_bound=float(settings.divergence_bound),
+               zoh=settings.method == Method.zoh, divergence_bound=float(settings.divergence_bound),
                plant=plant_kernel(plant), block_ends=np.cumsum(plant.relative_degrees).astype(np.int64) - 1,
                **_delay_fields(plant, scenario), **_backlash_fields(scenario.backlash),
                reference=_reference_table(scenario.reference, times),
@@ -278,8 +287,8 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
 def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     """approximator.evaluate(x, theta) by the loop's `approximate`: values (..., K) and
     regressor (..., K, p) (validated as `evaluate` validates its inputs)."""
-    fields = _approximator_fields(approximator, np.shape(x)[-1])
-    x, theta = _checked_evaluation(x, theta, approximator.n_inputs, approximator.n_params)
+    x, theta = approximator.checked_inputs(x, theta)
+    fields = _approximator_fields(approximator, x.shape[-1])
     leading = np.broadcast_shapes(x.shape[:-1], theta.shape[:-2])
     K, p = theta.shape[-2:]
     n = x.shape[-1]

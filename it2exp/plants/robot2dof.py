@@ -26,6 +26,7 @@ import types
 
 import numpy as np
 
+from ..options import DriftSign
 from .base import Plant, inverse_2x2, matvec, stack_matrix, stack_vector
 
 
@@ -48,18 +49,19 @@ class Robot2Dof(Plant):
     input_units = ("N m", "N m")
     DEFAULTS = {"m1": 1.0, "me": 2.0, "l1": 1.0, "lc1": 0.5, "lce": 0.6, "I1": 0.12, "Ie": 0.25, "delta_e": np.pi / 6}
     POSITIVE = frozenset({"m1", "me", "l1", "lc1", "lce", "I1", "Ie"})
-    DRIFT_SIGNS = {"eq64": -1.0, "eq65": +1.0}
+    DRIFT_SIGNS = {DriftSign.eq64: -1.0, DriftSign.eq65: +1.0}  # the sign of F for each reading
 
-    def __init__(self, drift_sign: str = "eq64", **params):
+    def __init__(self, drift_sign: DriftSign = DriftSign.eq64, **params):
         if drift_sign not in self.DRIFT_SIGNS:
-            raise ValueError(f"plant {self.name!r}: drift_sign must be one of {sorted(self.DRIFT_SIGNS)}, got {drift_sign!r}")
+            raise ValueError(f"plant {self.name!r}: drift_sign must be one of {', '.join(self.DRIFT_SIGNS)}, got {drift_sign!r}")
         self.drift_sign = drift_sign
         super().__init__(**params)
 
     # ----- model terms -----------------------------------------------------------
     @staticmethod
-    def _coefficients(p: types.SimpleNamespace):
-        """a_1 … a_4 of Sect. 5.1."""
+    def coefficients(p: types.SimpleNamespace):
+        """a_1 … a_4 of Sect. 5.1 from the parameters ``p`` (floats or (N,) arrays, as
+        `Plant.params` holds them); also what the engine's kernel is given for the arm."""
         a1 = p.I1 + p.m1 * p.lc1**2 + p.Ie + p.me * p.lce**2 + p.me * p.l1**2
         a2 = p.Ie + p.me * p.lce**2
         a3 = p.me * p.l1 * p.lce * np.cos(p.delta_e)
@@ -67,14 +69,14 @@ class Robot2Dof(Plant):
         return a1, a2, a3, a4
 
     def _mass(self, x, p) -> np.ndarray:
-        a1, a2, a3, a4 = self._coefficients(p)
+        a1, a2, a3, a4 = self.coefficients(p)
         cos2, sin2 = np.cos(x[..., 2]), np.sin(x[..., 2])
         m11 = a1 + 2 * a3 * cos2 + 2 * a4 * sin2  # (64): M_11
         m12 = a2 + a3 * cos2 + a4 * sin2  # M_12 = M_21
         return stack_matrix([[m11, m12], [m12, a2]])
 
     def _h(self, x, p) -> np.ndarray:
-        _, _, a3, a4 = self._coefficients(p)
+        _, _, a3, a4 = self.coefficients(p)
         return a3 * np.sin(x[..., 2]) - a4 * np.cos(x[..., 2])
 
     def _coriolis(self, x, p) -> np.ndarray:
@@ -129,7 +131,7 @@ class Robot2DofVertical(Robot2Dof):
 
     name = "robot2dof_vertical"
     DEFAULTS = {**Robot2Dof.DEFAULTS, "g": 9.81}
-    DRIFT_SIGNS = {"eq64": -1.0}
+    DRIFT_SIGNS = {DriftSign.eq64: -1.0}
 
     def _gravity(self, x, p) -> np.ndarray:
         load = p.g * p.me * p.lce * np.cos(x[..., 0] + x[..., 2] - p.delta_e)
