@@ -65,8 +65,10 @@ def _array(value) -> np.ndarray:
     return np.array(value, dtype=float, order="C")
 
 
-def _approximator_fields(approximator, n: int) -> dict:
-    if approximator is None:  # a comparator: `approximate` is never called
+def _approximator_fields(approximator, n: int = 0) -> dict:
+    """The loop's approximator constants; for no approximator (a comparator, which never
+    calls `approximate`), empty rule tables of the same array types (n: the state size)."""
+    if approximator is None:
         return dict(approximator=-1, weight=1.0, centres=np.zeros((0, n)), delta=np.zeros((0, n)), sigma=np.ones((0, n)))
     if type(approximator) is IT2Approximator:
         kind = loop.IT2_EXACT if approximator.reducer in EXACT_METHODS else loop.IT2_NIE_TAN
@@ -287,8 +289,10 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
 def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     """approximator.evaluate(x, theta) by the loop's `approximate`: values (..., K) and
     regressor (..., K, p) (validated as `evaluate` validates its inputs)."""
+    if approximator is None:
+        raise UnsupportedError("approximator.kind", "evaluating no approximator")
+    fields = _approximator_fields(approximator)  # refuses a class the loop has no code for
     x, theta = approximator.checked_inputs(x, theta)
-    fields = _approximator_fields(approximator, x.shape[-1])
     leading = np.broadcast_shapes(x.shape[:-1], theta.shape[:-2])
     K, p = theta.shape[-2:]
     n = x.shape[-1]
