@@ -11,6 +11,7 @@ starts a cluster and keeps it up until Ctrl-C or SIGTERM, printing the SLURM_CON
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import pwd
 import shutil
@@ -113,6 +114,7 @@ class Cluster:
         # AuthInfo=socket=<elsewhere>, Slurm 22.05's sacctmgr still used the default one
         # for its connection to slurmdbd.
         self.munge_socket = Path("/run/munge/munge.socket.2")
+        self._machine_lock = None
 
     @property
     def env(self) -> dict:
@@ -138,6 +140,7 @@ class Cluster:
         `scontrol ping` says UP and the node is idle. On failure every started daemon is
         stopped and the error carries the daemons' log tails."""
         started = time.monotonic()
+        self._hold_machine()
         try:
             self._start(timeout)
         except BaseException as exc:
@@ -146,6 +149,17 @@ class Cluster:
                 raise RuntimeError(f"the SLURM cluster in {self.root} did not come up: {exc}\n{self._log_tail()}") from exc
             raise
         return time.monotonic() - started
+
+    def _hold_machine(self) -> None:
+        """One cluster per machine at a time: its munge socket and ports are the machine's
+        (two test sessions at once, e.g. two clones, would stop each other's munged). A
+        second one waits here, under an flock the kernel releases if the holder dies."""
+        self._machine_lock = open("/run/it2exp-slurm-cluster.lock", "w")
+        try:
+            fcntl.flock(self._machine_lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print("SLURM: another test cluster runs on this machine; waiting for it to stop", flush=True)
+            fcntl.flock(self._machine_lock, fcntl.LOCK_EX)
 
     def _start(self, timeout: float) -> None:
         root = self.root
@@ -228,6 +242,9 @@ class Cluster:
                     proc.kill()
                     proc.wait()
         self.procs.clear()
+        if self._machine_lock is not None:
+            self._machine_lock.close()  # releases the flock
+            self._machine_lock = None
 
 
 def _memory_mib() -> int:
