@@ -65,6 +65,7 @@ def test_bootstrap_is_deterministic_and_vectorised():
     x = rng.gamma(2.0, size=(3, 4, 50))
     lo, hi = stats.bootstrap_ci(x)
     lo2, hi2 = stats.bootstrap_ci(x)
+    assert lo.shape == hi.shape == (3, 4)
     assert np.array_equal(lo, lo2) and np.array_equal(hi, hi2)
     # shared indices: each leading element equals its own call with the same seed
     for i in range(3):
@@ -72,16 +73,12 @@ def test_bootstrap_is_deterministic_and_vectorised():
             l1, h1 = stats.bootstrap_ci(x[i, j])
             assert l1 == pytest.approx(lo[i, j], rel=1e-12) and h1 == pytest.approx(hi[i, j], rel=1e-12)
     assert np.all(lo < x.mean(-1)) and np.all(x.mean(-1) < hi)
-    # independent indices: chunking does not change the result
-    a = stats.bootstrap_means(x, 64, seed=5, independent=True)
-    assert a.shape == (3, 4, 64)
-    old = stats._CHUNK_ELEMENTS
-    try:
-        stats._CHUNK_ELEMENTS = 64 * 50 * 2
-        b = stats.bootstrap_means(x, 64, seed=5, independent=True)
-    finally:
-        stats._CHUNK_ELEMENTS = old
-    assert np.array_equal(a, b)
+    # independent indices: deterministic too, and not the shared resamples
+    a = stats.bootstrap_ci(x, B=64, seed=5, independent=True)
+    b = stats.bootstrap_ci(x, B=64, seed=5, independent=True)
+    shared = stats.bootstrap_ci(x, B=64, seed=5)
+    assert a[0].shape == (3, 4) and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert not np.array_equal(a[0][1:], shared[0][1:])
 
 
 def test_describe_drops_nan_and_reports_it():
