@@ -84,7 +84,7 @@ MC_ARGS ?=
 
 .PHONY: montecarlo
 montecarlo: $(STAMP)
-	$(PY) -m it2exp.report.montecarlo measure --log $(MC_DIR)/resources.json --count $(MC_DIR) -- \
+	$(PY) benchmarks/measure.py --log $(MC_DIR)/resources.json --count $(MC_DIR) -- \
 	    $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
 	    'experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]' \
 	    approximator=it2,type1 controller=iait2f,baseline seeds=$(MC_SEEDS) hydra.sweep.dir=$(MC_DIR) \
@@ -94,7 +94,7 @@ montecarlo: $(STAMP)
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra
 # multirun each, into ABL_ROOT/<name>/; reruns resume) and its page reports/ablations/<name>.md,
 # then the index reports/ablations/README.md. `make ablation-<name>` does one of them.
-ABLATIONS := reducer delta rules spread sigma dt delay alpha c b1
+ABLATIONS := $(patsubst conf/experiment/ablation_%.yaml,%,$(wildcard conf/experiment/ablation_*.yaml))
 ABL_ROOT ?= experiments/ablations
 ABL_OUT ?= reports/ablations
 # ABL_LAUNCHER=joblib ABL_ARGS='hydra.launcher.n_jobs=2 n_jobs=1' runs two jobs at a time.

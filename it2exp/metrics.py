@@ -31,3 +31,17 @@ def tracking_metrics(t: np.ndarray, y: np.ndarray, y_ref: np.ndarray, u: np.ndar
         "max_err_last5": np.max(np.abs(error[..., last, :]), axis=-2),
         "IAU_first1": _integral(np.abs(u[..., t <= t[0] + 1.0, :]), t[t <= t[0] + 1.0]),
     }
+
+
+def metric_column(name: str, channel: int) -> str:
+    """The column name of channel `channel` (1-based) of a per-output metric: `IAE_1`, `RMSE_2`.
+
+    The one spelling of a metric channel, in metrics.csv (`it2exp.traces.metrics_frame`) and
+    in every report page."""
+    return f"{name}_{channel}"
+
+
+def split_metric_column(column: str) -> tuple[str, int]:
+    """(`IAE`, 1) from `IAE_1`: the inverse of `metric_column`."""
+    name, channel = column.rsplit("_", 1)
+    return name, int(channel)

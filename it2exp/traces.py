@@ -281,6 +281,8 @@ def metrics_frame(path):
     a metric of shape (m,) spread over columns <name>_1 … <name>_m (1-based channels)."""
     import pandas as pd
 
+    from .metrics import metric_column
+
     _, runs = read_traces(path, datasets=False)
     rows = []
     for rid, run in runs.items():
@@ -291,7 +293,7 @@ def metrics_frame(path):
                 row[name] = float(value)
             else:
                 for i, v in enumerate(value.ravel(), start=1):
-                    row[f"{name}_{i}"] = float(v)
+                    row[metric_column(name, i)] = float(v)
         rows.append(row)
     columns = ["run_id", "seed", "status", "diverged_time"]
     return pd.DataFrame(rows, columns=None if rows else columns)

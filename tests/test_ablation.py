@@ -20,6 +20,7 @@ from it2exp.compose import register_schema
 from it2exp.experiment import check
 from it2exp.report import ReportError
 from it2exp.report import ablation
+from it2exp.report import cli as report_cli
 
 from conftest import CONF, REPO
 
@@ -34,7 +35,8 @@ def test_every_ablation_has_its_sweep_file_and_make_target():
     assert files == set(ablation.ABLATIONS)
     make = (REPO / "Makefile").read_text()
     listed = next(line for line in make.splitlines() if line.startswith("ABLATIONS :="))
-    assert set(listed.split(":=")[1].split()) == set(ablation.ABLATIONS)
+    # the Makefile names no ablation: its list is the sweep files'
+    assert listed == "ABLATIONS := $(patsubst conf/experiment/ablation_%.yaml,%,$(wildcard conf/experiment/ablation_*.yaml))"
     for name, spec in ablation.ABLATIONS.items():
         cfg, params = _sweep(name)
         assert spec.swept in params, name
@@ -111,7 +113,7 @@ def test_page_from_a_sweep(tmp_path):
     assert ablation.sensitivity(r["points"], ("it2", "iait2f"), "IAE_1") == pytest.approx(2.0)
     assert (out / "delta.png").stat().st_size > 10_000
     # the index page
-    assert ablation.main(["--all", "--root", str(tmp_path), "--out", str(out), "--no-figures"]) == 0
+    assert report_cli.main(["ablation", "--all", "--root", str(tmp_path), "--out", str(out), "--no-figures"]) == 0
     index = (out / "README.md").read_text()
     assert "[Footprint width δ](delta.md)" in index and "`make ablation-reducer`" in index
     # a stray job of another config in the sweep directory is refused, naming the key
@@ -174,8 +176,8 @@ def _write_grid_run(root: Path, case, side, spread, delta, scale):
     from it2exp.report import paper_values
 
     approx, ctrl = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}[side]
-    p = [paper_values.TABLE1[case][side][c] * scale for c in ("IAE1", "IAE2")]
-    q = [paper_values.TABLE1[case][side][c] * scale for c in ("IAU1", "IAU2")]
+    p = [paper_values.TABLE1[case][side][c] * scale for c in ("IAE_1", "IAE_2")]
+    q = [paper_values.TABLE1[case][side][c] * scale for c in ("IAU_1", "IAU_2")]
     t = np.linspace(0.0, 30.0, 3001)
     e = np.stack([2 * p[0] * t / 10.0, 2 * p[1] * t / 10.0], axis=1)
     u = np.stack([np.full_like(t, q[0] / 10.0), np.full_like(t, q[1] / 10.0)], axis=1)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import subprocess
+import sys
 
 import h5py
 import numpy as np
@@ -19,6 +20,9 @@ from it2exp.report import cli as report_cli
 from it2exp.report import montecarlo as mc
 
 from conftest import REPO
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+import measure  # noqa: E402  (benchmarks/measure.py, not a package)
 
 
 # --------------------------------------------------------------------------- config groups
@@ -141,7 +145,7 @@ def test_report_summary_merges_seed_batches_and_counts_divergence(synthetic):
 def test_report_is_deterministic(synthetic, tmp_path):
     root, out, _, _ = synthetic
     again = tmp_path / "again"
-    assert mc.main([str(root), "--out", str(again), "--no-figures"]) == 0
+    assert report_cli.main(["montecarlo", str(root), "--out", str(again), "--no-figures"]) == 0
     for name in ("summary.csv", "paired.csv"):
         assert (again / name).read_bytes() == (out / name).read_bytes()
 
@@ -154,14 +158,14 @@ def test_report_refuses_one_cell_with_two_configs(synthetic, tmp_path):
     with pytest.raises(ReportError, match="different configs"):
         mc.load([tmp_path])
     _write_cell(tmp_path / "b/traces.h5", "case1", "it2", "iait2f", [0], base_iae[:1], base_iau[:1])
-    with pytest.raises(ReportError, match="also in"):
+    with pytest.raises(ReportError, match="same cell case1/it2/iait2f"):
         mc.load([tmp_path])
 
 
 def test_measure_logs_wall_time_and_memory(tmp_path):
     log = tmp_path / "res.json"
-    rc = mc.main(["measure", "--log", str(log), "--interval", "0.05", "--",
-                  "python3", "-c", "import time; x = bytearray(50 * 2**20); time.sleep(0.5)"])
+    rc = measure.main(["--log", str(log), "--interval", "0.05", "--",
+                       "python3", "-c", "import time; x = bytearray(50 * 2**20); time.sleep(0.5)"])
     assert rc == 0
     rec = yaml.safe_load(log.read_text())[-1]
     assert rec["wall_s"] >= 0.5 and rec["peak_rss_tree_mib"] >= 50 and rec["returncode"] == 0
@@ -175,7 +179,7 @@ def test_make_montecarlo_runs_the_12_cells_then_the_page():
     text = proc.stdout
     assert "experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]" in text
     assert "approximator=it2,type1 controller=iait2f,baseline seeds=7 hydra.sweep.dir=/tmp/x" in text
-    assert "measure --log /tmp/x/resources.json" in text and "it2exp-report montecarlo /tmp/x" in text
+    assert "benchmarks/measure.py --log /tmp/x/resources.json" in text and "it2exp-report montecarlo /tmp/x" in text
 
 
 @pytest.mark.slow

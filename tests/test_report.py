@@ -128,8 +128,8 @@ def test_table1_values_paper_columns_and_ratios(tmp_path):
     for row in rows:
         case, side = int(row["case"]), row["controller"]
         e, u = values[(case,) + pair[side]]
-        ours = {"IAE1": abs(e[0]) * H, "IAE2": abs(e[1]) * H, "IAU1": abs(u[0]) * H, "IAU2": abs(u[1]) * H}
-        for j, col in enumerate(("IAE1", "IAE2", "IAU1", "IAU2")):
+        ours = {"IAE_1": abs(e[0]) * H, "IAE_2": abs(e[1]) * H, "IAU_1": abs(u[0]) * H, "IAU_2": abs(u[1]) * H}
+        for j, col in enumerate(("IAE_1", "IAE_2", "IAU_1", "IAU_2")):
             paper = PAPER[(case, side)][j]
             assert row[col] == f"{ours[col]:.3f}"
             assert row[f"{col}_paper"] == paper
@@ -150,9 +150,9 @@ def test_table1_shows_paper_rows_without_traces_and_mean_reading(tmp_path):
     out = tmp_path / "r"
     assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
     rows = {(r["case"], r["controller"]): r for r in _csv(out / "table1.csv")}
-    assert rows[("1", "Type-2")]["IAE1"] == "0.100"     # the time mean |e| = 0.1
-    assert rows[("1", "Type-2")]["IAU2"] == "4.000"
-    assert rows[("2", "Type-1")]["IAE1"] == "" and rows[("2", "Type-1")]["IAE1_paper"] == "0.22"
+    assert rows[("1", "Type-2")]["IAE_1"] == "0.100"     # the time mean |e| = 0.1
+    assert rows[("1", "Type-2")]["IAU_2"] == "4.000"
+    assert rows[("2", "Type-1")]["IAE_1"] == "" and rows[("2", "Type-1")]["IAE_1_paper"] == "0.22"
     assert "`mean` reading" in (out / "table1.md").read_text()
 
 
@@ -162,7 +162,7 @@ def test_diverged_runs_left_out_of_the_mean_and_counted(tmp_path):
     out = tmp_path / "r"
     assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
     row = next(r for r in _csv(out / "table1.csv") if r["case"] == "1" and r["controller"] == "Type-1")
-    assert (row["runs_ok"], row["runs_total"], row["IAE1"]) == ("1", "2", f"{0.1 * H:.3f}")
+    assert (row["runs_ok"], row["runs_total"], row["IAE_1"]) == ("1", "2", f"{0.1 * H:.3f}")
     assert "1/2 runs diverged" in (out / "REPRODUCTION.md").read_text()
 
 
@@ -174,8 +174,8 @@ def test_table_2x2_has_all_four_cells_per_case(tmp_path):
     assert len(rows) == 12
     for row in rows:
         e, u = values[(int(row["case"][-1]), row["approximator"], row["controller"])]
-        assert row["IAE2"] == f"{abs(e[1]) * H:.3f}"
-        assert row["IAU1"] == f"{abs(u[0]) * H:.3f}"
+        assert row["IAE_2"] == f"{abs(e[1]) * H:.3f}"
+        assert row["IAU_1"] == f"{abs(u[0]) * H:.3f}"
         assert row["RMSE_1"] == f"{abs(e[0]):.3f}"
     md = (out / "table_2x2.md").read_text()
     assert all(f"### case{c}" in md for c in (1, 2, 3))
@@ -240,7 +240,7 @@ def test_fig1_skipped_with_a_note_without_a_backlash_operator(tmp_path, monkeypa
     assert result["figures"] == [] and not (out / "fig01_hysteresis.png").exists()
     assert "Fig. 1 not drawn" in (out / "REPRODUCTION.md").read_text()
     rows = _csv(out / "table_2x2.csv")  # a non-paper case still gets its 2x2 rows
-    assert [(r["case"], r["approximator"], r["controller"], r["IAE1"]) for r in rows if r["runs_ok"]] == \
+    assert [(r["case"], r["approximator"], r["controller"], r["IAE_1"]) for r in rows if r["runs_ok"]] == \
         [("other", "it2", "baseline", f"{0.1 * H:.3f}")]
 
 
@@ -286,25 +286,6 @@ def test_unreadable_file_is_a_one_line_error(tmp_path, capsys):
     (tmp_path / "x" / "traces.h5").write_bytes(b"not hdf5")
     assert cli.main([str(tmp_path / "x"), "--out", str(tmp_path / "r")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
-
-
-def test_h5py_fallback_reader_agrees_with_it2exp_traces(tmp_path):
-    from it2exp import report
-    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                        e=[0.1, 0.2], u=[3.0, 4.0], seeds=(3, 1))
-    with h5py.File(path, "a") as f:  # a half-written run must be ignored by both readers
-        g = f.create_group("runs/seed_000009")
-        g.create_dataset("t", data=np.zeros(3))
-        g.attrs["seed"] = 9
-        g.attrs["status"] = "ok"
-    via_module = report.load_cell(path)
-    fallback_meta, fallback_runs = report._read_traces_h5(path)
-    assert sorted(fallback_runs) == ["seed_000001", "seed_000003"] == sorted(r.run_id for r in via_module.runs)
-    assert fallback_meta["config"] == via_module.config
-    assert fallback_meta["output_names"] == via_module.meta["output_names"] == ["q1", "q2"]
-    for r in via_module.runs:
-        np.testing.assert_allclose(fallback_runs[r.run_id]["y"], r.y)
-        np.testing.assert_allclose(fallback_runs[r.run_id]["attrs"]["IAE"], r.attrs["IAE"])
 
 
 def test_stored_iae_that_disagrees_with_the_trace_is_noted(tmp_path):

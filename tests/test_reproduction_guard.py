@@ -200,10 +200,10 @@ def test_classification_and_spread_of_a_fake_reproduction(tmp_path):
     stable, erratic, diverging = reps[STABLE_CELL], reps[ERRATIC_CELL], reps[DIVERGING_CELL]
     assert (stable.klass, erratic.klass, diverging.klass) == ("stable", "erratic", "erratic")
     # IAE1 of the stable cell: 2.425 (1 + 1e-7 k), k = 0..4: (max - min) / median = 4e-7 / (1 + 2e-7)
-    assert stable.metrics["IAE1"]["spread"] == pytest.approx(4e-7 / (1 + 2e-7), rel=1e-6)
-    assert stable.metrics["IAU1"]["spread"] == 0.0
-    assert erratic.metrics["IAE1"]["spread"] == pytest.approx((50 - 10) / 30)
-    assert (erratic.metrics["IAE1"]["p5"], erratic.metrics["IAE1"]["p95"]) == pytest.approx((12.0, 48.0))
+    assert stable.metrics["IAE_1"]["spread"] == pytest.approx(4e-7 / (1 + 2e-7), rel=1e-6)
+    assert stable.metrics["IAU_1"]["spread"] == 0.0
+    assert erratic.metrics["IAE_1"]["spread"] == pytest.approx((50 - 10) / 30)
+    assert (erratic.metrics["IAE_1"]["p5"], erratic.metrics["IAE_1"]["p95"]) == pytest.approx((12.0, 48.0))
     assert (diverging.diverged, diverging.runs, diverging.diverged_share) == (2, 8, 0.25)
     # the threshold decides: above the stable cell's spread, the erratic cell is still erratic
     reps = replicas_mod.classify_all(collect([tmp_path / "r"]), threshold=1e-7)
@@ -219,7 +219,7 @@ def test_guard_passes_on_the_same_replicas_and_on_an_erratic_median_inside_its_b
 
 def test_guard_fails_when_a_stable_median_moves_beyond_its_tolerance(tmp_path):
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
-    tol = stable_tolerance(committed[STABLE_CELL]["metrics"]["IAE1"]["spread"])
+    tol = stable_tolerance(committed[STABLE_CELL]["metrics"]["IAE_1"]["spread"])
     assert tol == pytest.approx(STABLE_FACTOR * 4e-7 / (1 + 2e-7) + 1e-6, rel=1e-3)  # 7 digits printed
     moved = replicas_of(fake_reproduce(tmp_path / "b", stable_scale=1.001))  # 0.1 %, every metric
     found = violations(moved, committed)
@@ -237,7 +237,7 @@ def test_guard_fails_on_an_erratic_median_outside_its_band(tmp_path):
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
     fresh = replicas_of(fake_reproduce(tmp_path / "b", erratic_shift=20.0))  # median 50 > p95 48
     found = violations(fresh, committed)
-    assert len(found) == 1 and found[0].startswith("case1/type1/baseline IAE1: fresh median 50 outside")
+    assert len(found) == 1 and found[0].startswith("case1/type1/baseline IAE_1: fresh median 50 outside")
 
 
 def test_an_erratic_cell_with_few_ok_replicas_is_guarded_by_its_divergence_share_only(tmp_path):
@@ -281,14 +281,14 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert cli.main([str(tmp_path / "r"), "--out", str(out), "--no-figures"]) == 0
     rows = {(r["case"], r["controller"]): r for r in _csv(out / "table1.csv")}
     t2, t1 = rows[("1", "Type-2")], rows[("1", "Type-1")]
-    assert (t2["class"], t2["IAE1"], t2["IAE1_p5"], t2["IAU2"]) == ("stable", "2.425", "", "39.848")
+    assert (t2["class"], t2["IAE_1"], t2["IAE_1_p5"], t2["IAU_2"]) == ("stable", "2.425", "", "39.848")
     # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
-    assert (t1["class"], t1["IAE1"], t1["IAE1_p5"], t1["IAE1_p95"]) == ("erratic", "30", "12", "48")
+    assert (t1["class"], t1["IAE_1"], t1["IAE_1_p5"], t1["IAE_1_p95"]) == ("erratic", "30", "12", "48")
     # IAE2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
     # a unit 0.1 of 50.0 is 0.5 of the ratio)
-    assert (t1["IAE2"], t1["IAE2_p5"], t1["IAE2_p95"], t1["IAE2_ratio"]) == ("50.0", "48.2", "51.8", "263")
+    assert (t1["IAE_2"], t1["IAE_2_p5"], t1["IAE_2_p95"], t1["IAE_2_ratio"]) == ("50.0", "48.2", "51.8", "263")
     # IAU1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
-    assert (t1["IAU1"], t1["IAU1_p5"], t1["IAU1_p95"]) == ("559", "541", "577")
+    assert (t1["IAU_1"], t1["IAU_1_p5"], t1["IAU_1_p95"]) == ("559", "541", "577")
     md = (out / "table1.md").read_text()
     assert "| 30† [12, 48] |" in md and "erratic †" in md and "2.425 |" in md
     assert "30$^\\dagger$ [12, 48]" in (out / "table1.tex").read_text()
@@ -296,8 +296,8 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert two[("case2", "it2", "baseline")]["diverged_share"] == "0.25"
     assert two[("case2", "it2", "baseline")]["class"] == "erratic"
     replicas = {(r["case"], r["approximator"], r["controller"]): r for r in _csv(out / "replicas.csv")}
-    assert replicas[ERRATIC_CELL]["IAE1_median"] == "30" and replicas[ERRATIC_CELL]["class"] == "erratic"
-    assert replicas[STABLE_CELL]["IAU1_median"] == "128.2740000"  # identical replicas: 10 significant digits
+    assert replicas[ERRATIC_CELL]["IAE_1_median"] == "30" and replicas[ERRATIC_CELL]["class"] == "erratic"
+    assert replicas[STABLE_CELL]["IAU_1_median"] == "128.2740000"  # identical replicas: 10 significant digits
     text = (out / "REPRODUCTION.md").read_text()
     assert "## Which numbers are exact: replicas" in text and "**Exact** (1 stable cells)" in text
 

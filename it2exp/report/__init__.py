@@ -14,7 +14,6 @@ Modules: `figures` (Figs. 1, 6-14), `table1` (Table 1 and the 2x2 tables), `clai
 from __future__ import annotations
 
 import os
-import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,20 +21,13 @@ from typing import Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
 
-TRACES_NAME = "traces.h5"
-
-#: The two cells the paper compares, keyed by the label used in figures and tables.
-PAIR = {
-    "type-1": ("type1", "baseline"),
-    "type-2": ("it2", "iait2f"),
-}
-SIDES = ("type-1", "type-2")
-APPROXIMATORS = ("it2", "type1")
-CONTROLLERS = ("iait2f", "baseline")
-
 
 class ReportError(RuntimeError):
     """A problem with the report's inputs; the CLI prints it as one line and exits non-zero."""
+
+
+from .cells import APPROXIMATORS, CONTROLLERS, PAIR, SIDES, case_number, side_of  # noqa: E402,F401
+
 
 
 # --------------------------------------------------------------------------- reading
@@ -43,72 +35,23 @@ _DATASETS = ("t", "y", "y_ref", "u", "u_applied")
 _META_LISTS = ("output_names", "output_units", "input_names", "input_units", "state_names", "state_units")
 
 
-def _attr_str(value) -> str:
-    if isinstance(value, bytes):
-        return value.decode("utf-8")
-    if isinstance(value, np.ndarray) and value.shape == ():
-        return _attr_str(value[()])
-    return str(value)
-
-
 def _attr_list(value) -> List[str]:
     if value is None:
         return []
     if isinstance(value, (str, bytes)):
-        return [_attr_str(value)]
-    return [_attr_str(v) for v in np.asarray(value).ravel().tolist()]
+        return [str(value)]
+    return [str(v) for v in np.asarray(value).ravel().tolist()]
 
 
-def _read_traces_h5(path) -> Tuple[dict, Dict[str, dict]]:
-    """Read one `traces.h5` with h5py (stand-in until `it2exp.traces.read_traces` exists).
-
-    Returns (meta, runs): meta holds the parsed `config` dict and the root name/unit
-    attributes; runs maps run_id -> {dataset name: array, ..., "attrs": {name: value}}.
-    """
-    import h5py
-    import yaml
-
-    datasets = _DATASETS
-    with h5py.File(path, "r") as f:
-        if "config" not in f.attrs:
-            raise ReportError(f"{path}: no root attribute 'config'")
-        meta = {"config": yaml.safe_load(_attr_str(f.attrs["config"])) or {}}
-        for key in _META_LISTS:
-            meta[key] = _attr_list(f.attrs.get(key))
-        runs = {}
-        group = f.get("runs")
-        if group is None:
-            raise ReportError(f"{path}: no group /runs")
-        # it2exp.traces writes complete=True last; once a file uses the marker, a run without it
-        # is half-written and skipped (a file without any marker is read whole)
-        marked = any("complete" in group[r].attrs for r in group)
-        for run_id in group:
-            g = group[run_id]
-            if marked and not bool(g.attrs.get("complete", False)):
-                continue
-            run = {name: np.asarray(g[name][()], dtype=float) for name in datasets if name in g}
-            attrs = {}
-            for k, v in g.attrs.items():
-                if isinstance(v, (bytes, str)):
-                    attrs[k] = _attr_str(v)
-                else:
-                    arr = np.asarray(v)
-                    attrs[k] = arr.astype(float) if arr.dtype.kind in "fiub" and arr.ndim else (
-                        arr.item() if arr.ndim == 0 else arr)
-            run["attrs"] = attrs
-            runs[str(run_id)] = run
-    return meta, runs
-
-
-def _read_traces_module(path) -> Tuple[dict, Dict[str, dict]]:
-    """Read with `it2exp.traces.read_traces` (complete runs only) into the report's shape."""
+def read_traces(path) -> Tuple[dict, Dict[str, dict]]:
+    """One trace file in the shape `Cell` holds: `it2exp.traces.read_traces` (complete runs only)."""
     import yaml
     from it2exp import traces
 
     raw_meta, raw_runs = traces.read_traces(path, datasets=list(_DATASETS))
     if "config" not in raw_meta:
         raise ReportError(f"{path}: no root attribute 'config'")
-    meta = {"config": yaml.safe_load(_attr_str(raw_meta["config"])) or {}}
+    meta = {"config": yaml.safe_load(str(raw_meta["config"])) or {}}
     for key in _META_LISTS:
         meta[key] = _attr_list(raw_meta.get(key))
     runs = {}
@@ -118,15 +61,6 @@ def _read_traces_module(path) -> Tuple[dict, Dict[str, dict]]:
                         "diverged_time": raw.get("diverged_time"), **raw.get("metrics", {})}
         runs[str(run_id)] = run
     return meta, runs
-
-
-def read_traces(path) -> Tuple[dict, Dict[str, dict]]:
-    """The one place the report reads a trace file: `it2exp.traces` when importable, else h5py."""
-    try:
-        import it2exp.traces  # noqa: F401
-    except ImportError:
-        return _read_traces_h5(path)
-    return _read_traces_module(path)
 
 
 # --------------------------------------------------------------------------- model
@@ -182,9 +116,6 @@ def cfg_get(cfg: dict, dotted: str, default=None):
     return node
 
 
-_CASE_RE = re.compile(r"case[\s_-]*(\d+)", re.IGNORECASE)
-
-
 @dataclass
 class Cell:
     """One trace file: one (case, approximator, controller) cell with its runs."""
@@ -200,8 +131,7 @@ class Cell:
     @property
     def case(self) -> Optional[int]:
         """The paper's case number when the config name says `case<N>`, else None."""
-        m = _CASE_RE.search(self.case_name)
-        return int(m.group(1)) if m else None
+        return case_number(self.case_name)
 
     @property
     def approximator(self) -> str:
@@ -217,10 +147,7 @@ class Cell:
 
     @property
     def side(self) -> Optional[str]:
-        for label, pair in PAIR.items():
-            if pair == (self.approximator, self.controller):
-                return label
-        return None
+        return side_of(self.approximator, self.controller)
 
     @property
     def horizon(self) -> float:
@@ -284,7 +211,7 @@ class Cell:
 
 def _to_run(run_id: str, data: dict) -> Run:
     attrs = data.get("attrs", {})
-    status = _attr_str(attrs.get("status", "ok")).strip().lower()
+    status = str(attrs.get("status", "ok")).strip().lower()
     try:
         seed = int(attrs.get("seed", 0))
     except (TypeError, ValueError):
@@ -309,18 +236,6 @@ def load_cell(path) -> Cell:
         raise ReportError(f"{path}: a run lacks dataset {exc}") from None
     run_list.sort(key=lambda r: (r.seed, r.run_id))
     return Cell(path=Path(path), config=meta.get("config") or {}, meta=meta, runs=run_list)
-
-
-def find_traces(paths: Iterable) -> List[Path]:
-    """Every `traces.h5` at or below the given paths (files are taken as given), sorted."""
-    found = set()
-    for p in paths:
-        p = Path(p)
-        if p.is_file():
-            found.add(p)
-        elif p.is_dir():
-            found.update(q for q in p.rglob(TRACES_NAME) if q.is_file())
-    return sorted(found)
 
 
 @dataclass
@@ -356,27 +271,13 @@ class Collection:
 
 def collect(paths: Iterable) -> Collection:
     """Load every `traces.h5` under `paths`; raise ReportError if none, or if two files are one cell."""
-    from it2exp.traces import CorruptRun, damaged_runs
+    from .frame import runs
 
-    paths = list(paths)
-    missing = [str(p) for p in paths if not Path(p).exists()]
-    if missing:
-        raise ReportError(f"{', '.join(missing)}: {'does' if len(missing) == 1 else 'do'} not exist")
-    files = find_traces(paths)
-    if not files:
-        shown = ", ".join(str(p) for p in paths) or "(no path given)"
-        raise ReportError(f"no {TRACES_NAME} found under {shown}")
+    # the runs frame checks what every page needs (paths, readable files, intact datasets)
+    files = [Path(p) for p in runs(paths, check_datasets=True)["path"].unique()]
     coll = Collection()
     for f in files:
-        try:
-            cell = load_cell(f)
-            damaged = damaged_runs(f)  # the datasets the report does not read are checked too
-            if damaged:
-                raise CorruptRun(next(iter(damaged.values())))
-        except CorruptRun as exc:
-            raise ReportError(f"{exc}; the file is damaged: rerun it2exp-run into {f.parent} to redo the run") from None
-        except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
-            raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
+        cell = load_cell(f)
         other = coll.cells.get(cell.key)
         if other is not None:
             raise ReportError(

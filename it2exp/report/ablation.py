@@ -17,22 +17,19 @@ scenario). The report never simulates.
 """
 from __future__ import annotations
 
-import argparse
-import io
 import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get, find_traces
+from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get
+from .frame import find_traces
 from ..config import flatten
-from .markdown import md_table
+from .render import md_table, png as _png, shown as _shown, sig as g
 
-PROG = "it2exp-report ablation"
 DEFAULT_ROOT = "experiments/ablations"
 DEFAULT_OUT = "reports/ablations"
 METRICS = ("IAE_1", "IAE_2", "IAU_1", "IAU_2")
@@ -44,7 +41,6 @@ STYLE = {("type1", "baseline"): dict(color="tab:blue", linestyle="-.", marker="s
 LABEL = {("type1", "baseline"): "type1+baseline (type-1 [24])", ("it2", "iait2f"): "it2+iait2f (IT2 IAIT2F)",
          ("type1", "iait2f"): "type1+iait2f", ("it2", "baseline"): "it2+baseline"}
 IGNORED = ("name", "seeds", "n_jobs", "batch_size", "overwrite")
-PNG_DPI = 120
 
 
 def _identity(v):
@@ -189,12 +185,6 @@ def _cells(points: List[Point]) -> List[Tuple[str, str]]:
 
 
 # --------------------------------------------------------------------------- text and figure
-def g(x, digits: int = 4) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    return f"{float(x):.{digits}g}"
-
-
 def _mark(spec: Ablation, s) -> str:
     marks = []
     if spec.paper is not None and s == spec.paper:
@@ -258,19 +248,6 @@ def figure(spec: Ablation, points: List[Point]):
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.suptitle(f"Ablation: {spec.title} ({spec.case}; paper's setting dashed, our default dotted)", fontsize=10)
     return fig
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=PNG_DPI, metadata={"Software": None})
-    return buf.getvalue()
-
-
-def _shown(p: Path) -> str:
-    try:
-        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
-    except ValueError:
-        return p.as_posix()
 
 
 def page(spec: Ablation, points: List[Point], cfg: dict, sweep_dir) -> str:
@@ -355,10 +332,10 @@ def index(results: Sequence[dict], missing: Sequence[str]) -> str:
         cells = _cells(points)
 
         def sens(cell):
-            return g(sensitivity(points, cell, "IAE_1"), 3) if cell in cells else "—"
+            return g(sensitivity(points, cell, "IAE_1"), 3) if cell in cells else ""
         body.append([f"[{spec.title}]({spec.name}.md)", f"`{spec.key}`", spec.case,
                      ", ".join(str(s) for s in _settings(spec, points)),
-                     "—" if spec.paper is None else str(spec.paper),
+                     "" if spec.paper is None else str(spec.paper),
                      sens(("it2", "iait2f")), sens(("type1", "baseline")),
                      ", ".join(str(p.setting) for p in sorted(points, key=lambda p: str(p.setting))
                                if p.cell == ("it2", "iait2f") and p.n_ok < p.n_runs) or "none",
@@ -371,36 +348,13 @@ def index(results: Sequence[dict], missing: Sequence[str]) -> str:
     return "\n".join(parts) + "\n"
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("name", nargs="?", help=f"one of {', '.join(ABLATIONS)}")
-    p.add_argument("--all", action="store_true", help="every ablation whose sweep exists, and the index")
-    p.add_argument("--dir", help="the sweep directory (default experiments/ablations/NAME)")
-    p.add_argument("--root", default=DEFAULT_ROOT, help="where --all looks for the sweeps")
-    p.add_argument("--out", default=DEFAULT_OUT)
-    p.add_argument("--no-figures", action="store_true")
-    args = p.parse_args(argv)
-    if bool(args.name) == bool(args.all):
-        p.error("give one ablation NAME or --all")
-    try:
-        if args.name:
-            r = write_page(args.name, args.dir, args.out, not args.no_figures)
-            print(f"{PROG}: {args.name}: {len(r['points'])} points -> {r['page']}")
-            return 0
-        results, missing = [], []
-        for name in ABLATIONS:
-            if find_traces([Path(args.root) / name]):
-                results.append(write_page(name, Path(args.root) / name, args.out, not args.no_figures))
-            else:
-                missing.append(name)
-        atomic_write_text(Path(args.out) / "README.md", index(results, missing))
-        print(f"{PROG}: {len(results)} pages" + (f", not run: {', '.join(missing)}" if missing else "")
-              + f" -> {args.out}")
-        return 0
-    except ReportError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+def write_all(root=DEFAULT_ROOT, out_dir=DEFAULT_OUT, figures: bool = True) -> dict:
+    """The page of every ablation whose sweep exists below `root`, and the index README.md."""
+    results, missing = [], []
+    for name in ABLATIONS:
+        if find_traces([Path(root) / name]):
+            results.append(write_page(name, Path(root) / name, out_dir, figures))
+        else:
+            missing.append(name)
+    atomic_write_text(Path(out_dir) / "README.md", index(results, missing))
+    return {"results": results, "missing": missing}

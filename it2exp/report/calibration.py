@@ -24,11 +24,8 @@ others re-optimised (a profile). With --experiments it writes the best settings 
 """
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
-import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -36,16 +33,16 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .. import stats
-from . import ReportError, atomic_write_text, cfg_get, find_traces, paper_values
-from .markdown import md_table
+from . import ReportError, atomic_write_text, cfg_get, paper_values
+from .cells import PAIR as SIDES, case_number
+from .frame import find_traces
+from .render import md_table, shown as _shown, sig as g
 
-PROG = "it2exp-report calibration"
 DEFAULT_INPUT = "experiments/calibration"
 DEFAULT_OUT = "reports/calibration.md"
 HORIZONS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 READINGS = ("integral", "mean")
-SIDES = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}
-COLUMNS = paper_values.COLUMNS  # IAE1, IAE2, IAU1, IAU2
+COLUMNS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
 DEFAULTS = {"spread": 3.0, "sigma_is": "std", "delta": 0.5, "horizon": 20.0, "reading": "integral"}
 SETTINGS = ("spread", "sigma_is", "delta", "horizon", "reading")
 LABELS = {"spread": "centre spread s (7 centres on [−s, s])", "sigma_is": "σ = 2 read as",
@@ -66,7 +63,7 @@ class GridRun:
     sigma_is: str
     delta: Optional[float]  # None on the type-1 side (it has no footprint)
     horizon: float
-    integrals: Dict[float, np.ndarray]  # T -> (IAE1, IAE2, IAU1, IAU2) integrals; inf if diverged before T
+    integrals: Dict[float, np.ndarray]  # T -> (IAE_1, IAE_2, IAU_1, IAU_2) integrals; inf if diverged before T
     path: Path
     centres: Tuple[float, ...]
 
@@ -88,13 +85,12 @@ def load(paths: Sequence, horizons: Sequence[float] = HORIZONS) -> Tuple[List[Gr
         except (OSError, KeyError, ValueError) as exc:
             raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
         cfg = yaml.safe_load(str(meta.get("config", ""))) or {}
-        m = re.search(r"case[\s_-]*(\d+)", str(cfg.get("name", "")))
+        case = case_number(cfg.get("name", ""))
         cell = (cfg_get(cfg, "approximator.kind"), cfg_get(cfg, "controller.kind"))
         side = next((s for s, pair in SIDES.items() if pair == cell), None)
-        if m is None or side is None or not stored:
+        if case is None or side is None or not stored:
             notes.append(f"`{f}` skipped (not a case of the paper's pair)")
             continue
-        case = int(m.group(1))
         run = stored[min(stored)]  # the lowest seed: the runs carry no randomness
         d = run["datasets"]
         t, y, y_ref, u = (np.asarray(d[k], dtype=float) for k in ("t", "y", "y_ref", "u"))
@@ -209,14 +205,6 @@ def identifiability(profile: List[Tuple[object, float, float]], column: int = 1)
 
 
 # --------------------------------------------------------------------------- page
-def g(x, digits=4) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    if isinstance(x, float) and math.isinf(x):
-        return "∞"
-    return f"{float(x):.{digits}g}"
-
-
 def _marks(is_best: bool, is_default: bool) -> str:
     marks = [m for m, on in (("best", is_best), ("default", is_default)) if on]
     return f" ({', '.join(marks)})" if marks else ""
@@ -356,13 +344,6 @@ def experiment_files(b: dict, runs: List[GridRun]) -> Dict[str, str]:
     return files
 
 
-def _shown(p: Path) -> str:
-    try:
-        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
-    except ValueError:
-        return p.as_posix()
-
-
 def write(paths: Sequence, out, experiments: Optional[str] = None, horizons: Sequence[float] = HORIZONS,
           defaults: Optional[dict] = None) -> dict:
     runs, notes = load(paths, horizons)
@@ -379,27 +360,3 @@ def write(paths: Sequence, out, experiments: Optional[str] = None, horizons: Seq
             atomic_write_text(Path(experiments) / name, text)
             written.append(Path(experiments) / name)
     return {"runs": runs, "rows": rows, "best": b, "page": Path(out), "experiments": written}
-
-
-def main(argv: Optional[List[str]] = None) -> int:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("paths", nargs="*", metavar="DIR", help=f"the grid sweep (default {DEFAULT_INPUT})")
-    p.add_argument("--out", default=DEFAULT_OUT)
-    p.add_argument("--experiments", help="write calibrated_case{1,2,3}.yaml into this directory")
-    p.add_argument("--horizons", default=",".join(f"{h:g}" for h in HORIZONS),
-                   help="horizons T to evaluate, comma-separated (default %(default)s)")
-    args = p.parse_args(argv)
-    try:
-        horizons = tuple(float(h) for h in args.horizons.split(","))
-        r = write(args.paths or [DEFAULT_INPUT], args.out, args.experiments, horizons)
-    except ReportError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    b = r["best"]
-    print(f"{PROG}: {len(r['runs'])} runs, {len(r['rows'])} combinations; best residual {b['residual']:.4g} "
-          f"({_settings_text(b)}) -> {r['page']}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -46,7 +46,8 @@ import numpy as np
 
 from . import Collection, atomic_write_text
 from . import paper_values
-from .markdown import md_table
+from .cells import metric_column
+from .render import md_table
 
 # ---- thresholds (fixed from the wording; see module docstring)
 SIMILAR = 1.5
@@ -168,7 +169,7 @@ class PaperSource:
     def _row(self, case, side, kind):
         if case not in paper_values.TABLE1:
             raise NotAvailable(f"the paper has no case {case}")
-        return np.array([paper_values.value(case, side, f"{kind}{i + 1}") for i in range(self.m)], float)
+        return np.array([paper_values.value(case, side, metric_column(kind, i + 1)) for i in range(self.m)], float)
 
     def iae(self, case, side):
         return self._row(case, side, "IAE")
@@ -351,7 +352,7 @@ def _orderings(S) -> Result:
                 if b[i] < a[i]:
                     n_ok += 1
                 else:
-                    failed.append(f"case {case} {kind}{i + 1}")
+                    failed.append(f"case {case} {metric_column(kind, i + 1)}")
     return Result(_count_verdict(n_ok, n), {"type-2 < type-1": f"{n_ok}/{n}",
                                             "failed": ", ".join(failed) or "none"})
 
@@ -377,7 +378,7 @@ def _magnitude(kind: str):
             for side in (T1, T2):
                 vals = S.iae(case, side) if kind == "IAE" else S.iau(case, side)
                 for i in range(min(len(vals), 2)):
-                    p = paper_values.value(case, side, f"{kind}{i + 1}")
+                    p = paper_values.value(case, side, metric_column(kind, i + 1))
                     r = float(_div(vals[i], p))
                     n += 1
                     f = max(r, 1.0 / r) if r > 0 and math.isfinite(r) else math.inf
@@ -385,7 +386,7 @@ def _magnitude(kind: str):
                     if f <= MAGNITUDE:
                         within += 1
                     else:
-                        outside.append(f"case {case} {side} {kind}{i + 1}: x{r:.3g}")
+                        outside.append(f"case {case} {side} {metric_column(kind, i + 1)}: x{r:.3g}")
         return Result(_count_verdict(within, n), {"within factor 2": f"{within}/{n}",
                                                   "largest factor": worst,
                                                   "outside": "; ".join(outside) or "none"})
@@ -475,7 +476,7 @@ CLAIMS: List[Claim] = [
           {"MUCH_LESS": MUCH_LESS}, _much_less_effort_case3),
     Claim("t1-orderings", "5.4",
           "Table 1 Quantitative comparisons of proposed IAT2F controller with the type-1 method of [24]",
-          "the row ordering of Table 1: type-2 < type-1 in each of the 12 entries (3 cases x IAE1, IAE2, IAU1, IAU2); reproduced if "
+          "the row ordering of Table 1: type-2 < type-1 in each of the 12 entries (3 cases x IAE_1, IAE_2, IAU_1, IAU_2); reproduced if "
           "12/12, partly if >= 50 % (6/12)",
           {"PARTLY_FRACTION": PARTLY_FRACTION}, _orderings),
     Claim("effort-every-case", "5.1-5.4",
@@ -570,7 +571,7 @@ def claims_markdown(results: List[dict]) -> str:
     counts = {v: sum(1 for r in results if r["verdict"] == v) for v in VERDICTS}
     summary = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
     rows = [[r["id"], r["section"], f"\"{r['statement']}\"", r["test"], f"**{r['verdict']}**",
-             r["statistic"] or "—", _numbers_text(r["numbers"], r["note"]),
+             r["statistic"], _numbers_text(r["numbers"], r["note"]),
              r["paper_verdict"] + (f" ({_numbers_text(r['paper_numbers'], r['paper_note'])})"
                                    if r["paper_numbers"] or r["paper_note"] else "")]
             for r in results]

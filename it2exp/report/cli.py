@@ -56,17 +56,46 @@ def _record_written(out: Path, before: dict) -> None:
     atomic_write_text(out / MANIFEST, "".join(f"{name}\n" for name in sorted(names)))
 
 
+SUBCOMMANDS = ("reproduce", "montecarlo", "ablation", "calibration", "guard")
+
+
 def _parser() -> argparse.ArgumentParser:
+    """The one parser: a subcommand per page, `reproduce` when none is named."""
+    from . import ablation, calibration, montecarlo
+
+    shared = argparse.ArgumentParser(add_help=False)
+    shared.add_argument("--no-figures", action="store_true", help="write the tables and text only")
     p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
+    sub = p.add_subparsers(dest="command", metavar="{" + ",".join(SUBCOMMANDS) + "}")
+    r = sub.add_parser("reproduce", parents=[shared], help="the paper's Section 5 (the default)")
+    r.add_argument("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
                    help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}")
-    p.add_argument("--out", default="reports", help="output directory (default: reports/)")
-    p.add_argument("--errata", default="reports/ERRATA.md",
+    r.add_argument("--out", default="reports", help="output directory (default: reports/)")
+    r.add_argument("--errata", default="reports/ERRATA.md",
                    help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)")
-    p.add_argument("--no-figures", action="store_true", help="write tables and claims only")
-    p.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
+    r.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
                    help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
                         f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
+    m = sub.add_parser("montecarlo", parents=[shared], help="the Monte Carlo page")
+    m.add_argument("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {montecarlo.DEFAULT_INPUT})")
+    m.add_argument("--out", default=montecarlo.DEFAULT_OUT, help=f"output directory (default {montecarlo.DEFAULT_OUT})")
+    a = sub.add_parser("ablation", parents=[shared], help="an ablation page, or --all of them")
+    a.add_argument("name", nargs="?", help=f"one of {', '.join(ablation.ABLATIONS)}")
+    a.add_argument("--all", action="store_true", help="every ablation whose sweep exists, and the index")
+    a.add_argument("--dir", help="the sweep directory (default experiments/ablations/NAME)")
+    a.add_argument("--root", default=ablation.DEFAULT_ROOT, help="where --all looks for the sweeps")
+    a.add_argument("--out", default=ablation.DEFAULT_OUT)
+    c = sub.add_parser("calibration", help="the calibration page")
+    c.add_argument("paths", nargs="*", metavar="DIR", help=f"the grid sweep (default {calibration.DEFAULT_INPUT})")
+    c.add_argument("--out", default=calibration.DEFAULT_OUT)
+    c.add_argument("--experiments", help="write calibrated_case{1,2,3}.yaml into this directory")
+    c.add_argument("--horizons", default=",".join(f"{h:g}" for h in calibration.HORIZONS),
+                   help="horizons T to evaluate, comma-separated (default %(default)s)")
+    g = sub.add_parser("guard", help="fresh replicas against the committed ones")
+    g.add_argument("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas")
+    g.add_argument("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv")
+    g.add_argument("--claims", default="reports/claims.json",
+                   help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")
     return p
 
 
@@ -161,32 +190,82 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
             "reproduction": out / "REPRODUCTION.md", "notes": notes}
 
 
-# `it2exp-report <page> ...`: the pages of the studies beyond the paper (their own options).
-PAGES = {"montecarlo": "montecarlo", "ablation": "ablation", "calibration": "calibration", "guard": "guard"}
+def _reproduce(args) -> str:
+    result = run(args.paths or [DEFAULT_INPUT], args.out, args.errata, figures=not args.no_figures,
+                 stable_threshold=args.stable_threshold)
+    verdicts = [r["verdict"] for r in result["claims"]["results"]]
+    return (f"{len(result['collection'].cells)} cells, {len(result['figures'])} figures, "
+            f"{len(verdicts)} claims ({sum(v == 'reproduced' for v in verdicts)} reproduced) -> {args.out}")
+
+
+def _montecarlo(args) -> str:
+    from . import montecarlo
+
+    r = montecarlo.write_report(args.paths or [montecarlo.DEFAULT_INPUT], args.out, figures=not args.no_figures)
+    return f"{r['cells']} cells, {len(r['paired'])} paired comparisons -> {r['out']}"
+
+
+def _ablation(args) -> str:
+    from . import ablation
+
+    if args.name:
+        r = ablation.write_page(args.name, args.dir, args.out, not args.no_figures)
+        return f"{args.name}: {len(r['points'])} points -> {r['page']}"
+    r = ablation.write_all(args.root, args.out, not args.no_figures)
+    return (f"{len(r['results'])} pages" + (f", not run: {', '.join(r['missing'])}" if r["missing"] else "")
+            + f" -> {args.out}")
+
+
+def _calibration(args) -> str:
+    from . import calibration
+
+    try:
+        horizons = tuple(float(h) for h in args.horizons.split(","))
+    except ValueError:
+        raise ReportError(f"--horizons: not a comma-separated list of numbers: {args.horizons!r}") from None
+    r = calibration.write(args.paths or [calibration.DEFAULT_INPUT], args.out, args.experiments, horizons)
+    b = r["best"]
+    return (f"{len(r['runs'])} runs, {len(r['rows'])} combinations; best residual {b['residual']:.4g} "
+            f"({calibration._settings_text(b)}) -> {r['page']}")
+
+
+def _guard(args):
+    from . import guard
+
+    found, n_cells = guard.check(args.paths, args.committed, args.claims)
+    for line in found:
+        print(line)
+    return (f"{n_cells} cells against {args.committed}: "
+            + (f"{len(found)} violations" if found else "all within their committed bands")), 1 if found else 0
+
+
+COMMANDS = {"reproduce": _reproduce, "montecarlo": _montecarlo, "ablation": _ablation,
+            "calibration": _calibration, "guard": _guard}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in PAGES:
-        import importlib
-        return importlib.import_module(f"{__package__}.{PAGES[argv[0]]}").main(argv[1:])
-    args = _parser().parse_args(argv)
-    paths = args.paths or [DEFAULT_INPUT]
+    """`it2exp-report [SUBCOMMAND] ...`: one line on stdout, or one error line on stderr and 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in SUBCOMMANDS + ("-h", "--help"):
+        argv = ["reproduce"] + argv  # the paper's pages need no subcommand
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command == "ablation" and bool(args.name) == bool(args.all):
+        parser.error("ablation: give one ablation NAME or --all")
+    prog = PROG if args.command == "reproduce" else f"{PROG} {args.command}"
     try:
-        result = run(paths, args.out, args.errata, figures=not args.no_figures,
-                     stable_threshold=args.stable_threshold)
+        said = COMMANDS[args.command](args)
     except ReportError as exc:
-        print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except OSError as exc:  # writing the outputs (a full disk, a directory made read-only meanwhile)
-        print(f"{PROG}: error: --out {args.out}: {exc.strerror or exc}"
-              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        where = f"--out {args.out}: " if hasattr(args, "out") else ""
+        print(f"{prog}: error: {where}{exc.strerror or exc}{f' ({exc.filename})' if exc.filename else ''}",
+              file=sys.stderr)
         return 2
-    coll = result["collection"]
-    verdicts = [r["verdict"] for r in result["claims"]["results"]]
-    print(f"{PROG}: {len(coll.cells)} cells, {len(result['figures'])} figures, "
-          f"{len(verdicts)} claims ({sum(v == 'reproduced' for v in verdicts)} reproduced) -> {args.out}")
-    return 0
+    text, code = said if isinstance(said, tuple) else (said, 0)
+    print(f"{prog}: {text}")
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,20 +23,18 @@ compares the fresh claim verdicts with the committed ones: exit 0 if all hold, 1
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Tuple
 
 from scipy.stats import binomtest
 
-from . import ReportError, collect
+from . import ReportError, collect, paper_values
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
-METRICS = ("IAE1", "IAE2", "IAU1", "IAU2")
+METRICS = paper_values.COLUMNS
 STABLE_FACTOR = 2.0
 DIVERGED_CONFIDENCE = 0.99
 MIN_OK_FOR_BAND = 16  # ok replicas on each side for an erratic cell's medians to be guarded
@@ -119,30 +117,18 @@ def claim_changes(fresh: List[dict], committed: List[dict]) -> list[str]:
             for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
 
 
-PROG = "it2exp-report guard"
-
-
-def main(argv: Optional[List[str]] = None) -> int:
+def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], int]:
+    """(violations, cells checked) of the fresh replicas below `paths` against the committed
+    replicas.csv and, unless `claims_json` is empty, the committed claim verdicts."""
     from . import claims as claims_mod
 
-    p = argparse.ArgumentParser(prog=PROG, description="Check fresh replicas against the committed ones.")
-    p.add_argument("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas")
-    p.add_argument("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv")
-    p.add_argument("--claims", default="reports/claims.json",
-                   help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")
-    args = p.parse_args(argv)
     try:
-        committed = load_committed(args.committed)
-        coll = collect(args.paths)
-        found = violations(classify_all(coll), committed)
-        if args.claims:
-            committed_claims = json.loads(Path(args.claims).read_text(encoding="utf-8"))
-            found += claim_changes(claims_mod.evaluate(coll), committed_claims)
-    except (ReportError, OSError, KeyError, ValueError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    for line in found:
-        print(line)
-    print(f"{PROG}: {len(coll.cells)} cells against {args.committed}: "
-          + (f"{len(found)} violations" if found else "all within their committed bands"))
-    return 1 if found else 0
+        committed = load_committed(committed_csv)
+        committed_claims = json.loads(Path(claims_json).read_text(encoding="utf-8")) if claims_json else None
+    except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
+        raise ReportError(f"{exc}") from None
+    coll = collect(paths)
+    found = violations(classify_all(coll), committed)
+    if committed_claims is not None:
+        found += claim_changes(claims_mod.evaluate(coll), committed_claims)
+    return found, len(coll.cells)

@@ -1,49 +1,9 @@
-"""Small text-table writers (no tabulate/jinja2 dependency) and the REPRODUCTION.md generator."""
+"""The REPRODUCTION.md generator."""
 from __future__ import annotations
 
-import csv
-import io
 import os
 from pathlib import Path
-from typing import Iterable, List, Optional, Sequence
-
-MISSING_MD = "—"
-MISSING_TEX = "--"
-
-
-def _md_cell(value) -> str:
-    text = "" if value is None else str(value)
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def md_table(headers: Sequence[str], rows: Iterable[Sequence], align: Optional[Sequence[str]] = None) -> str:
-    """A GitHub-flavoured Markdown table. `align` per column: 'l' | 'r' | 'c'."""
-    headers = [_md_cell(h) for h in headers]
-    rows = [[_md_cell(c) for c in row] for row in rows]
-    align = list(align or ["l"] * len(headers))
-    rule = {"l": ":---", "r": "---:", "c": ":---:"}
-    lines = ["| " + " | ".join(headers) + " |",
-             "| " + " | ".join(rule[a] for a in align) + " |"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines) + "\n"
-
-
-def csv_text(headers: Sequence[str], rows: Iterable[Sequence]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(headers)
-    for row in rows:
-        w.writerow(["" if c is None else c for c in row])
-    return buf.getvalue()
-
-
-_TEX_ESCAPES = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
-
-
-def tex_escape(text: str) -> str:
-    return "".join(_TEX_ESCAPES.get(ch, ch) for ch in str(text))
-
+from typing import List, Optional
 
 # --------------------------------------------------------------------------- REPRODUCTION.md
 def _rel(target, start) -> str:

@@ -1,12 +1,9 @@
 """Monte Carlo report: per-cell statistics and paired comparisons over seeds.
 
-    it2exp-report montecarlo [DIR ...] [--out reports/montecarlo]
-    python -m it2exp.report.montecarlo measure --log DIR/resources.json --count DIR -- CMD ...
-
-`report` (the default) reads every `traces.h5` below DIR (default experiments/montecarlo,
-what `make montecarlo` writes), groups them into cells (case, approximator, controller)
-from the config stored in each file -- several files of one cell (seed batches of a
-cluster sweep) are merged when they hold the same config -- and writes into --out:
+`it2exp-report montecarlo [DIR ...] [--out reports/montecarlo]` reads every `traces.h5` below
+DIR (default experiments/montecarlo, what `make montecarlo` writes) into the runs frame
+(`frame.runs`): several files of one cell (seed batches of a cluster sweep) are one cell when
+they hold the same config. It writes into --out:
 
   README.md     the page: setup, resources, the paired comparisons, the per-cell table
   summary.csv   per cell and metric: n, diverged, mean, std, 95 % bootstrap CI of the mean
@@ -20,210 +17,108 @@ parameters and x(0) whatever the cell): the paper pair, type-1 [24] (type1 + bas
 vs IT2 (it2 + iait2f), and each factor alone: the approximator at a fixed controller and
 the controller at a fixed approximator. Lower IAE/IAU is better, so "b wins" means b < a.
 
-`measure` runs a command (the sweep) and appends its wall time and peak memory to a JSON
-log, which the page shows. It does not simulate anything itself. The report never
-simulates either; statistics come from `it2exp.stats` (deterministic: fixed RNG seed).
+The page shows the wall time and peak memory that `benchmarks/measure.py` logged for the
+sweep in DIR/resources.json. The report never simulates; statistics come from
+`it2exp.stats` (deterministic: fixed RNG seed).
 """
 from __future__ import annotations
 
-import argparse
-import io
 import json
-import math
-import os
-import re
-import subprocess
-import sys
-import time
-from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import List, Sequence
 
 import numpy as np
+import pandas as pd
 
 from .. import stats
-from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get, find_traces
-from .markdown import csv_text, md_table
+from . import atomic_write_bytes, atomic_write_text, cfg_get
+from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
+from .frame import CELL, config_of, one_config_per_cell, runs
+from .render import MISSING, csv_text, interval, md_table, pct, png, shown, sig as g
 
-PROG = "it2exp-report montecarlo"
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
 RESOURCES = "resources.json"
-CELLS = (("type1", "baseline"), ("type1", "iait2f"), ("it2", "baseline"), ("it2", "iait2f"))
-CELL_LABEL = {("type1", "baseline"): "type1+baseline (type-1 [24])", ("type1", "iait2f"): "type1+iait2f",
-              ("it2", "baseline"): "it2+baseline", ("it2", "iait2f"): "it2+iait2f (IT2 IAIT2F)"}
 # (id, title, a, b): the difference is b - a; b "wins" a seed when its metric is lower.
 COMPARISONS = (
-    ("paper_pair", "type-1 [24] -> IT2 IAIT2F (the paper's comparison)", ("type1", "baseline"), ("it2", "iait2f")),
-    ("approximator@iait2f", "approximator type1 -> it2, controller iait2f", ("type1", "iait2f"), ("it2", "iait2f")),
-    ("approximator@baseline", "approximator type1 -> it2, controller baseline", ("type1", "baseline"), ("it2", "baseline")),
-    ("controller@it2", "controller baseline -> iait2f, approximator it2", ("it2", "baseline"), ("it2", "iait2f")),
-    ("controller@type1", "controller baseline -> iait2f, approximator type1", ("type1", "baseline"), ("type1", "iait2f")),
+    ("paper_pair", "type-1 [24] -> IT2 IAIT2F (the paper's comparison)", TYPE1, TYPE2),
+    ("approximator@iait2f", "approximator type1 -> it2, controller iait2f", ("type1", "iait2f"), TYPE2),
+    ("approximator@baseline", "approximator type1 -> it2, controller baseline", TYPE1, ("it2", "baseline")),
+    ("controller@it2", "controller baseline -> iait2f, approximator it2", ("it2", "baseline"), TYPE2),
+    ("controller@type1", "controller baseline -> iait2f, approximator type1", TYPE1, ("type1", "iait2f")),
 )
-_CASE_RE = re.compile(r"case[\s_-]*(\d+)", re.IGNORECASE)
-PNG_DPI = 120
 
 
-# --------------------------------------------------------------------------- loading
-@dataclass
-class MCCell:
-    """The runs of one (case, approximator, controller) cell, from one or more trace files."""
-
-    case_name: str
-    approximator: str
-    controller: str
-    config: dict
-    config_hash: str
-    files: List[Path] = field(default_factory=list)
-    seeds: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=int))
-    status: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=object))
-    metrics: Dict[str, np.ndarray] = field(default_factory=dict)  # name -> (n_runs,), NaN if diverged
-
-    @property
-    def key(self) -> Tuple[str, str, str]:
-        return (self.case_name, self.approximator, self.controller)
-
-    @property
-    def case(self) -> Optional[int]:
-        m = _CASE_RE.search(self.case_name)
-        return int(m.group(1)) if m else None
-
-    @property
-    def n_diverged(self) -> int:
-        return int(np.sum(self.status != "ok"))
-
-    def values(self, metric: str, seeds: Sequence[int]) -> np.ndarray:
-        """The metric at the given seeds (NaN where the seed is missing or diverged)."""
-        lookup = dict(zip(self.seeds.tolist(), self.metrics[metric].tolist()))
-        return np.array([lookup.get(int(s), math.nan) for s in seeds], dtype=float)
+# --------------------------------------------------------------------------- the frame
+def load(paths: Sequence) -> pd.DataFrame:
+    """The runs of the study below `paths`, IAE_i/IAU_i NaN where a run diverged."""
+    frame = one_config_per_cell(runs(paths))
+    frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
+    return frame
 
 
-def _read(path: Path) -> Tuple[dict, str, List[dict]]:
-    import yaml
-
-    from .. import traces
-
-    meta, runs = traces.read_traces(path, datasets=False)
-    if "config" not in meta:
-        raise ReportError(f"{path}: no root attribute 'config'")
-    return yaml.safe_load(str(meta["config"])) or {}, str(meta.get("config_hash", "")), list(runs.values())
+def _cases(frame: pd.DataFrame) -> List[str]:
+    """Case names, paper cases first in numeric order, then the others alphabetically."""
+    names = frame["case"].unique().tolist()
+    return sorted(names, key=lambda n: (case_number(n) is None, case_number(n) or 0, n))
 
 
-def _metric_columns(runs: List[dict]) -> Dict[str, int]:
-    """IAE_1.., IAU_1..: the per-output integral metrics, from the first run's attributes."""
-    for run in runs:
-        out = {}
-        for name in ("IAE", "IAU"):
-            v = np.atleast_1d(np.asarray(run["metrics"].get(name, []), dtype=float))
-            for i in range(v.size):
-                out[f"{name}_{i + 1}"] = i
-        if out:
-            return out
-    return {}
+def _metrics(frame: pd.DataFrame) -> List[str]:
+    """IAE_1.., IAU_1..: the per-output integral metrics present."""
+    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
+    return sorted(cols, key=lambda c: (split_metric_column(c)[0] != "IAE", split_metric_column(c)[1]))
 
 
-def load(paths: Sequence) -> Dict[Tuple[str, str, str], MCCell]:
-    """Every cell below `paths`; files of one cell are merged (same config hash required)."""
-    files = find_traces(paths)
-    if not files:
-        raise ReportError(f"no traces.h5 found under {', '.join(map(str, paths)) or '(no path given)'}")
-    cells: Dict[Tuple[str, str, str], MCCell] = {}
-    for f in files:
-        try:
-            config, digest, runs = _read(f)
-        except (OSError, KeyError, ValueError) as exc:
-            raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
-        key = (str(cfg_get(config, "name", "default")), str(cfg_get(config, "approximator.kind", "?")),
-               str(cfg_get(config, "controller.kind", "?")))
-        cell = cells.get(key)
-        if cell is None:
-            cell = cells[key] = MCCell(*key, config=config, config_hash=digest)
-        elif cell.config_hash != digest:
-            raise ReportError(f"{f} and {cell.files[0]} are both cell {'/'.join(key)} but hold different "
-                              "configs; pass directories of one study")
-        cols = _metric_columns(runs)
-        seeds = np.array([int(r["seed"]) for r in runs], dtype=int)
-        clash = set(seeds.tolist()) & set(cell.seeds.tolist())
-        if clash:
-            raise ReportError(f"{f}: seeds {sorted(clash)[:5]} of cell {'/'.join(key)} are also in {cell.files[0]}")
-        status = np.array([str(r["status"]) for r in runs], dtype=object)
-        cell.files.append(f)
-        cell.seeds = np.concatenate([cell.seeds, seeds])
-        cell.status = np.concatenate([cell.status, status])
-        for name, i in cols.items():
-            base = name.split("_")[0]
-            vals = np.array([float(np.atleast_1d(r["metrics"][base])[i]) if r["status"] == "ok" else math.nan
-                             for r in runs])
-            cell.metrics[name] = np.concatenate([cell.metrics.get(name, np.empty(0)), vals])
-    for cell in cells.values():
-        order = np.argsort(cell.seeds, kind="stable")
-        cell.seeds, cell.status = cell.seeds[order], cell.status[order]
-        cell.metrics = {k: v[order] for k, v in cell.metrics.items()}
-    return cells
+def _cell(frame: pd.DataFrame, case: str, cell) -> pd.DataFrame:
+    """One cell's runs indexed by seed (empty if the cell is absent)."""
+    rows = frame[(frame["case"] == case) & (frame["approximator"] == cell[0]) & (frame["controller"] == cell[1])]
+    return rows.set_index("seed")
 
 
-def _cases(cells) -> List[str]:
-    names = {c.case_name: c.case for c in cells.values()}
-    return sorted(names, key=lambda n: (names[n] is None, names[n] or 0, n))
-
-
-def _metrics(cells) -> List[str]:
-    names = set()
-    for c in cells.values():
-        names |= set(c.metrics)
-    return sorted(names, key=lambda n: (n.split("_")[0] != "IAE", int(n.split("_")[1])))
+def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
+    """(a, b) indexed by their common seeds, or None when a cell is absent."""
+    a, b = _cell(frame, case, a_key), _cell(frame, case, b_key)
+    if a.empty or b.empty:
+        return None
+    common = a.index.intersection(b.index).sort_values()
+    return a.loc[common], b.loc[common]
 
 
 # --------------------------------------------------------------------------- statistics
-def summary_rows(cells, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B, seed=stats.DEFAULT_SEED) -> List[dict]:
+def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
+                 seed=stats.DEFAULT_SEED) -> List[dict]:
     rows = []
-    for case in _cases(cells):
+    for case in _cases(frame):
         for ak in CELLS:
-            cell = cells.get((case, *ak))
-            if cell is None:
+            cell = _cell(frame, case, ak)
+            if cell.empty:
                 continue
-            for metric in _metrics(cells):
-                d = stats.describe(cell.metrics.get(metric, np.empty(0)), level, B, seed)
+            for metric in _metrics(frame):
+                d = stats.describe(cell[metric].to_numpy(), level, B, seed)
                 rows.append({"case": case, "approximator": ak[0], "controller": ak[1], "metric": metric,
-                             "runs": int(cell.seeds.size), "diverged": cell.n_diverged, **d})
+                             "runs": len(cell), "diverged": int((cell["status"] != "ok").sum()), **d})
     return rows
 
 
-def paired_rows(cells, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B, seed=stats.DEFAULT_SEED) -> List[dict]:
+def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
+                seed=stats.DEFAULT_SEED) -> List[dict]:
     rows = []
-    for case in _cases(cells):
+    for case in _cases(frame):
         for cid, title, a_key, b_key in COMPARISONS:
-            a, b = cells.get((case, *a_key)), cells.get((case, *b_key))
-            if a is None or b is None:
+            pair = _pairs(frame, case, a_key, b_key)
+            if pair is None:
                 continue
-            common = sorted(set(a.seeds.tolist()) & set(b.seeds.tolist()))
-            for metric in _metrics(cells):
-                if metric not in a.metrics or metric not in b.metrics:
-                    continue
-                p = stats.paired(a.values(metric, common), b.values(metric, common), level, B, seed)
-                rows.append({"case": case, "comparison": cid, "title": title, "a": "+".join(a_key),
-                             "b": "+".join(b_key), "metric": metric, "seeds_common": len(common), **p})
+            a, b = pair
+            for metric in _metrics(frame):
+                p = stats.paired(a[metric].to_numpy(), b[metric].to_numpy(), level, B, seed)
+                rows.append({"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key),
+                             "b": cell_name(*b_key), "metric": metric, "seeds_common": len(a), **p})
     return rows
 
 
 # --------------------------------------------------------------------------- text
-def g(x, digits: int = 4) -> str:
-    """Fixed significant digits ('' for NaN/None)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return ""
-    x = float(x)
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.{digits}g}"
-
-
-def pct(x) -> str:
-    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
-
-
 def _ci(lo, hi, digits=4) -> str:
-    return f"[{g(lo, digits)}, {g(hi, digits)}]"
+    return interval(lo, hi, g, digits)
 
 
 SUMMARY_FIELDS = ("case", "approximator", "controller", "metric", "runs", "diverged", "n", "n_missing",
@@ -235,10 +130,8 @@ PAIRED_FIELDS = ("case", "comparison", "a", "b", "metric", "seeds_common", "n", 
 
 
 def _csv(rows: List[dict], fields: Sequence[str]) -> str:
-    def cell(v):
-        if isinstance(v, float):
-            return "" if math.isnan(v) else repr(round(v, 10))
-        return v
+    def cell(v):  # 10 decimals: a CSV that diffs cleanly between regenerations
+        return repr(round(v, 10)) if isinstance(v, float) and not np.isnan(v) else v
     return csv_text(fields, [[cell(r.get(k)) for k in fields] for r in rows])
 
 
@@ -274,14 +167,14 @@ def _summary_table(rows: List[dict], metrics: List[str]) -> str:
                     ["l", "l", "r"] + ["r"] * len(metrics))
 
 
-def _setup_lines(cells) -> List[str]:
-    any_cell = next(iter(cells.values()))
-    c = any_cell.config
-    seeds = sorted(set().union(*[set(x.seeds.tolist()) for x in cells.values()]))
-    per_cell = sorted({x.seeds.size for x in cells.values()})
+
+def _setup_lines(frame: pd.DataFrame) -> List[str]:
+    c = config_of(frame)
+    seeds = sorted(frame["seed"].unique().tolist())
+    per_cell = sorted(set(frame.groupby(CELL).size().tolist()))
     d = cfg_get(c, "disturbance", {}) or {}
     lines = [
-        f"- Cells: {len(cells)} ({', '.join(_cases(cells))} × approximator × controller); "
+        f"- Cells: {frame.groupby(CELL).ngroups} ({', '.join(_cases(frame))} × approximator × controller); "
         f"seeds per cell: {', '.join(map(str, per_cell))} (seeds {seeds[0]}…{seeds[-1]}, the same seeds in every cell).",
         f"- Simulation: horizon {cfg_get(c, 'sim.horizon')} s, dt = {cfg_get(c, 'sim.dt')} s, method "
         f"`{cfg_get(c, 'sim.method')}`, engine `{cfg_get(c, 'sim.engine', 'compiled')}`.",
@@ -308,13 +201,13 @@ def _setup_lines(cells) -> List[str]:
 
 def _range(rows, comparison, case) -> str:
     r = [x["ratio"] for x in rows if x["comparison"] == comparison and x["case"] == case and np.isfinite(x["ratio"])]
-    return f"{g(min(r), 3)}–{g(max(r), 3)}" if r else "—"
+    return f"{g(min(r), 3)}–{g(max(r), 3)}" if r else MISSING
 
 
-def headline_lines(cells, paired: List[dict]) -> List[str]:
+def headline_lines(frame: pd.DataFrame, paired: List[dict]) -> List[str]:
     """One sentence per case: the paper pair, then what each factor alone contributes."""
     lines = []
-    for case in _cases(cells):
+    for case in _cases(frame):
         rows = [r for r in paired if r["case"] == case and r["comparison"] == "paper_pair"]
         if not rows:
             continue
@@ -353,9 +246,9 @@ def _resources_lines(log_path: Path) -> List[str]:
     return lines
 
 
-def page(cells, summary: List[dict], paired: List[dict], sources: Sequence, resources: Path,
+def page(frame: pd.DataFrame, summary: List[dict], paired: List[dict], sources: Sequence, resources: Path,
          figures: Sequence[str]) -> str:
-    metrics = _metrics(cells)
+    metrics = _metrics(frame)
     parts = [
         "# Monte Carlo: cases 1–3 × approximator × controller",
         "",
@@ -364,7 +257,7 @@ def page(cells, summary: List[dict], paired: List[dict], sources: Sequence, reso
         "",
         "## Setup",
         "",
-        *_setup_lines(cells),
+        *_setup_lines(frame),
         "",
         "## Resources",
         "",
@@ -372,7 +265,7 @@ def page(cells, summary: List[dict], paired: List[dict], sources: Sequence, reso
         "",
         "## In short",
         "",
-        *headline_lines(cells, paired),
+        *headline_lines(frame, paired),
         "",
     ]
     for cid, title, a_key, b_key in COMPARISONS:
@@ -397,12 +290,6 @@ def page(cells, summary: List[dict], paired: List[dict], sources: Sequence, reso
 
 
 # --------------------------------------------------------------------------- figures
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=PNG_DPI, metadata={"Software": None})
-    return buf.getvalue()
-
-
 def _plain_log_ticks(ax) -> None:
     from matplotlib.ticker import FuncFormatter, LogLocator
 
@@ -413,22 +300,22 @@ def _plain_log_ticks(ax) -> None:
     ax.tick_params(axis="y", which="both", labelsize=7)
 
 
-def boxes_figure(cells):
+def boxes_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
-    cases, metrics = _cases(cells), _metrics(cells)
+    cases, metrics = _cases(frame), _metrics(frame)
     fig = Figure(figsize=(3.6 * len(cases), 2.4 * len(metrics)), layout="constrained")
     axes = fig.subplots(len(metrics), len(cases), squeeze=False)
-    colors = {("type1", "baseline"): "tab:blue", ("it2", "iait2f"): "tab:red"}
+    colors = {TYPE1: "tab:blue", TYPE2: "tab:red"}
     for j, case in enumerate(cases):
         for i, metric in enumerate(metrics):
             ax = axes[i][j]
             data, labels, cols = [], [], []
             for ak in CELLS:
-                cell = cells.get((case, *ak))
-                if cell is None or metric not in cell.metrics:
+                cell = _cell(frame, case, ak)
+                if cell.empty:
                     continue
-                v = cell.metrics[metric]
+                v = cell[metric].to_numpy()
                 data.append(v[np.isfinite(v)])
                 labels.append(f"{ak[0]}\n{ak[1]}")
                 cols.append(colors.get(ak, "0.6"))
@@ -458,153 +345,52 @@ def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
         ax.set_ylabel(ylabel, **({} if ylabel_size is None else {"fontsize": ylabel_size}))
 
 
-def paired_figure(cells):
+def paired_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
-    cases, metrics = _cases(cells), _metrics(cells)
-    comps = [c for c in COMPARISONS if any(cells.get((k, *c[2])) and cells.get((k, *c[3])) for k in cases)]
+    cases, metrics = _cases(frame), _metrics(frame)
+    comps = [c for c in COMPARISONS if any(_pairs(frame, k, c[2], c[3]) is not None for k in cases)]
     fig = Figure(figsize=(3.6 * len(cases), 2.3 * max(1, len(comps))), layout="constrained")
     axes = fig.subplots(max(1, len(comps)), len(cases), squeeze=False)
     for i, (cid, title, a_key, b_key) in enumerate(comps):
         for j, case in enumerate(cases):
             ax = axes[i][j]
-            a, b = cells.get((case, *a_key)), cells.get((case, *b_key))
-            if a is None or b is None:
+            pair = _pairs(frame, case, a_key, b_key)
+            if pair is None:
                 ax.set_axis_off()
                 continue
-            common = sorted(set(a.seeds.tolist()) & set(b.seeds.tolist()))
+            a, b = pair
             data = []
             for m in metrics:
-                r = b.values(m, common) / a.values(m, common)
+                r = b[m].to_numpy() / a[m].to_numpy()
                 data.append(r[np.isfinite(r) & (r > 0)])
             ax.boxplot(data, tick_labels=metrics, widths=0.6, flierprops=dict(markersize=2))
             ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
             _style_box_axis(ax, all(d.size for d in data), case if i == 0 else None,
-                            f"{'+'.join(b_key)}\n/ {'+'.join(a_key)}" if j == 0 else None, ylabel_size=8)
+                            f"{cell_name(*b_key)}\n/ {cell_name(*a_key)}" if j == 0 else None, ylabel_size=8)
     return fig
 
 
-# --------------------------------------------------------------------------- entry points
-def _shown(p: Path) -> str:
-    try:
-        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
-    except ValueError:
-        return p.as_posix()
-
-
+# --------------------------------------------------------------------------- entry point
 def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
-    cells = load(paths)
+    """Write the Monte Carlo page and its CSVs and figures into `out_dir`; what was written."""
+    frame = load(paths)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = summary_rows(cells)
-    paired = paired_rows(cells)
+    summary = summary_rows(frame)
+    paired = paired_rows(frame)
     atomic_write_text(out / "summary.csv", _csv(summary, SUMMARY_FIELDS))
     atomic_write_text(out / "paired.csv", _csv(paired, PAIRED_FIELDS))
     figs = []
     if figures:
-        atomic_write_bytes(out / "boxes.png", _png(boxes_figure(cells)))
-        atomic_write_bytes(out / "paired.png", _png(paired_figure(cells)))
+        atomic_write_bytes(out / "boxes.png", png(boxes_figure(frame)))
+        atomic_write_bytes(out / "paired.png", png(paired_figure(frame)))
         figs = ["boxes.png", "paired.png"]
     roots = [Path(p) for p in paths]
     resources = next((r / RESOURCES for r in roots if (r / RESOURCES).is_file()), roots[0] / RESOURCES)
-    sources = [f"{'/'.join(c.key)}: " + ", ".join(_shown(f) for f in c.files) + f" ({c.seeds.size} runs)"
-               for c in sorted(cells.values(), key=lambda c: (c.case or 0, c.key))]
-    atomic_write_text(out / "README.md", page(cells, summary, paired, sources, resources, figs))
-    return {"cells": cells, "summary": summary, "paired": paired, "out": out}
-
-
-def _count_runs(root: Optional[str]) -> int:
-    if not root or not Path(root).exists():
-        return 0
-    from .. import traces
-
-    return sum(len(traces.completed_seeds(p)) for p in find_traces([root]))
-
-
-def _tree_rss(proc) -> int:
-    import psutil
-
-    total = 0
-    try:
-        members = [proc] + proc.children(recursive=True)
-    except psutil.Error:
-        return 0
-    for p in members:
-        try:
-            total += p.memory_info().rss
-        except psutil.Error:
-            pass
-    return total
-
-
-def measure(command: Sequence[str], log_path, count: Optional[str] = None, interval: float = 0.25) -> int:
-    """Run `command`; append {wall_s, peak_rss_tree_mib, max_rss_single_mib, ...} to the JSON list at `log_path`."""
-    import resource
-
-    before = _count_runs(count)
-    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    t0 = time.perf_counter()
-    child = subprocess.Popen(list(command))
-    peak = 0
-    try:
-        import psutil
-
-        watched = psutil.Process(child.pid)
-    except Exception:  # psutil missing: only the rusage maximum is available
-        watched = None
-    while child.poll() is None:
-        if watched is not None:
-            peak = max(peak, _tree_rss(watched))
-        time.sleep(interval)
-    wall = time.perf_counter() - t0
-    single = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # KiB -> MiB (Linux)
-    record = {"started": started, "command": " ".join(command), "returncode": child.returncode,
-              "wall_s": round(wall, 2), "peak_rss_tree_mib": round(max(peak / 2**20, single), 1),
-              "max_rss_single_mib": round(single, 1), "interval_s": interval, "cpus": os.cpu_count(),
-              "runs_before": before, "runs_after": _count_runs(count)}
-    log_path = Path(log_path)
-    try:
-        records = json.loads(log_path.read_text()) if log_path.is_file() else []
-    except ValueError:
-        records = []
-    records.append(record)
-    atomic_write_text(log_path, json.dumps(records, indent=1) + "\n")
-    print(f"measure: {wall:.1f} s wall, peak {record['peak_rss_tree_mib']:.0f} MiB (tree), "
-          f"{record['runs_after'] - before} runs simulated -> {log_path}", file=sys.stderr)
-    return child.returncode
-
-
-def main(argv: Optional[List[str]] = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "measure":
-        p = argparse.ArgumentParser(prog=f"{PROG} measure", description=measure.__doc__)
-        p.add_argument("--log", required=True, help="JSON log to append to")
-        p.add_argument("--count", help="directory whose complete runs are counted before and after")
-        p.add_argument("--interval", type=float, default=0.25)
-        p.add_argument("command", nargs=argparse.REMAINDER)
-        args = p.parse_args(argv[1:])
-        cmd = args.command[1:] if args.command[:1] == ["--"] else args.command
-        if not cmd:
-            p.error("no command given (put it after --)")
-        Path(args.log).parent.mkdir(parents=True, exist_ok=True)
-        return measure(cmd, args.log, args.count, args.interval)
-    if argv and argv[0] == "report":
-        argv = argv[1:]
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--no-figures", action="store_true")
-    args = p.parse_args(argv)
-    t0 = time.perf_counter()
-    try:
-        result = write_report(args.paths or [DEFAULT_INPUT], args.out, figures=not args.no_figures)
-    except ReportError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"{PROG}: {len(result['cells'])} cells, {len(result['paired'])} paired comparisons "
-          f"({time.perf_counter() - t0:.1f} s) -> {result['out']}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    cells = frame.assign(n=1).groupby(CELL, sort=False).agg(files=("path", "unique"), n=("n", "sum"))
+    order = sorted(cells.index, key=lambda k: (case_number(k[0]) or 0, k))
+    sources = [f"{'/'.join(k)}: " + ", ".join(shown(f) for f in cells.loc[k, "files"]) + f" ({cells.loc[k, 'n']} runs)"
+               for k in order]
+    atomic_write_text(out / "README.md", page(frame, summary, paired, sources, resources, figs))
+    return {"frame": frame, "cells": len(cells), "summary": summary, "paired": paired, "out": out}

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Dict, Tuple
 
-COLUMNS: Tuple[str, ...] = ("IAE1", "IAE2", "IAU1", "IAU2")
+from .cells import table_columns
+
+COLUMNS: Tuple[str, ...] = tuple(table_columns(2))
 
 #: case -> side -> printed strings in COLUMNS order
 TABLE1_PRINTED: Dict[int, Dict[str, Tuple[str, ...]]] = {

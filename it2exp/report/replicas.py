@@ -25,7 +25,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import Cell, Collection, ReportError, atomic_write_text, cfg_get
-from .markdown import MISSING_MD, csv_text, md_table
+from .cells import metric_column, table_columns as metric_columns
+from .render import MISSING, csv_text, md_table
 
 STABLE_THRESHOLD = 1e-3
 STABLE, ERRATIC, SINGLE = "stable", "erratic", "single"
@@ -33,10 +34,6 @@ BAND = (5.0, 95.0)  # percentiles of the band printed for erratic cells
 # significant digits written to replicas.csv: those the spread supports, within these bounds
 MIN_DIGITS, MAX_DIGITS = 2, 10
 STATS = ("median", "p5", "p95", "min", "max")
-
-
-def metric_columns(m: int) -> List[str]:
-    return [f"IAE{i + 1}" for i in range(m)] + [f"IAU{i + 1}" for i in range(m)]
 
 
 def relative_spread(values: np.ndarray) -> float:
@@ -88,7 +85,7 @@ def classify(cell: Cell, threshold: float = STABLE_THRESHOLD) -> Replicas:
     for kind in ("IAE", "IAU"):
         samples = cell.table_metric_runs(kind)  # (ok runs, m)
         for i in range(cell.m):
-            metrics[f"{kind}{i + 1}"] = summary(samples[:, i])
+            metrics[metric_column(kind, i + 1)] = summary(samples[:, i])
     if cell.n_diverged or any(not metrics[c]["spread"] < threshold for c in cols):
         klass = ERRATIC
     elif len(cell.runs) < 2:
@@ -182,13 +179,13 @@ def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int)
     for r in reps:
         by_kind = {k: [s["spread"] for c, s in r.metrics.items() if c.startswith(k)] for k in ("IAE", "IAU")}
         if r.klass == ERRATIC:
-            alike = MISSING_MD
+            alike = MISSING
         else:
             differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
             alike = "all" if not differ else "all but " + ", ".join(differ)
         body.append([r.key[0], f"`{r.key[1]}`", f"`{r.key[2]}`", f"**{r.klass}**",
-                     _sig(r.spread, 2) or MISSING_MD]
-                    + [", ".join(_sig(v, 2) or MISSING_MD for v in by_kind[k]) for k in ("IAE", "IAU")]
+                     _sig(r.spread, 2)]
+                    + [", ".join(_sig(v, 2) for v in by_kind[k]) for k in ("IAE", "IAU")]
                     + [f"{r.diverged}/{r.runs}", alike])
     text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r", "l"])
     text += (f"\nSpread = (max - min) / |median| of a metric over a cell's ok replicas. **stable**: no "

@@ -25,11 +25,11 @@ import numpy as np
 
 from . import PAIR, SIDES, APPROXIMATORS, CONTROLLERS, Collection, atomic_write_text
 from . import paper_values, replicas as replicas_mod
-from .markdown import MISSING_MD, MISSING_TEX, csv_text, md_table, tex_escape
+from .cells import SIDE_LABEL, metric_column, split_metric_column, table_columns as metric_columns
+from .render import MISSING_TEX, csv_text, fixed, md_table, tex_escape
 
 VALUE_DECIMALS = 3
 RATIO_DECIMALS = 2
-SIDE_LABEL = {"type-1": "Type-1", "type-2": "Type-2"}
 ERRATIC_MARK = "†"
 ERRATIC_MARK_TEX = "$^\\dagger$"
 ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places (erratic cells: to the last "
@@ -40,14 +40,8 @@ ERRATIC_NOTE = (f"{ERRATIC_MARK} erratic cell: its replicas (x(0) moved by ~1e-1
 
 
 def fmt(x: Optional[float], decimals: int = VALUE_DECIMALS) -> str:
-    """Fixed-decimal text (negative decimals: rounded to tens, hundreds, ...); '' for a missing
-    value (None/NaN), 'inf'/'-inf' for infinities."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return ""
-    x = float(x)
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{round(x, decimals) + 0.0:.{max(decimals, 0)}f}"
+    """A measured value at the tables' decimals (`render.fixed`)."""
+    return fixed(x, decimals)
 
 
 def ratio(ours: Optional[float], paper: Optional[float]) -> Optional[float]:
@@ -86,12 +80,10 @@ def _klass(reps: dict, cell) -> Optional[str]:
     return rep.klass if rep is not None else None
 
 
-def metric_columns(m: int) -> List[str]:
-    return [f"IAE{i + 1}" for i in range(m)] + [f"IAU{i + 1}" for i in range(m)]
-
-
 def _split(col: str):
-    return col[:3], int(col[3:]) - 1
+    """(`IAE`, 0) from `IAE_1`: the metric and its 0-based channel."""
+    kind, channel = split_metric_column(col)
+    return kind, channel - 1
 
 
 def _pair_m(coll: Collection) -> int:
@@ -168,12 +160,12 @@ def table1_markdown(rows: List[dict], reading: str = "integral") -> str:
         headers += [f"{col} ours", f"{col} paper", f"{col} ours/paper"]
     body = []
     for r in rows:
-        line = [str(r["case"]), SIDE_LABEL[r["side"]], _runs_text(r["cell"]) or MISSING_MD,
-                _klass_text(r["klass"]) or MISSING_MD]
+        line = [str(r["case"]), SIDE_LABEL[r["side"]], _runs_text(r["cell"]),
+                _klass_text(r["klass"])]
         for col in cols:
             v = r["values"][col]
-            line += [value_text(v) or MISSING_MD, v["paper_printed"] or MISSING_MD,
-                     fmt(v["ratio"], v["ratio_decimals"]) or MISSING_MD]
+            line += [value_text(v), v["paper_printed"],
+                     fmt(v["ratio"], v["ratio_decimals"])]
         body.append(line)
     text = md_table(headers, body, ["l", "l", "r", "l"] + ["r"] * (3 * len(cols)))
     if any(r["klass"] == replicas_mod.ERRATIC for r in rows):
@@ -250,12 +242,12 @@ def _2x2_cols(coll: Collection) -> List[tuple]:
     """(column name, attribute, index or None) for the 2x2 tables."""
     ms = [c.m for c in coll.cells.values() if c.m]
     m = max(ms) if ms else 2
-    cols = [(c, c[:3], int(c[3:]) - 1) for c in metric_columns(m)]
+    cols = [(c, *_split(c)) for c in metric_columns(m)]
     for name in EXTRAS:
         if _extra_width(coll, name, m) == 1:
             cols.append((name, name, None))
         else:
-            cols += [(f"{name}_{i + 1}", name, i) for i in range(m)]
+            cols += [(metric_column(name, i + 1), name, i) for i in range(m)]
     return cols
 
 
@@ -314,9 +306,9 @@ def table_2x2_markdown(coll: Collection, reps: dict) -> str:
             erratic |= klass == replicas_mod.ERRATIC
             vals = _2x2_values(cell, klass, cols)
             body.append([f"`{r['approximator']}`", f"`{r['controller']}`",
-                         SIDE_LABEL.get(r["side"], ""), _runs_text(cell) or MISSING_MD,
-                         _klass_text(klass) or MISSING_MD]
-                        + [value_text(vals[c[0]]) or MISSING_MD for c in cols])
+                         SIDE_LABEL.get(r["side"], ""), _runs_text(cell),
+                         _klass_text(klass)]
+                        + [value_text(vals[c[0]]) for c in cols])
         parts.append(md_table(["approximator", "controller", "paper pair", "runs ok", "replicas"]
                               + [c[0] for c in cols], body, ["l", "l", "l", "r", "l"] + ["r"] * len(cols)))
     if erratic:

@@ -1,0 +1,164 @@
+"""The report's one loader: every run below some paths as one pandas DataFrame.
+
+`runs(paths)` reads the attributes of every `traces.h5` below `paths` (the contract in
+docs/design.md), not the traces themselves, and returns one row per complete run:
+
+  path, run_id, seed, status, diverged_time      where the run is
+  case, approximator, controller                 its cell, from the config stored in the file
+  <dotted config keys>                           those that differ between the loaded files
+  IAE_1, ..., IAU_1, ..., RMSE_1, ...            every stored metric (`metrics_frame`'s columns)
+
+Each file's config and root attributes are in `frame.attrs["files"][path]`. The traces are
+read only by the pages that draw or recompute from them, with `traces_of`.
+"""
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+from typing import Iterable, List, Optional, Sequence
+
+import h5py
+import numpy as np
+import pandas as pd
+import yaml
+
+from .. import traces
+from ..config import flatten
+from . import ReportError
+
+TRACES_NAME = "traces.h5"
+CELL = ["case", "approximator", "controller"]
+#: Config keys that are the cell or never change a run (left out of the varying columns).
+NOT_SETTINGS = ("name", "approximator.kind", "controller.kind") + tuple(traces.HASH_IGNORED_KEYS)
+
+
+def find_traces(paths: Iterable) -> List[Path]:
+    """Every `traces.h5` at or below the given paths (files are taken as given), sorted."""
+    found = set()
+    for p in paths:
+        p = Path(p)
+        if p.is_file():
+            found.add(p)
+        elif p.is_dir():
+            found.update(q for q in p.rglob(TRACES_NAME) if q.is_file())
+    return sorted(found)
+
+
+def _hashable(value):
+    """A config leaf as a groupable value (lists become tuples)."""
+    return tuple(_hashable(v) for v in value) if isinstance(value, list) else value
+
+
+def _read_file(path: Path, check_datasets: bool) -> tuple[dict, pd.DataFrame]:
+    """(root attributes with `config` parsed, metrics frame) of one file; ReportError if unreadable."""
+    try:
+        with h5py.File(path, "r") as h5:
+            meta = traces.read_meta(h5)
+        if "config" not in meta:
+            raise ReportError(f"{path}: no root attribute 'config'")
+        meta["config"] = yaml.safe_load(str(meta["config"])) or {}
+        damaged = traces.damaged_runs(path) if check_datasets else {}
+        if damaged:
+            raise traces.CorruptRun(next(iter(damaged.values())))
+        return meta, traces.metrics_frame(path)
+    except traces.CorruptRun as exc:
+        raise ReportError(f"{exc}; the file is damaged: rerun it2exp-run into {path.parent} to redo the run") from None
+    except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
+        raise ReportError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
+
+
+def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
+    """One row per complete run below `paths` (see the module docstring).
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        Run or sweep directories, or `traces.h5` files.
+    check_datasets : bool
+        Also verify every dataset's checksum (what a page that reads the traces wants to
+        refuse up front, naming the damaged run).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Sorted by cell, the varying config keys and seed; `attrs["files"]` maps each path
+        (str) to its root attributes, `attrs["settings"]` lists the varying config keys.
+
+    Raises
+    ------
+    ReportError
+        A path does not exist, no trace file is found, a file is unreadable or damaged, or
+        two files hold the same run (same cell, settings and seed).
+    """
+    paths = list(paths)
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if missing:
+        raise ReportError(f"{', '.join(missing)}: {'does' if len(missing) == 1 else 'do'} not exist")
+    files = find_traces(paths)
+    if not files:
+        shown = ", ".join(str(p) for p in paths) or "(no path given)"
+        raise ReportError(f"no {TRACES_NAME} found under {shown}")
+    metas, frames, flat = {}, [], {}
+    for f in files:
+        meta, frame = _read_file(f, check_datasets)
+        cfg = meta["config"]
+        metas[str(f)] = meta
+        flat[str(f)] = {k: v for k, v in flatten(cfg, json.dumps).items() if k not in NOT_SETTINGS}
+        frames.append(frame.assign(path=str(f), case=str(cfg.get("name", "default")),
+                                   approximator=str((cfg.get("approximator") or {}).get("kind", "?")),
+                                   controller=str((cfg.get("controller") or {}).get("kind", "?"))))
+    keys = sorted(set().union(*flat.values()))
+    settings = [k for k in keys if len({flat[p].get(k) for p in flat}) > 1]
+    for frame, f in zip(frames, files):
+        cfg_flat = flatten(metas[str(f)]["config"])
+        for k in settings:
+            frame[k] = [_hashable(cfg_flat.get(k))] * len(frame)
+    frame = pd.concat(frames, ignore_index=True)
+    lead = ["path", "run_id", "seed", "status", "diverged_time"] + CELL + settings
+    frame = frame[lead + [c for c in frame.columns if c not in lead]]
+    _refuse_duplicate_runs(frame, settings)
+    frame = frame.sort_values(CELL + ["seed", "path"], kind="stable", ignore_index=True)
+    frame.attrs["files"] = metas
+    frame.attrs["settings"] = settings
+    return frame
+
+
+def _refuse_duplicate_runs(frame: pd.DataFrame, settings: List[str]) -> None:
+    key = CELL + settings + ["seed"]
+    dup = frame[frame.duplicated(key, keep=False)]
+    if len(dup):
+        first = dup.iloc[0]
+        where = sorted(dup[(dup[key] == first[key]).all(axis=1)]["path"].unique())
+        raise ReportError(f"two trace files are the same cell {'/'.join(first[CELL])} (seed {first['seed']}): "
+                          f"{' and '.join(where)}; pass a narrower directory")
+
+
+def config_of(frame: pd.DataFrame, path: Optional[str] = None) -> dict:
+    """The stored config of the file `path` (default: the frame's first run)."""
+    return frame.attrs["files"][frame["path"].iloc[0] if path is None else path]["config"]
+
+
+@functools.lru_cache(maxsize=64)
+def _datasets(path: str, names: tuple) -> dict:
+    _, stored = traces.read_traces(path, datasets=list(names))
+    return {rid: {k: np.asarray(v, dtype=float) for k, v in run["datasets"].items()} for rid, run in stored.items()}
+
+
+def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u")) -> List[dict]:
+    """The datasets `names` of each run in `rows`, in row order (read once per file and cached)."""
+    return [_datasets(path, tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
+
+
+def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
+    """`frame`, refused (ReportError) when the files of one cell hold different configs: a
+    page of one study over several files (seed batches) needs them to be one cell."""
+    settings = frame.attrs["settings"]
+    if settings:
+        mixed = frame.groupby(CELL)[settings].nunique(dropna=False).max(axis=1) > 1
+        if mixed.any():
+            key = mixed[mixed].index[0]
+            files = sorted(frame.loc[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1), "path"].unique())
+            raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(key)} but hold different "
+                              "configs; pass directories of one study")
+    return frame
