@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from it2exp.report import collect
+from it2exp.report.cli import load
 from it2exp.report import claims as C
 
 H, DT = 10.0, 0.1
@@ -64,7 +64,7 @@ def evaluate(tmp_path, cells):
     root = tmp_path / "runs"
     for (case, side), c in cells.items():
         _write(root / f"c{case}{side}" / "traces.h5", case, side, c["e"], c["u"], c["status"])
-    return {r["id"]: r for r in C.evaluate(collect([root]))}
+    return {r["id"]: r for r in C.evaluate(load([root]))}
 
 
 def scale(cells, key, what, factor):
@@ -174,7 +174,7 @@ def test_claims_files_written(tmp_path):
     for (case, side), c in paper_like().items():
         _write(root / f"c{case}{side}" / "traces.h5", case, side, c["e"], c["u"], c["status"])
     out = tmp_path / "r"
-    written = C.write_claims(collect([root]), out)
+    written = C.write_claims(load([root]), out)
     data = json.loads((out / "claims.json").read_text())
     assert [d["id"] for d in data] == [c.id for c in C.CLAIMS]
     assert all(d["verdict"] in C.VERDICTS and d["paper_verdict"] in C.VERDICTS for d in data)

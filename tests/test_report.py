@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
-from it2exp.report import cli, collect, figures
+from it2exp.report import cli, figures
+from it2exp.report.cli import load
+from it2exp.report.frame import cell_runs
 
 H = 2.0   # horizon [s]
 DT = 0.05
@@ -212,7 +214,7 @@ def test_figures_for_other_numbers_of_outputs(tmp_path, m):
         write_traces(tmp_path / "runs" / approx / "traces.h5", name="case1", approximator=approx,
                      controller=ctrl, e=[0.1 * (i + 1) for i in range(m)], u=[1.0 + i for i in range(m)])
     out = tmp_path / "reports"
-    figs = figures.pair_figures(collect([tmp_path / "runs"]), out)
+    figs = figures.pair_figures(load([tmp_path / "runs"]), out)
     assert [f["number"] for f in figs] == [6, 7, 8]
     _assert_written(out, FIG_STEMS[1])
 
@@ -223,9 +225,10 @@ def test_figures_with_one_side_only_and_several_seeds(tmp_path):
     with h5py.File(tmp_path / "a/traces.h5", "a") as f:  # seeds differ, so a range band is drawn
         f["runs/seed_000001/y"][...] += 0.05
     out = tmp_path / "r"
-    coll = collect([tmp_path / "a"])
-    assert figures._envelope(coll.get(2, "it2", "iait2f"), "errors", 0)[2][0] == pytest.approx(0.15)
-    figs = figures.pair_figures(coll, out)
+    frame = load([tmp_path / "a"])
+    side = figures._side(frame, cell_runs(frame, 2, ("it2", "iait2f")))
+    assert figures._envelope(side, "errors", 0)[2][0] == pytest.approx(0.15)
+    figs = figures.pair_figures(frame, out)
     assert [f["number"] for f in figs] == [9, 10, 11]
     _assert_written(out, FIG_STEMS[2])
     assert not (out / "fig06_case1_outputs.png").exists()

@@ -30,7 +30,9 @@ from omegaconf import OmegaConf
 
 from it2exp.compose import compose
 from it2exp.experiment import batch_inputs, describe, design, run_batch
-from it2exp.report import cli, collect, figures
+from it2exp.report import cli, figures
+from it2exp.report.cli import load
+from it2exp.report.frame import cell_runs
 from it2exp.report import claims as claims_mod
 from it2exp.report import replicas as replicas_mod
 from it2exp.report.guard import (DIVERGED_CONFIDENCE, STABLE_FACTOR, load_committed, stable_tolerance,
@@ -89,12 +91,12 @@ def simulate(root: Path, first_seed: int, change=None, cells=CELLS) -> Path:
 
 
 def replicas_of(root):
-    return replicas_mod.classify_all(collect([root]))
+    return replicas_mod.classify_all(load([root]))
 
 
 def committed_from(root, out):
     """What the report commits for the replicas under `root`, read back as the guard reads it."""
-    replicas_mod.write_replicas(collect([root]), out)
+    replicas_mod.write_replicas(load([root]), out)
     return load_committed(out / "replicas.csv")
 
 
@@ -140,7 +142,7 @@ def test_committed_replicas_match_fresh_replicas(fresh_root):
 @pytest.mark.slow
 @committed_only
 def test_committed_claim_verdicts_match_fresh_replicas(fresh_root):
-    fresh = {c["id"]: c["verdict"] for c in claims_mod.evaluate(collect([fresh_root]))}
+    fresh = {c["id"]: c["verdict"] for c in claims_mod.evaluate(load([fresh_root]))}
     committed = {c["id"]: c["verdict"] for c in json.loads((REPORTS / "claims.json").read_text())}
     assert fresh == committed
 
@@ -206,7 +208,7 @@ def test_classification_and_spread_of_a_fake_reproduction(tmp_path):
     assert (erratic.metrics["IAE_1"]["p5"], erratic.metrics["IAE_1"]["p95"]) == pytest.approx((12.0, 48.0))
     assert (diverging.diverged, diverging.runs, diverging.diverged_share) == (2, 8, 0.25)
     # the threshold decides: above the stable cell's spread, the erratic cell is still erratic
-    reps = replicas_mod.classify_all(collect([tmp_path / "r"]), threshold=1e-7)
+    reps = replicas_mod.classify_all(load([tmp_path / "r"]), threshold=1e-7)
     assert reps[STABLE_CELL].klass == "erratic"
 
 
@@ -303,7 +305,7 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
 
 
 def test_claims_state_the_statistic_they_were_decided_on(tmp_path):
-    results = claims_mod.evaluate(collect([fake_reproduce(tmp_path / "r")]))
+    results = claims_mod.evaluate(load([fake_reproduce(tmp_path / "r")]))
     similar = next(r for r in results if r["id"] == "c1-similar")
     assert similar["statistic"] == "median over replicas of IAE (a diverged replica = inf)"
     # case 1: type-1 IAE1 median 30 (replicas 10..50), type-2 2.425 (1 + 1e-7 k), k = 0..4
@@ -339,11 +341,11 @@ def test_the_replicas_perturbation_moves_x0_of_every_seed_by_about_1e12():
 
 
 def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
-    coll = collect([fake_reproduce(tmp_path / "r")])
+    frame = load([fake_reproduce(tmp_path / "r")])
     # the fake run of seed k has e = 0.01 (k + 1): seeds 0..16 give 0.01..0.17 at every t
-    t, med, lo, hi = figures._median_band(coll.get(1, "type1", "baseline"), "errors", 0)
+    t, med, lo, hi = figures._median_band(figures._side(frame, cell_runs(frame, 1, ("type1", "baseline"))), "errors", 0)
     assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.09], [0.018], [0.162]], T.size, axis=1))
-    figs = figures.pair_figures(coll, tmp_path / "out", replicas_of(tmp_path / "r"))
+    figs = figures.pair_figures(frame, tmp_path / "out", replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
     assert all(f["png"].stat().st_size > 1000 for f in figs)
 

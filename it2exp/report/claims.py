@@ -44,9 +44,12 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from . import Collection, atomic_write_text
+import pandas as pd
+
+from . import atomic_write_text
 from . import paper_values
-from .cells import metric_column
+from .cells import PAIR, metric_column
+from .frame import cell_runs, horizon, representative, table_values, traces_of
 from .render import md_table
 
 # ---- thresholds (fixed from the wording; see module docstring)
@@ -75,14 +78,12 @@ class NotAvailable(Exception):
 
 # --------------------------------------------------------------------------- sources
 class OursSource:
-    """Our reproduction: quantities measured on the collected traces."""
+    """Our reproduction: quantities measured on the runs frame (and the traces of its cells)."""
     name = "ours"
     is_paper = False
 
-    def __init__(self, coll: Collection, m: Optional[int] = None):
-        self.coll = coll
-        ms = [c.m for c in coll.cells.values() if c.side is not None and c.m]
-        self.m = m or (max(ms) if ms else 2)
+    def __init__(self, frame: pd.DataFrame):
+        self.frame = frame
         self._used: List[str] = []
 
     def begin(self) -> None:
@@ -96,16 +97,21 @@ class OursSource:
         if what not in self._used:
             self._used.append(what)
 
-    def _cell(self, case: int, side: str):
-        cell = self.coll.side(case, side)
-        if cell is None or not cell.runs:
+    def _cell(self, case: int, side: str) -> pd.DataFrame:
+        rows = cell_runs(self.frame, case, PAIR[side])
+        if rows.empty:
             raise NotAvailable(f"no traces for case {case} {side}")
-        return cell
+        return rows
+
+    def _traces(self, rows: pd.DataFrame) -> list:
+        return traces_of(rows, ("t", "y", "y_ref", "u"))
 
     def _integral(self, case, side, kind):
-        cell = self._cell(case, side)
+        rows = self._cell(case, side)
         self._use(f"median over replicas of {kind} (a diverged replica = inf)")
-        runs = np.vstack([cell.table_metric_runs(kind), np.full((cell.n_diverged, cell.m), np.inf)])
+        diverged = int((rows["status"] != "ok").sum())
+        values = table_values(self.frame, rows, kind)
+        runs = np.vstack([values, np.full((diverged, values.shape[1]), np.inf)])
         return np.median(runs, axis=0)
 
     def iae(self, case: int, side: str) -> np.ndarray:
@@ -116,42 +122,43 @@ class OursSource:
 
     def diverged(self, case: int, side: str) -> int:
         self._use("share of replicas diverged")
-        return self._cell(case, side).n_diverged
+        return int((self._cell(case, side)["status"] != "ok").sum())
 
     def n_runs(self, case: int, side: str) -> int:
-        return len(self._cell(case, side).runs)
+        return len(self._cell(case, side))
 
     def effort(self, case: int, side: str, t0: float, t1: float) -> np.ndarray:
         """Median over runs of integral_{t0}^{t1} |u_i| dt (commanded u, trapezoid rule)."""
-        cell = self._cell(case, side)
+        rows = self._cell(case, side)
         self._use(f"median over replicas of int_{t0:g}^{t1:g} |u| dt")
         vals = []
-        for r in cell.runs:
-            mask = (r.t >= t0 - 1e-9) & (r.t <= t1 + 1e-9)
-            u = np.abs(r.u[mask])
+        for r in self._traces(rows):
+            mask = (r["t"] >= t0 - 1e-9) & (r["t"] <= t1 + 1e-9)
+            u = np.abs(r["u"][mask])
             if mask.sum() < 2 or not np.isfinite(u).all():
-                vals.append(np.full(r.u.shape[1], np.inf))
+                vals.append(np.full(r["u"].shape[1], np.inf))
             else:
-                tt = r.t[mask]
+                tt = r["t"][mask]
                 vals.append(np.sum(0.5 * (u[1:] + u[:-1]) * np.diff(tt)[:, None], axis=0))
         return np.median(vals, axis=0)
 
     def late_error(self, case: int, side: str) -> np.ndarray:
         """Median over runs of max |e_i| over the last LATE_WINDOW s (half the horizon if shorter)."""
-        cell = self._cell(case, side)
+        rows = self._cell(case, side)
         self._use("median over replicas of the late max |e| (a diverged replica = inf)")
-        window = min(LATE_WINDOW, 0.5 * cell.horizon)
+        window = min(LATE_WINDOW, 0.5 * horizon(self.frame, rows))
         vals = []
-        for r in cell.runs:
-            mask = r.t >= r.t[-1] - window - 1e-9
-            e = np.abs(r.e[mask])
-            vals.append(e.max(axis=0) if r.ok and np.isfinite(e).all() else np.full(r.e.shape[1], np.inf))
+        for ok, r in zip(rows["status"] == "ok", self._traces(rows)):
+            mask = r["t"] >= r["t"][-1] - window - 1e-9
+            e = np.abs((r["y"] - r["y_ref"])[mask])
+            vals.append(e.max(axis=0) if ok and np.isfinite(e).all() else np.full(e.shape[1], np.inf))
         return np.median(vals, axis=0)
 
     def ref_amplitude(self, case: int, side: str) -> np.ndarray:
         self._use("max |y_ref| (the same reference in every replica)")
-        rep = self._cell(case, side).representative()
-        return np.nanmax(np.abs(rep.y_ref), axis=0)
+        rows = self._cell(case, side)
+        rep = self._traces(representative(rows))[0]
+        return np.nanmax(np.abs(rep["y_ref"]), axis=0)
 
 
 class PaperSource:
@@ -542,10 +549,10 @@ def _show(x) -> str:
     return str(x)
 
 
-def evaluate(coll: Optional[Collection], claims: Sequence[Claim] = None) -> List[dict]:
-    """Evaluate every claim on our traces and on the paper's own Table 1."""
+def evaluate(frame: Optional[pd.DataFrame], claims: Sequence[Claim] = None) -> List[dict]:
+    """Evaluate every claim on our runs frame and on the paper's own Table 1."""
     claims = CLAIMS if claims is None else claims
-    ours = OursSource(coll) if coll is not None else None
+    ours = OursSource(frame) if frame is not None else None
     paper = PaperSource()
     out = []
     for c in claims:
@@ -587,8 +594,8 @@ def claims_markdown(results: List[dict]) -> str:
     return text
 
 
-def write_claims(coll: Optional[Collection], out_dir) -> Dict[str, Path]:
-    results = evaluate(coll)
+def write_claims(frame: Optional[pd.DataFrame], out_dir) -> Dict[str, Path]:
+    results = evaluate(frame)
     out = Path(out_dir)
     atomic_write_text(out / "claims.json", json.dumps(results, indent=2, ensure_ascii=False) + "\n")
     atomic_write_text(out / "claims.md", claims_markdown(results))

@@ -17,7 +17,13 @@ from typing import List, Optional
 
 import numpy as np
 
-from . import APPROXIMATORS, CONTROLLERS, Collection, ReportError, atomic_write_text, collect, cfg_get
+import pandas as pd
+
+from . import ReportError, atomic_write_text, cfg_get
+from .cells import APPROXIMATORS, CONTROLLERS, cell_name
+from .frame import (case_names, cell_runs, cells, channels, config_of, config_value, metric_values,
+                    one_config_per_cell, runs, traces_of)
+from .render import shown
 from .replicas import STABLE_THRESHOLD, check_threshold
 
 DEFAULT_INPUT = "experiments/reproduce"
@@ -99,59 +105,61 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def consistency_notes(coll: Collection) -> List[str]:
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` as the paper's pages read them: every dataset verified, one
+    config per cell."""
+    return one_config_per_cell(runs(paths, check_datasets=True))
+
+
+def consistency_notes(frame: pd.DataFrame) -> List[str]:
     """Cross-check stored IAE against the trace: which reading (integral or mean) it matches."""
     notes = []
-    for cell in sorted(coll.cells.values(), key=lambda c: (c.case_name, c.approximator, c.controller)):
-        rep = next(iter(cell.ok_runs), None)
-        if rep is None or len(rep.t) < 2:
+    for key in sorted(cells(frame).index):
+        rows = cell_runs(frame, key[0], key[1:])
+        ok = rows[rows["status"] == "ok"].iloc[:1]
+        if ok.empty:
             continue
-        stored = rep.vector_attr("IAE", cell.m)
+        rep = traces_of(ok)[0]
+        if len(rep["t"]) < 2:
+            continue
+        name = "/".join(key)
+        stored = metric_values(ok, "IAE", channels(frame, rows))[0]
         if not np.isfinite(stored).all():
-            notes.append(f"{'/'.join(cell.key)}: run {rep.run_id} has no finite stored IAE")
+            notes.append(f"{name}: run {ok['run_id'].iloc[0]} has no finite stored IAE")
             continue
-        e = np.abs(rep.e)
-        integral = np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(rep.t)[:, None], axis=0)
-        span = rep.t[-1] - rep.t[0]
+        e, t = np.abs(rep["y"] - rep["y_ref"]), rep["t"]
+        integral = np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)[:, None], axis=0)
+        span = t[-1] - t[0]
         readings = {"integral": integral, "mean": integral / span if span > 0 else integral}
-        tol = lambda a, b: np.allclose(a, b, rtol=0.02, atol=1e-9)  # noqa: E731
-        match = [k for k, v in readings.items() if tol(stored, v)]
-        declared = cfg_get(cell.config, "errata.metric")
+        match = [k for k, v in readings.items() if np.allclose(stored, v, rtol=0.02, atol=1e-9)]
+        declared = cfg_get(config_of(frame, ok["path"].iloc[0]), "errata.metric")
         if not match:
-            notes.append(f"{'/'.join(cell.key)}: stored IAE {np.round(stored, 4).tolist()} matches neither "
+            notes.append(f"{name}: stored IAE {np.round(stored, 4).tolist()} matches neither "
                          f"the trapezoid integral of |e| {np.round(integral, 4).tolist()} nor its time mean")
         elif declared is not None and declared not in match:
-            notes.append(f"{'/'.join(cell.key)}: config says errata.metric={declared} but the stored IAE "
+            notes.append(f"{name}: config says errata.metric={declared} but the stored IAE "
                          f"matches the {match[0]} reading of the trace")
     return notes
 
 
-def _grid_notes(coll: Collection) -> List[str]:
-    notes = []
-    metrics = sorted({str(cfg_get(c.config, "errata.metric", "unstated")) for c in coll.cells.values()})
-    notes.append("IAE/IAU reading in the configs (errata item 8, `errata.metric`): " + ", ".join(metrics))
-    for case_name in coll.case_names():
-        missing = [f"{a}+{c}" for a in APPROXIMATORS for c in CONTROLLERS if coll.get(case_name, a, c) is None]
+def _grid_notes(frame: pd.DataFrame) -> List[str]:
+    table = cells(frame)
+    metrics = sorted({str(m) for m in config_value(frame, "errata.metric", "unstated")})
+    notes = ["IAE/IAU reading in the configs (errata item 8, `errata.metric`): " + ", ".join(metrics)]
+    for case_name in case_names(frame):
+        missing = [cell_name(a, c) for a in APPROXIMATORS for c in CONTROLLERS if (case_name, a, c) not in table.index]
         if missing:
             notes.append(f"{case_name}: no traces for " + ", ".join(missing))
-    for cell in sorted(coll.cells.values(), key=lambda c: c.key):
-        if cell.n_diverged:
-            notes.append(f"{'/'.join(cell.key)}: {cell.n_diverged}/{len(cell.runs)} runs diverged")
+    for key, cell in table.sort_index().iterrows():
+        if cell["diverged"]:
+            notes.append(f"{'/'.join(key)}: {cell['diverged']}/{cell['runs']} runs diverged")
     return notes
 
 
-def _sources(coll: Collection) -> List[str]:
+def _sources(frame: pd.DataFrame) -> List[str]:
     """One line per cell: the cell, its trace file (relative to the working directory when below it), runs."""
-    lines = []
-    for cell in sorted(coll.cells.values(), key=lambda c: (c.case is None, c.case or 0, c.case_name,
-                                                           c.approximator, c.controller)):
-        try:
-            shown = cell.path.resolve().relative_to(Path.cwd().resolve()).as_posix()
-        except ValueError:
-            shown = cell.path.as_posix()
-        lines.append(f"{cell.case_name} {cell.approximator}+{cell.controller}: `{shown}` "
-                     f"({len(cell.ok_runs)}/{len(cell.runs)} runs ok)")
-    return lines
+    return [f"{case} {cell_name(a, c)}: `{shown(cell['path'])}` ({cell['ok']}/{cell['runs']} runs ok)"
+            for (case, a, c), cell in cells(frame).iterrows()]
 
 
 def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
@@ -161,32 +169,32 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
     from . import markdown, replicas, table1
 
     threshold = check_threshold(stable_threshold)
-    coll = collect(paths)
+    frame = load(paths)
     out = Path(out_dir)
     check_out_dir(out)
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
-    notes = _grid_notes(coll)
-    reps = replicas.write_replicas(coll, out, threshold, table1.VALUE_DECIMALS)
+    notes = _grid_notes(frame)
+    reps = replicas.write_replicas(frame, out, threshold, table1.VALUE_DECIMALS)
     figs = []
     if figures:
         from . import figures as figures_mod
-        figs = figures_mod.write_figures(coll, out, backlash_fn=backlash_fn, reps=reps["replicas"])
+        figs = figures_mod.write_figures(frame, out, backlash_fn=backlash_fn, reps=reps["replicas"])
         if not any(f["number"] == 1 for f in figs):
             notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
-    tables = table1.write_tables(coll, out, reps["replicas"])
-    cl = claims_mod.write_claims(coll, out)
-    notes += consistency_notes(coll)
+    tables = table1.write_tables(frame, out, reps["replicas"])
+    cl = claims_mod.write_claims(frame, out)
+    notes += consistency_notes(frame)
     text = markdown.reproduction_markdown(
         out_dir=out,
         table1_md=(out / "table1.md").read_text(encoding="utf-8"),
         table_2x2_md=(out / "table_2x2.md").read_text(encoding="utf-8"),
         claims_md=(out / "claims.md").read_text(encoding="utf-8"),
         replicas_md=reps["markdown"], replicas=list(reps["replicas"].values()),
-        figures=figs, sources=_sources(coll),
+        figures=figs, sources=_sources(frame),
         errata_path=errata_path, notes=notes)
     atomic_write_text(out / "REPRODUCTION.md", text)
     _record_written(out, before)
-    return {"collection": coll, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
+    return {"frame": frame, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
             "reproduction": out / "REPRODUCTION.md", "notes": notes}
 
 
@@ -194,7 +202,7 @@ def _reproduce(args) -> str:
     result = run(args.paths or [DEFAULT_INPUT], args.out, args.errata, figures=not args.no_figures,
                  stable_threshold=args.stable_threshold)
     verdicts = [r["verdict"] for r in result["claims"]["results"]]
-    return (f"{len(result['collection'].cells)} cells, {len(result['figures'])} figures, "
+    return (f"{len(cells(result['frame']))} cells, {len(result['figures'])} figures, "
             f"{len(verdicts)} claims ({sum(v == 'reproduced' for v in verdicts)} reproduced) -> {args.out}")
 
 

@@ -23,8 +23,11 @@ from typing import Callable, Dict, List, Optional
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import PAIR, SIDES, Cell, Collection
+import pandas as pd
+
 from . import paper_values
+from .cells import PAIR, SIDES, case_number
+from .frame import case_names, cell_runs, channels, horizon, representative, traces_of
 from .replicas import BAND, ERRATIC, STABLE
 
 STYLE = {
@@ -115,17 +118,35 @@ def fig01_hysteresis(out_dir, backlash_fn: Optional[Callable] = None) -> Optiona
 
 
 # --------------------------------------------------------------------------- Figs. 6-14
-def _series(run, kind: str) -> np.ndarray:
+def _series(run: dict, kind: str) -> np.ndarray:
     if kind == "outputs":
-        return run.y
+        return run["y"]
     if kind == "errors":
-        return run.e
-    return run.u
+        return run["y"] - run["y_ref"]
+    return run["u"]
 
 
-def _envelope(cell: Cell, kind: str, i: int):
-    runs = cell.ok_runs
-    if len(runs) < 2 or any(r.t.shape != runs[0].t.shape for r in runs):
+def _side(frame: pd.DataFrame, rows: pd.DataFrame) -> dict:
+    """What a figure draws of one cell: its ok runs' traces, its representative run, its names,
+    units and horizon."""
+    meta = frame.attrs["files"][rows["path"].iloc[0]]
+    m = channels(frame, rows)
+    ok = rows[rows["status"] == "ok"]
+    rep = representative(rows)
+
+    def padded(key: str, sym: str, fill: bool) -> List[str]:
+        values = [str(v) for v in np.atleast_1d(meta.get(key, []))]
+        return [values[i] if i < len(values) and values[i] else (f"{sym}{i + 1}" if fill else "") for i in range(m)]
+    return {"m": m, "ok": traces_of(ok), "rep": traces_of(rep)[0], "rep_ok": bool((rep["status"] == "ok").all()),
+            "diverged": len(rows) - len(ok), "horizon": horizon(frame, rows),
+            "names": {"output": padded("output_names", "y", True), "input": padded("input_names", "u", True)},
+            "units": {"output": padded("output_units", "", False), "input": padded("input_units", "", False)}}
+
+
+def _envelope(side: dict, kind: str, i: int):
+    """(t, min, max) pointwise over the ok runs, None for fewer than two, other grids or no spread."""
+    runs = side["ok"]
+    if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
         return None
     stack = np.stack([_finite(_series(r, kind)[:, i]) for r in runs])
     if np.isnan(stack).all():
@@ -133,17 +154,17 @@ def _envelope(cell: Cell, kind: str, i: int):
     lo, hi = np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
     if not np.nanmax(hi - lo) > 0:  # identical runs: a band would add nothing but a legend entry
         return None
-    return runs[0].t, lo, hi
+    return runs[0]["t"], lo, hi
 
 
-def _median_band(cell: Cell, kind: str, i: int):
+def _median_band(side: dict, kind: str, i: int):
     """(t, median, p5, p95) pointwise over the ok replicas, or None when fewer than two share a grid."""
-    runs = cell.ok_runs
-    if len(runs) < 2 or any(r.t.shape != runs[0].t.shape for r in runs):
+    runs = side["ok"]
+    if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
         return None
     stack = np.stack([_finite(_series(r, kind)[:, i]) for r in runs])
     lo, hi = np.nanpercentile(stack, BAND, axis=0)
-    return runs[0].t, np.nanmedian(stack, axis=0), lo, hi
+    return runs[0]["t"], np.nanmedian(stack, axis=0), lo, hi
 
 
 def _slug(text: str) -> str:
@@ -159,14 +180,14 @@ def figure_numbers(case: Optional[int]):
     return (first, first + 1, first + 2)
 
 
-def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: str,
+def _pair_figure(cells: Dict[str, dict], kind: str, case: Optional[int], title: str,
                  zoom_first_second: bool, classes: Dict[str, Optional[str]]) -> Figure:
     """m stacked panels over 0..horizon; with `zoom_first_second`, a side panel per row for t in [0, 1]."""
     ref_cell = cells.get("type-2") or cells.get("type-1")
-    m = ref_cell.m
+    m = ref_cell["m"]
     io_kind = "input" if kind == "control" else "output"
-    names, units = ref_cell.names(io_kind), ref_cell.units(io_kind)
-    horizon = max(c.horizon for c in cells.values())
+    names, units = ref_cell["names"][io_kind], ref_cell["units"][io_kind]
+    end = max(c["horizon"] for c in cells.values())
     zoom = zoom_first_second and kind == "control"
     fig = Figure(figsize=(9.5 if zoom else 7.5, 1.0 + 2.3 * m))
     grid = fig.add_gridspec(m, 2 if zoom else 1, width_ratios=[3.2, 1.0] if zoom else None)
@@ -175,8 +196,8 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
     for i, ax in enumerate(axes):
         targets = [ax] + ([zooms[i]] if zoom else [])
         if kind == "outputs":
-            rep = ref_cell.representative()
-            ax.plot(rep.t, _finite(rep.y_ref[:, i]), label="reference", **STYLE["reference"])
+            rep = ref_cell["rep"]
+            ax.plot(rep["t"], _finite(rep["y_ref"][:, i]), label="reference", **STYLE["reference"])
         if kind == "errors":
             ax.axhline(0.0, color="grey", linewidth=0.6)
         for side in SIDES:
@@ -187,27 +208,27 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
             spread = _median_band(cell, kind, i) if classes.get(side) == ERRATIC else None
             if spread is not None:
                 t, med, lo, hi = spread
-                label = (LABEL[side] + f" † erratic: median of {len(cell.ok_runs)} ok replicas"
-                         + (f" ({cell.n_diverged} diverged)" if cell.n_diverged else ""))
+                label = (LABEL[side] + f" † erratic: median of {len(cell['ok'])} ok replicas"
+                         + (f" ({cell['diverged']} diverged)" if cell["diverged"] else ""))
                 for target in targets:
                     target.plot(t, med, label=label, **STYLE[side])
                     target.fill_between(t, lo, hi, color=STYLE[side]["color"], alpha=0.2, linewidth=0,
                                         label=f"{side}: p{BAND[0]:g}-p{BAND[1]:g} band")
                 continue
-            rep = cell.representative()
-            label = LABEL[side] + ("" if rep.ok else " (diverged)")
+            rep = cell["rep"]
+            label = LABEL[side] + ("" if cell["rep_ok"] else " (diverged)")
             for target in targets:
-                target.plot(rep.t, _finite(_series(rep, kind)[:, i]), label=label, **STYLE[side])
+                target.plot(rep["t"], _finite(_series(rep, kind)[:, i]), label=label, **STYLE[side])
                 env = None if classes.get(side) == STABLE else _envelope(cell, kind, i)
                 if env is not None:
                     target.fill_between(env[0], env[1], env[2], color=STYLE[side]["color"], alpha=0.15,
-                                        linewidth=0, label=f"{side}: range over {len(cell.ok_runs)} runs")
+                                        linewidth=0, label=f"{side}: range over {len(cell['ok'])} runs")
         if kind == "errors":
             ylabel = _label(f"e{i + 1} = {names[i]} - ref", units[i])
         else:
             ylabel = _label(names[i], units[i])
         ax.set_ylabel(ylabel)
-        ax.set_xlim(0.0, horizon)
+        ax.set_xlim(0.0, end)
         for target in targets:
             target.grid(True, alpha=0.3)
         if i == m - 1:
@@ -228,15 +249,15 @@ def _pair_figure(cells: Dict[str, Cell], kind: str, case: Optional[int], title: 
     return fig
 
 
-def _zoom_first_second(ax, cells: Dict[str, Cell], i: int, first: bool) -> None:
+def _zoom_first_second(ax, cells: Dict[str, dict], i: int, first: bool) -> None:
     """Limit a side panel to t in [0, 1] with the y range of the data there."""
     lo, hi = np.inf, -np.inf
     for side in SIDES:
         cell = cells.get(side)
         if cell is None:
             continue
-        for r in cell.ok_runs or [cell.representative()]:
-            u = _finite(r.u[r.t <= 1.0 + 1e-9, i])
+        for r in cell["ok"] or [cell["rep"]]:
+            u = _finite(r["u"][r["t"] <= 1.0 + 1e-9, i])
             if np.isfinite(u).any():
                 lo, hi = min(lo, np.nanmin(u)), max(hi, np.nanmax(u))
     ax.set_xlim(0.0, 1.0)
@@ -248,24 +269,26 @@ def _zoom_first_second(ax, cells: Dict[str, Cell], i: int, first: bool) -> None:
     ax.tick_params(labelsize=7)
 
 
-def pair_figures(coll: Collection, out_dir, reps: Optional[dict] = None) -> List[dict]:
+def pair_figures(frame: pd.DataFrame, out_dir, reps: Optional[dict] = None) -> List[dict]:
     """Figs. 6-8, 9-11, 12-14 (and the same for any other case found): type-1 vs type-2.
     `reps`: the cells' `replicas.Replicas` by cell key (none: every cell drawn as stable)."""
     out = Path(out_dir)
     written = []
-    for case_name in coll.case_names():
-        cells = {side: coll.get(case_name, *PAIR[side]) for side in SIDES}
-        cells = {s: c for s, c in cells.items() if c is not None and c.runs}
-        if not cells:
+    for case_name in case_names(frame):
+        rows = {side: cell_runs(frame, case_name, PAIR[side]) for side in SIDES}
+        rows = {s: r for s, r in rows.items() if not r.empty}
+        if not rows:
             continue
-        case = next(iter(cells.values())).case
-        classes = {s: reps[c.key].klass if reps and c.key in reps else None for s, c in cells.items()}
+        cells = {s: _side(frame, r) for s, r in rows.items()}
+        case = case_number(case_name)
+        classes = {s: reps[(case_name, *PAIR[s])].klass if reps and (case_name, *PAIR[s]) in reps else None
+                   for s in cells}
         numbers = figure_numbers(case)
         for k, kind in enumerate(KINDS):
             ref = cells.get("type-2") or cells.get("type-1")
             io_kind = "input" if kind == "control" else "output"
-            names = ref.names(io_kind)
-            syms = ", ".join(f"e{j + 1}" for j in range(ref.m)) if kind == "errors" else ", ".join(names)
+            names = ref["names"][io_kind]
+            syms = ", ".join(f"e{j + 1}" for j in range(ref["m"])) if kind == "errors" else ", ".join(names)
             caption = CAPTION[kind].format(syms=syms)
             head = f"Fig. {numbers[k]}" if numbers else "Figure"
             title = f"{head} ({case_name}): {caption}"
@@ -277,11 +300,11 @@ def pair_figures(coll: Collection, out_dir, reps: Optional[dict] = None) -> List
     return written
 
 
-def write_figures(coll: Collection, out_dir, backlash_fn: Optional[Callable] = None,
+def write_figures(frame: pd.DataFrame, out_dir, backlash_fn: Optional[Callable] = None,
                   reps: Optional[dict] = None) -> List[dict]:
     figs = []
     f1 = fig01_hysteresis(out_dir, backlash_fn)
     if f1 is not None:
         figs.append(f1)
-    figs += pair_figures(coll, out_dir, reps)
+    figs += pair_figures(frame, out_dir, reps)
     return figs

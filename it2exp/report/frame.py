@@ -25,7 +25,9 @@ import yaml
 
 from .. import traces
 from ..config import flatten
-from . import ReportError
+from ..metrics import metric_column
+from . import ReportError, cfg_get
+from .cells import case_number
 
 TRACES_NAME = "traces.h5"
 CELL = ["case", "approximator", "controller"]
@@ -142,7 +144,13 @@ def config_of(frame: pd.DataFrame, path: Optional[str] = None) -> dict:
 @functools.lru_cache(maxsize=64)
 def _datasets(path: str, names: tuple) -> dict:
     _, stored = traces.read_traces(path, datasets=list(names))
-    return {rid: {k: np.asarray(v, dtype=float) for k, v in run["datasets"].items()} for rid, run in stored.items()}
+    out = {}
+    for rid, run in stored.items():
+        data = {k: np.asarray(v, dtype=float) for k, v in run["datasets"].items()}
+        for k in data.keys() - {"t"}:  # one output stored as (T,): the pages index channels
+            data[k] = data[k].reshape(len(data["t"]), -1)
+        out[rid] = data
+    return out
 
 
 def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u")) -> List[dict]:
@@ -162,3 +170,76 @@ def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
             raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(key)} but hold different "
                               "configs; pass directories of one study")
     return frame
+
+
+# --------------------------------------------------------------------------- per cell
+def config_value(frame: pd.DataFrame, dotted: str, default=None) -> pd.Series:
+    """The config value `dotted` of each run's file, aligned with `frame`'s rows."""
+    files = frame.attrs["files"]
+    return frame["path"].map(lambda p: cfg_get(files[p]["config"], dotted, default))
+
+
+def case_names(frame: pd.DataFrame) -> List[str]:
+    """The frame's case names, paper cases first in numeric order, then the others alphabetically."""
+    names = frame["case"].unique().tolist()
+    return sorted(names, key=lambda n: (case_number(n) is None, case_number(n) or 0, n))
+
+
+def cell_runs(frame: pd.DataFrame, case, cell) -> pd.DataFrame:
+    """The runs of one cell, by case number (int) or case name (str); empty when absent."""
+    same_case = frame["case"].map(case_number) == case if isinstance(case, int) else frame["case"] == case
+    return frame[same_case & (frame["approximator"] == cell[0]) & (frame["controller"] == cell[1])]
+
+
+def cells(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per cell (indexed by case, approximator, controller): its file, runs, ok runs and
+    diverged runs, ordered as the pages list them (paper cases first)."""
+    out = frame.assign(ok=frame["status"] == "ok").groupby(CELL, sort=False).agg(
+        path=("path", "first"), runs=("seed", "size"), ok=("ok", "sum"))
+    out["diverged"] = out["runs"] - out["ok"]
+    order = sorted(out.index, key=lambda k: (case_number(k[0]) is None, case_number(k[0]) or 0, k))
+    return out.loc[order]
+
+
+def channels(frame: pd.DataFrame, rows: pd.DataFrame) -> int:
+    """m, the outputs of a cell's runs: the output names of its file, else its IAE columns."""
+    if rows.empty:
+        return 0
+    names = frame.attrs["files"][rows["path"].iloc[0]].get("output_names")
+    if names is not None and len(np.atleast_1d(names)):
+        return len(np.atleast_1d(names))
+    return sum(1 for c in rows.columns if c.startswith("IAE_") and c[4:].isdigit() and rows[c].notna().any())
+
+
+def reading(frame: pd.DataFrame, rows: pd.DataFrame) -> str:
+    """What Table 1's IAE/IAU are taken to be for a cell (config `errata.metric`, errata item 8)."""
+    if rows.empty:
+        return "integral"
+    return str(cfg_get(config_of(frame, rows["path"].iloc[0]), "errata.metric", "integral"))
+
+
+def table_values(frame: pd.DataFrame, rows: pd.DataFrame, kind: str) -> np.ndarray:
+    """IAE or IAU of every ok run of a cell, (ok runs, m), in the config's reading: the
+    integral (`IAE_i`) or its time mean (`IAE_mean_i`)."""
+    m = channels(frame, rows)
+    name = kind if reading(frame, rows) != "mean" else f"{kind}_mean"
+    return metric_values(rows, name, m)
+
+
+def metric_values(rows: pd.DataFrame, name: str, m: int) -> np.ndarray:
+    """A per-output metric of every ok run, (ok runs, m); NaN where it is not stored."""
+    ok = rows[rows["status"] == "ok"]
+    cols = [metric_column(name, i + 1) for i in range(m)]
+    return ok.reindex(columns=cols).to_numpy(dtype=float).reshape(-1, m)
+
+
+def horizon(frame: pd.DataFrame, rows: pd.DataFrame) -> float:
+    """A cell's horizon: its config's `sim.horizon`, else the end of its longest trace."""
+    h = cfg_get(config_of(frame, rows["path"].iloc[0]), "sim.horizon")
+    return float(h) if h is not None else max(float(r["t"][-1]) for r in traces_of(rows, ("t",)))
+
+
+def representative(rows: pd.DataFrame) -> pd.DataFrame:
+    """The run a figure draws for a cell: the lowest seed among its ok runs (else among all), one row."""
+    ok = rows[rows["status"] == "ok"]
+    return (ok if len(ok) else rows).sort_values(["seed", "run_id"]).iloc[:1]

@@ -31,7 +31,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from scipy.stats import binomtest
 
-from . import ReportError, collect, paper_values
+from . import ReportError, paper_values
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
 METRICS = paper_values.COLUMNS
@@ -127,8 +127,11 @@ def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], 
         committed_claims = json.loads(Path(claims_json).read_text(encoding="utf-8")) if claims_json else None
     except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
         raise ReportError(f"{exc}") from None
-    coll = collect(paths)
-    found = violations(classify_all(coll), committed)
+    from .cli import load
+
+    frame = load(paths)
+    reps = classify_all(frame)
+    found = violations(reps, committed)
     if committed_claims is not None:
-        found += claim_changes(claims_mod.evaluate(coll), committed_claims)
-    return found, len(coll.cells)
+        found += claim_changes(claims_mod.evaluate(frame), committed_claims)
+    return found, len(reps)

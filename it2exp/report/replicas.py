@@ -24,8 +24,11 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import Cell, Collection, ReportError, atomic_write_text, cfg_get
+import pandas as pd
+
+from . import ReportError, atomic_write_text, cfg_get
 from .cells import metric_column, table_columns as metric_columns
+from .frame import cell_runs, cells, channels, config_of, table_values
 from .render import MISSING, csv_text, md_table
 
 STABLE_THRESHOLD = 1e-3
@@ -79,25 +82,29 @@ class Replicas:
         return max(spreads) if spreads else math.nan
 
 
-def classify(cell: Cell, threshold: float = STABLE_THRESHOLD) -> Replicas:
-    cols = metric_columns(cell.m)
+def classify(frame: pd.DataFrame, key: Tuple[str, str, str], threshold: float = STABLE_THRESHOLD) -> Replicas:
+    """The replica statistics and class of the cell `key` of the runs frame."""
+    rows = cell_runs(frame, key[0], key[1:])
+    m = channels(frame, rows)
     metrics = {}
     for kind in ("IAE", "IAU"):
-        samples = cell.table_metric_runs(kind)  # (ok runs, m)
-        for i in range(cell.m):
+        samples = table_values(frame, rows, kind)  # (ok runs, m)
+        for i in range(m):
             metrics[metric_column(kind, i + 1)] = summary(samples[:, i])
-    if cell.n_diverged or any(not metrics[c]["spread"] < threshold for c in cols):
+    diverged = int((rows["status"] != "ok").sum())
+    if diverged or any(not metrics[c]["spread"] < threshold for c in metric_columns(m)):
         klass = ERRATIC
-    elif len(cell.runs) < 2:
+    elif len(rows) < 2:
         klass = SINGLE
     else:
         klass = STABLE
-    return Replicas(cell.key, klass, len(cell.runs), cell.n_diverged, metrics,
-                    float(cfg_get(cell.config, "plant.x0_noise_std", 0.0) or 0.0))
+    x0_move = cfg_get(config_of(frame, rows["path"].iloc[0]), "plant.x0_noise_std", 0.0)
+    return Replicas(tuple(key), klass, len(rows), diverged, metrics, float(x0_move or 0.0))
 
 
-def classify_all(coll: Collection, threshold: float = STABLE_THRESHOLD) -> Dict[Tuple[str, str, str], Replicas]:
-    return {key: classify(cell, threshold) for key, cell in coll.cells.items()}
+def classify_all(frame: pd.DataFrame, threshold: float = STABLE_THRESHOLD) -> Dict[Tuple[str, str, str], Replicas]:
+    """Every cell's `Replicas`, by (case, approximator, controller)."""
+    return {key: classify(frame, key, threshold) for key in cells(frame).index}
 
 
 def check_threshold(value) -> float:
@@ -197,9 +204,9 @@ def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int)
     return text
 
 
-def write_replicas(coll: Collection, out_dir, threshold: float = STABLE_THRESHOLD,
+def write_replicas(frame: pd.DataFrame, out_dir, threshold: float = STABLE_THRESHOLD,
                    decimals: int = 3) -> Dict[str, object]:
-    reps = sorted(classify_all(coll, threshold).values(), key=lambda r: r.key)
+    reps = sorted(classify_all(frame, threshold).values(), key=lambda r: r.key)
     out = Path(out_dir)
     atomic_write_text(out / "replicas.csv", replicas_csv(reps))
     return {"replicas.csv": out / "replicas.csv", "markdown": replicas_markdown(reps, threshold, decimals),

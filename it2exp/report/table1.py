@@ -23,9 +23,13 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from . import PAIR, SIDES, APPROXIMATORS, CONTROLLERS, Collection, atomic_write_text
+import pandas as pd
+
+from . import atomic_write_text
 from . import paper_values, replicas as replicas_mod
-from .cells import SIDE_LABEL, metric_column, split_metric_column, table_columns as metric_columns
+from .cells import (APPROXIMATORS, CONTROLLERS, PAIR, SIDE_LABEL, SIDES, case_number, metric_column, side_of,
+                    split_metric_column, table_columns as metric_columns)
+from .frame import CELL, case_names, cell_runs, channels, reading, table_values
 from .render import MISSING_TEX, csv_text, fixed, md_table, tex_escape
 
 VALUE_DECIMALS = 3
@@ -67,17 +71,23 @@ def value_text(v: dict, mark: str = ERRATIC_MARK) -> str:
     return text
 
 
-def _measured(cell, klass: Optional[str], samples: Optional[np.ndarray]) -> dict:
-    """{ours, decimals, band} of one column from the cell's ok-run samples (None: no value)."""
-    if cell is None or samples is None or not len(samples):
+def _measured(samples: Optional[np.ndarray], klass: Optional[str]) -> dict:
+    """{ours, decimals, band} of one column from a cell's ok-run samples (None: no value)."""
+    if samples is None or not len(samples):
         return {"ours": None, "decimals": VALUE_DECIMALS, "band": None}
     d = replicas_mod.display(samples, klass, VALUE_DECIMALS)
     return {"ours": d["median"], "decimals": d["decimals"], "band": d["band"]}
 
 
-def _klass(reps: dict, cell) -> Optional[str]:
-    rep = reps.get(cell.key) if cell is not None else None
+def _klass(reps: dict, rows: Optional[pd.DataFrame]) -> Optional[str]:
+    rep = reps.get(tuple(rows.iloc[0][CELL])) if rows is not None else None
     return rep.klass if rep is not None else None
+
+
+def _cell(frame: pd.DataFrame, case, pair) -> Optional[pd.DataFrame]:
+    """A cell's runs, None when it has none."""
+    rows = cell_runs(frame, case, pair)
+    return None if rows.empty else rows
 
 
 def _split(col: str):
@@ -86,28 +96,29 @@ def _split(col: str):
     return kind, channel - 1
 
 
-def _pair_m(coll: Collection) -> int:
-    ms = [c.m for c in coll.cells.values() if c.side is not None and c.m]
+def _pair_m(frame: pd.DataFrame) -> int:
+    in_pair = [side_of(a, c) is not None for a, c in zip(frame["approximator"], frame["controller"])]
+    ms = [channels(frame, rows) for _, rows in frame[in_pair].groupby(CELL)]
     return max(ms) if ms else 2
 
 
 # --------------------------------------------------------------------------- Table 1
-def table1_rows(coll: Collection, reps: dict) -> List[dict]:
+def table1_rows(frame: pd.DataFrame, reps: dict) -> List[dict]:
     """One dict per (case, side): ours (median, decimals, band), paper (printed), ratio per metric
     column; raw floats. `reps`: the cells' `replicas.Replicas` by cell key."""
-    m = _pair_m(coll)
-    cols = metric_columns(m)
-    cases = sorted(set(paper_values.CASES) | set(coll.case_numbers()))
+    cols = metric_columns(_pair_m(frame))
+    numbers = {case_number(c) for c in frame["case"].unique()} - {None}
     rows = []
-    for case in cases:
+    for case in sorted(set(paper_values.CASES) | numbers):
         for side in SIDES:
-            cell = coll.side(case, side)
+            cell = _cell(frame, case, PAIR[side])
             klass = _klass(reps, cell)
             row = {"case": case, "side": side, "cell": cell, "klass": klass, "values": {}}
             for col in cols:
                 kind, i = _split(col)
-                samples = cell.table_metric_runs(kind)[:, i] if cell is not None and i < cell.m else None
-                v = _measured(cell, klass, samples)
+                samples = (table_values(frame, cell, kind)[:, i]
+                           if cell is not None and i < channels(frame, cell) else None)
+                v = _measured(samples, klass)
                 paper = paper_values.value(case, side, col)
                 v.update(paper=paper, paper_printed=paper_values.printed(case, side, col),
                          ratio=ratio(v["ours"], paper), ratio_decimals=ratio_decimals(v["decimals"], paper))
@@ -116,10 +127,12 @@ def table1_rows(coll: Collection, reps: dict) -> List[dict]:
     return rows
 
 
-def _runs_text(cell) -> Optional[str]:
-    if cell is None:
-        return None
-    return f"{len(cell.ok_runs)}/{len(cell.runs)}"
+def _n_ok(cell: pd.DataFrame) -> int:
+    return int((cell["status"] == "ok").sum())
+
+
+def _runs_text(cell: Optional[pd.DataFrame]) -> Optional[str]:
+    return None if cell is None else f"{_n_ok(cell)}/{len(cell)}"
 
 
 def _band_csv(v: dict) -> List[str]:
@@ -128,8 +141,8 @@ def _band_csv(v: dict) -> List[str]:
     return [fmt(b, v["decimals"]) for b in v["band"]]
 
 
-def _share(cell) -> str:
-    return "" if cell is None or not cell.runs else f"{cell.n_diverged / len(cell.runs):.4g}"
+def _share(cell: Optional[pd.DataFrame]) -> str:
+    return "" if cell is None else f"{(len(cell) - _n_ok(cell)) / len(cell):.4g}"
 
 
 def table1_csv(rows: List[dict]) -> str:
@@ -143,7 +156,7 @@ def table1_csv(rows: List[dict]) -> str:
         cell = r["cell"]
         approx, ctrl = PAIR[r["side"]]
         line = [r["case"], SIDE_LABEL[r["side"]], approx, ctrl,
-                "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs),
+                "" if cell is None else _n_ok(cell), "" if cell is None else len(cell),
                 r["klass"] or "", _share(cell)]
         for col in cols:
             v = r["values"][col]
@@ -216,74 +229,66 @@ def table1_latex(rows: List[dict]) -> str:
 EXTRAS = ("RMSE", "max_err_last5")  # stored per run, scalar or per output
 
 
-def table_2x2_rows(coll: Collection) -> List[dict]:
+def table_2x2_rows(frame: pd.DataFrame) -> List[dict]:
     rows = []
-    for case_name in coll.case_names():
+    for case_name in case_names(frame):
         for approx in APPROXIMATORS:
             for ctrl in CONTROLLERS:
-                cell = coll.get(case_name, approx, ctrl)
-                side = next((s for s, p in PAIR.items() if p == (approx, ctrl)), None)
                 rows.append({"case": case_name, "approximator": approx, "controller": ctrl,
-                             "side": side, "cell": cell})
+                             "side": side_of(approx, ctrl), "cell": _cell(frame, case_name, (approx, ctrl))})
     return rows
 
 
-def _extra_width(coll: Collection, name: str, m: int) -> int:
-    """1 for a scalar attribute, m for a per-output one (decided by the first ok run found)."""
-    for cell in sorted(coll.cells.values(), key=lambda c: c.key):
-        for r in cell.ok_runs:
-            v = r.attrs.get(name)
-            if v is not None:
-                return m if np.asarray(v).size == cell.m and cell.m > 1 else 1
-    return 1
-
-
-def _2x2_cols(coll: Collection) -> List[tuple]:
-    """(column name, attribute, index or None) for the 2x2 tables."""
-    ms = [c.m for c in coll.cells.values() if c.m]
+def _2x2_cols(frame: pd.DataFrame) -> List[tuple]:
+    """(column name, metric, 0-based channel or None) for the 2x2 tables: a metric stored per
+    output gets a column per channel (when m > 1), a scalar one a single column."""
+    ms = [channels(frame, rows) for _, rows in frame.groupby(CELL)]
     m = max(ms) if ms else 2
     cols = [(c, *_split(c)) for c in metric_columns(m)]
     for name in EXTRAS:
-        if _extra_width(coll, name, m) == 1:
-            cols.append((name, name, None))
-        else:
+        if m > 1 and metric_column(name, 1) in frame.columns:
             cols += [(metric_column(name, i + 1), name, i) for i in range(m)]
+        else:
+            cols.append((name, name, None))
     return cols
 
 
-def _2x2_values(cell, klass: Optional[str], cols: List[tuple]) -> Dict[str, dict]:
+def _2x2_values(frame: pd.DataFrame, cell: Optional[pd.DataFrame], klass: Optional[str],
+                cols: List[tuple]) -> Dict[str, dict]:
     """Per column {ours, decimals, band} over the cell's ok runs (RMSE and max_err_last5 too)."""
     out = {}
+    ok = cell[cell["status"] == "ok"] if cell is not None else None
     for col, attr, i in cols:
-        if cell is None or not cell.ok_runs or (i is not None and i >= cell.m):
+        if ok is None or ok.empty or (i is not None and i >= channels(frame, cell)):
             samples = None
         elif attr in ("IAE", "IAU"):
-            samples = cell.table_metric_runs(attr)[:, i]
-        elif i is None:
-            samples = cell.scalar_runs(attr)
+            samples = table_values(frame, cell, attr)[:, i]
+        elif i is None:  # a scalar metric, or the one channel of a single-output plant
+            samples = ok.reindex(columns=[attr if attr in ok.columns else metric_column(attr, 1)]) \
+                .to_numpy(dtype=float).ravel()
         else:
-            samples = cell.metric_runs(attr)[:, i]
-        out[col] = _measured(cell, klass, samples)
+            samples = ok[col].to_numpy(dtype=float)
+        out[col] = _measured(samples, klass)
     return out
 
 
-def _readings(coll: Collection) -> str:
-    return ", ".join(sorted({c.metric_reading for c in coll.cells.values()})) or "integral"
+def _readings(frame: pd.DataFrame) -> str:
+    return ", ".join(sorted({reading(frame, rows) for _, rows in frame.groupby(CELL)})) or "integral"
 
 
-def table_2x2_csv(coll: Collection, reps: dict) -> str:
-    cols = _2x2_cols(coll)
+def table_2x2_csv(frame: pd.DataFrame, reps: dict) -> str:
+    cols = _2x2_cols(frame)
     headers = ["case", "approximator", "controller", "paper_pair", "runs_ok", "runs_total", "class",
                "diverged_share"]
     for c in cols:
         headers += [c[0], f"{c[0]}_p5", f"{c[0]}_p95"]
     body = []
-    for r in table_2x2_rows(coll):
+    for r in table_2x2_rows(frame):
         cell = r["cell"]
         klass = _klass(reps, cell)
-        vals = _2x2_values(cell, klass, cols)
+        vals = _2x2_values(frame, cell, klass, cols)
         line = [r["case"], r["approximator"], r["controller"], SIDE_LABEL.get(r["side"], ""),
-                "" if cell is None else len(cell.ok_runs), "" if cell is None else len(cell.runs),
+                "" if cell is None else _n_ok(cell), "" if cell is None else len(cell),
                 klass or "", _share(cell)]
         for c in cols:
             v = vals[c[0]]
@@ -292,19 +297,19 @@ def table_2x2_csv(coll: Collection, reps: dict) -> str:
     return csv_text(headers, body)
 
 
-def table_2x2_markdown(coll: Collection, reps: dict) -> str:
-    cols = _2x2_cols(coll)
-    rows = table_2x2_rows(coll)
+def table_2x2_markdown(frame: pd.DataFrame, reps: dict) -> str:
+    cols = _2x2_cols(frame)
+    rows = table_2x2_rows(frame)
     parts = []
     erratic = False
-    for case_name in coll.case_names():
+    for case_name in case_names(frame):
         parts.append(f"### {case_name}\n")
         body = []
         for r in (r for r in rows if r["case"] == case_name):
             cell = r["cell"]
             klass = _klass(reps, cell)
             erratic |= klass == replicas_mod.ERRATIC
-            vals = _2x2_values(cell, klass, cols)
+            vals = _2x2_values(frame, cell, klass, cols)
             body.append([f"`{r['approximator']}`", f"`{r['controller']}`",
                          SIDE_LABEL.get(r["side"], ""), _runs_text(cell),
                          _klass_text(klass)]
@@ -313,24 +318,24 @@ def table_2x2_markdown(coll: Collection, reps: dict) -> str:
                               + [c[0] for c in cols], body, ["l", "l", "l", "r", "l"] + ["r"] * len(cols)))
     if erratic:
         parts.append(ERRATIC_NOTE + "\n")
-    parts.append(f"Median over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(coll)}` "
+    parts.append(f"Median over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(frame)}` "
                  f"reading (config `errata.metric`). Values rounded to {VALUE_DECIMALS} decimal places "
                  "(erratic cells: to the last digit of their p5-p95 band's width to 2 significant digits).\n")
     return "\n".join(parts)
 
 
 # --------------------------------------------------------------------------- write
-def write_tables(coll: Collection, out_dir, reps: Optional[dict] = None) -> Dict[str, Path]:
+def write_tables(frame: pd.DataFrame, out_dir, reps: Optional[dict] = None) -> Dict[str, Path]:
     """Table 1 and the 2x2 tables; `reps` the cells' replica classes (classified here if None)."""
     out = Path(out_dir)
-    reps = replicas_mod.classify_all(coll) if reps is None else reps
-    rows = table1_rows(coll, reps)
+    reps = replicas_mod.classify_all(frame) if reps is None else reps
+    rows = table1_rows(frame, reps)
     files = {
-        "table1.md": table1_markdown(rows, _readings(coll)),
+        "table1.md": table1_markdown(rows, _readings(frame)),
         "table1.csv": table1_csv(rows),
         "table1.tex": table1_latex(rows),
-        "table_2x2.md": table_2x2_markdown(coll, reps),
-        "table_2x2.csv": table_2x2_csv(coll, reps),
+        "table_2x2.md": table_2x2_markdown(frame, reps),
+        "table_2x2.csv": table_2x2_csv(frame, reps),
     }
     written = {}
     for name, text in files.items():
