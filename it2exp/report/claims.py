@@ -43,8 +43,8 @@ from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
-
 import pandas as pd
+import yaml
 
 from . import atomic_write_text
 from . import paper_values
@@ -207,6 +207,23 @@ def _div(a, b):
         return np.divide(np.asarray(a, float), np.asarray(b, float))
 
 
+def _graded(value: float, reproduced_at: float, partly_at: float, holds: bool = True) -> str:
+    """`reproduced` when `holds` and value <= reproduced_at, `partly` when `holds` and value <=
+    partly_at, else `not reproduced` (a NaN value is neither)."""
+    if holds and value <= reproduced_at:
+        return REPRODUCED
+    if holds and value <= partly_at:
+        return PARTLY
+    return NOT_REPRODUCED
+
+
+def _less(b: np.ndarray, a: np.ndarray) -> str:
+    """`reproduced` when b < a in every channel, `partly` when only in the sum, else `not reproduced`."""
+    if np.all(b < a):
+        return REPRODUCED
+    return PARTLY if np.sum(b) < np.sum(a) else NOT_REPRODUCED
+
+
 def _count_verdict(n_ok: int, n: int) -> str:
     if n_ok == n:
         return REPRODUCED
@@ -247,37 +264,21 @@ def _similar_case1(S) -> Result:
     a, b = S.iae(1, T1), S.iae(1, T2)
     r = _div(a, b)
     dev = float(np.nanmax(np.maximum(r, _div(1.0, r)))) if np.isfinite(r).all() else math.inf
-    if not np.isfinite(r).all() or math.isnan(dev):
-        v = NOT_REPRODUCED
-    elif dev <= SIMILAR:
-        v = REPRODUCED
-    elif dev <= SIMILAR_PARTLY:
-        v = PARTLY
-    else:
-        v = NOT_REPRODUCED
+    v = _graded(dev, SIMILAR, SIMILAR_PARTLY, holds=bool(np.isfinite(r).all()))
     return Result(v, {"IAE type-1": a, "IAE type-2": b, "ratio type-1/type-2": r,
                       "largest factor either way": dev})
 
 
 def _effort_first_second(S) -> Result:
     e1, e2 = S.effort(1, T1, 0.0, FIRST_SECOND), S.effort(1, T2, 0.0, FIRST_SECOND)
-    every = bool(np.all(e2 < e1))
-    total = bool(np.sum(e2) < np.sum(e1))
-    v = REPRODUCED if every else (PARTLY if total else NOT_REPRODUCED)
-    return Result(v, {"int_0^1 |u| type-1": e1, "int_0^1 |u| type-2": e2,
+    return Result(_less(e2, e1), {"int_0^1 |u| type-1": e1, "int_0^1 |u| type-2": e2,
                       "ratio type-2/type-1 (sum)": float(_div(np.sum(e2), np.sum(e1)))})
 
 
 def _tracking_case1(S) -> Result:
     late, amp, nd = S.late_error(1, T2), S.ref_amplitude(1, T2), S.diverged(1, T2)
     rel = _div(late, amp)
-    worst = float(np.max(rel))
-    if nd == 0 and worst <= TRACK_TOL:
-        v = REPRODUCED
-    elif nd == 0 and worst <= TRACK_PARTLY:
-        v = PARTLY
-    else:
-        v = NOT_REPRODUCED
+    v = _graded(float(np.max(rel)), TRACK_TOL, TRACK_PARTLY, holds=nd == 0)
     return Result(v, {"late max |e| type-2": late, "max |y_ref|": amp, "relative": rel,
                       "diverged runs": nd})
 
@@ -287,12 +288,7 @@ def _retains(case: int):
         sk, s1 = float(np.sum(S.iae(case, T2))), float(np.sum(S.iae(1, T2)))
         q = float(_div(sk, s1))
         nd = S.diverged(case, T2)
-        if nd == 0 and q <= RETAIN:
-            v = REPRODUCED
-        elif nd == 0 and q <= RETAIN_PARTLY:
-            v = PARTLY
-        else:
-            v = NOT_REPRODUCED
+        v = _graded(q, RETAIN, RETAIN_PARTLY, holds=nd == 0)
         return Result(v, {f"sum IAE type-2 case {case}": sk, "sum IAE type-2 case 1": s1,
                           "ratio": q, "diverged runs": nd})
     return measure
@@ -314,10 +310,7 @@ def _type1_errors(case: int):
 def _less_effort(case: int):
     def measure(S) -> Result:
         u1, u2 = S.iau(case, T1), S.iau(case, T2)
-        every = bool(np.all(u2 < u1))
-        total = bool(np.sum(u2) < np.sum(u1))
-        v = REPRODUCED if every else (PARTLY if total else NOT_REPRODUCED)
-        return Result(v, {"IAU type-1": u1, "IAU type-2": u2,
+        return Result(_less(u2, u1), {"IAU type-1": u1, "IAU type-2": u2,
                           "ratio type-2/type-1 (sum)": float(_div(np.sum(u2), np.sum(u1)))})
     return measure
 
@@ -326,12 +319,7 @@ def _type2_robust_case3(S) -> Result:
     nd = S.diverged(3, T2)
     s3, s1 = float(np.sum(S.iae(3, T2))), float(np.sum(S.iae(1, T2)))
     q = float(_div(s3, s1))
-    if nd == 0 and q <= RETAIN:
-        v = REPRODUCED
-    elif nd == 0:
-        v = PARTLY
-    else:
-        v = NOT_REPRODUCED
+    v = _graded(q, RETAIN, math.inf, holds=nd == 0)
     return Result(v, {"diverged runs type-2 case 3": nd, "sum IAE type-2 case 3": s3,
                       "sum IAE type-2 case 1": s1, "ratio": q})
 
@@ -431,90 +419,29 @@ def _type2_robust_delay_hyst(S) -> Result:
     return Result(v, nums)
 
 
-CLAIMS: List[Claim] = [
-    Claim("c1-tracking", "5.1",
-          "the simulations show that the proposed method performs well and the nonlinear system "
-          "achieves the desired tracking performance in presence of parameter uncertainties",
-          "case 1, type-2: max |e_i| over the last 5 s (or half the horizon) relative to max |y_ref,i|, "
-          "no diverged run; reproduced if <= 5 % for every output, partly if <= 20 %",
-          {"TRACK_TOL": TRACK_TOL, "TRACK_PARTLY": TRACK_PARTLY, "LATE_WINDOW_s": LATE_WINDOW},
-          _tracking_case1),
-    Claim("c1-similar", "5.1",
-          "Comparing the type-1 controller of [24] with our proposed method, both controllers have "
-          "similar performance",
-          "case 1: IAE_i(type-1)/IAE_i(type-2) for every output; reproduced if within a factor 1.5 "
-          "either way, partly if within 2",
-          {"SIMILAR": SIMILAR, "SIMILAR_PARTLY": SIMILAR_PARTLY}, _similar_case1),
-    Claim("c1-effort-first-second", "5.1",
-          "as shown in Fig. 8, our control scheme needs less control effort in the first second of operation",
-          "case 1: integral_0^1 |u_i| dt (commanded u); reproduced if type-2 < type-1 for every input, "
-          "partly if only for the sum over inputs",
-          {"window_s": FIRST_SECOND}, _effort_first_second),
-    Claim("c2-type2-retains", "5.2",
-          "the proposed IAIT2F controller still retain its control performance",
-          "type-2: sum_i IAE_i in case 2 / in case 1, no diverged run; reproduced if <= 1.5, partly if <= 2",
-          {"RETAIN": RETAIN, "RETAIN_PARTLY": RETAIN_PARTLY}, _retains(2)),
-    Claim("c2-type1-errors", "5.2",
-          "unpredicted tracking errors emerge in the type-1 control scheme of [24]",
-          "case 2, type-1: (a) max_i IAE_i(type-1)/IAE_i(type-2) >= 1.5 and (b) max_i IAE_i(type-1, "
-          "case 2)/IAE_i(type-1, case 1) >= 1.5; reproduced if both, partly if one",
-          {"NOTABLE": NOTABLE}, _type1_errors(2)),
-    Claim("c2-effort", "5.2",
-          "Fig. 11 illustrates that the proposed type-2 method needs less control effort comparing with "
-          "the type-1 method of [24]",
-          "case 2: IAU_i(type-2) < IAU_i(type-1); reproduced if for every input, partly if only for the sum",
-          {}, _less_effort(2)),
-    Claim("c3-type1-errors", "5.3",
-          "the type-1 method of [24] does not support the backlash-like hysteresis property of control "
-          "input and it concludes to undesirable tracking errors",
-          "case 3, type-1: (a) max_i IAE_i(type-1)/IAE_i(type-2) >= 1.5 and (b) max_i IAE_i(type-1, "
-          "case 3)/IAE_i(type-1, case 1) >= 1.5; reproduced if both, partly if one",
-          {"NOTABLE": NOTABLE}, _type1_errors(3)),
-    Claim("c3-type2-robust", "5.3",
-          "the proposed type-2 method is completely robust stable in presence of backlash-like "
-          "nonlinearities",
-          "case 3, type-2: no diverged run and sum_i IAE_i(case 3)/sum_i IAE_i(case 1) <= 1.5 -> "
-          "reproduced; no diverged run only -> partly",
-          {"RETAIN": RETAIN}, _type2_robust_case3),
-    Claim("c3-effort-much-less", "5.3",
-          "it can maintain system robust stability with much less control effort",
-          "case 3: sum IAU(type-2)/sum IAU(type-1) <= 0.8 and IAU_i(type-2) < IAU_i(type-1) for every "
-          "input -> reproduced; sum ratio < 1 -> partly",
-          {"MUCH_LESS": MUCH_LESS}, _much_less_effort_case3),
-    Claim("t1-orderings", "5.4",
-          "Table 1 Quantitative comparisons of proposed IAT2F controller with the type-1 method of [24]",
-          "the row ordering of Table 1: type-2 < type-1 in each of the 12 entries (3 cases x IAE_1, IAE_2, IAU_1, IAU_2); reproduced if "
-          "12/12, partly if >= 50 % (6/12)",
-          {"PARTLY_FRACTION": PARTLY_FRACTION}, _orderings),
-    Claim("effort-every-case", "5.1-5.4",
-          "our control scheme needs less control effort in the first second of operation [5.1] / the "
-          "proposed type-2 method needs less control effort comparing with the type-1 method of [24] [5.2] "
-          "/ with much less control effort [5.3]",
-          "sum_i IAU_i(type-2) < sum_i IAU_i(type-1) in each of cases 1-3; reproduced if 3/3, partly if "
-          ">= 1",
-          {}, _effort_every_case),
-    Claim("t1-magnitude-iae", "5.4",
-          "Table 1 Quantitative comparisons of proposed IAT2F controller with the type-1 method of [24]",
-          "the published IAE values: our IAE_i / the paper's, 12 entries; reproduced if every entry within a factor 2, partly if "
-          ">= 50 % of them (6/12)",
-          {"MAGNITUDE": MAGNITUDE, "PARTLY_FRACTION": PARTLY_FRACTION}, _magnitude("IAE")),
-    Claim("t1-magnitude-iau", "5.4",
-          "Table 1 Quantitative comparisons of proposed IAT2F controller with the type-1 method of [24]",
-          "the published IAU values: our IAU_i / the paper's, 12 entries; reproduced if every entry within a factor 2, partly if "
-          ">= 50 % of them (6/12)",
-          {"MAGNITUDE": MAGNITUDE, "PARTLY_FRACTION": PARTLY_FRACTION}, _magnitude("IAU")),
-    Claim("s54-type1-unstable", "5.4",
-          "the type-1 method of [24] cannot maintain its stability in case of input nonlinearities and "
-          "time varying time-delays",
-          "type-1 in cases 2 and 3: reproduced if runs diverge in both; partly if in one, or if none "
-          "diverges but the late max |e| is >= 1.5 x type-2's in both (degraded, bounded); else not",
-          {"NOTABLE": NOTABLE, "LATE_WINDOW_s": LATE_WINDOW}, _type1_unstable),
-    Claim("s54-type2-robust", "5.4",
-          "the proposed type-2 controller is robust to time-delayed dynamic and input nonlinearities",
-          "type-2 in cases 2 and 3: no diverged run and sum IAE <= 1.5 x case 1's in both -> reproduced; "
-          "no diverged run only -> partly",
-          {"RETAIN": RETAIN}, _type2_robust_delay_hyst),
-]
+MEASURES = {"tracking_case1": _tracking_case1, "similar_case1": _similar_case1,
+            "effort_first_second": _effort_first_second, "retains": _retains, "type1_errors": _type1_errors,
+            "less_effort": _less_effort, "type2_robust_case3": _type2_robust_case3,
+            "much_less_effort_case3": _much_less_effort_case3, "orderings": _orderings,
+            "effort_every_case": _effort_every_case, "magnitude": _magnitude, "type1_unstable": _type1_unstable,
+            "type2_robust_delay_hyst": _type2_robust_delay_hyst}
+
+
+def _claims() -> List[Claim]:
+    """The claims as declared in claims.yaml (next to this module): their words there, their
+    thresholds and measures here."""
+    entries = yaml.safe_load((Path(__file__).with_name("claims.yaml")).read_text(encoding="utf-8"))
+    out = []
+    for e in entries:
+        measure = MEASURES[e["measure"]]
+        if "argument" in e:  # a measure made for one case or one metric
+            measure = measure(e["argument"])
+        thresholds = {key: globals()[constant] for key, constant in e["thresholds"].items()}
+        out.append(Claim(e["id"], e["section"], e["statement"], e["test"], thresholds, measure))
+    return out
+
+
+CLAIMS: List[Claim] = _claims()
 
 
 # --------------------------------------------------------------------------- output
