@@ -33,6 +33,7 @@ def _sweep(name):
 def test_every_ablation_has_its_sweep_file_and_make_target():
     files = {p.stem.removeprefix("ablation_") for p in (CONF / "experiment").glob("ablation_*.yaml")}
     assert files == set(ablation.ABLATIONS)
+    assert set(ablation.PAGES) <= files  # no page words for a sweep that is not there
     make = (REPO / "Makefile").read_text()
     listed = next(line for line in make.splitlines() if line.startswith("ABLATIONS :="))
     # the Makefile names no ablation: its list is the sweep files'
@@ -145,11 +146,11 @@ def test_one_ablation_end_to_end(tmp_path):
     text = (tmp_path / "out" / "reducer.md").read_text()
     for reducer in ("km", "eiasc", "nie_tan"):
         assert f"| {reducer}" in text
-    points = ablation.load(ablation.ABLATIONS["reducer"], tmp_path / "reducer")[0]
-    km = {p.cell: p.values for p in points if p.setting == "km"}
-    eiasc = {p.cell: p.values for p in points if p.setting == "eiasc"}
-    for cell in km:  # two exact reducers: the same centroid, the same closed loop
-        assert km[cell]["IAE_1"] == pytest.approx(eiasc[cell]["IAE_1"], rel=1e-9)
+    points = ablation.load(ablation.ABLATIONS["reducer"], tmp_path / "reducer")[0].set_index(["setting", "cell"])
+    km, eiasc = points.loc["km", "IAE_1"], points.loc["eiasc", "IAE_1"]
+    assert len(km) and set(km.index) == set(eiasc.index)
+    for cell in km.index:  # two exact reducers: the same centroid, the same closed loop
+        assert km[cell] == pytest.approx(eiasc[cell], rel=1e-9)
 
 
 # --------------------------------------------------------------------------- calibration

@@ -25,22 +25,22 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+import pandas as pd
+import yaml
+
+from ..compose import conf_dir
 from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get
-from .frame import find_traces
-from ..config import flatten
+from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, cell_name
+from .frame import config_of, config_value, find_traces, runs
 from .render import md_table, png as _png, shown as _shown, sig as g
 
 DEFAULT_ROOT = "experiments/ablations"
 DEFAULT_OUT = "reports/ablations"
 METRICS = ("IAE_1", "IAE_2", "IAU_1", "IAU_2")
-CELL_ORDER = (("type1", "baseline"), ("type1", "iait2f"), ("it2", "baseline"), ("it2", "iait2f"))
-STYLE = {("type1", "baseline"): dict(color="tab:blue", linestyle="-.", marker="s"),
-         ("it2", "iait2f"): dict(color="tab:red", linestyle="-", marker="o"),
+STYLE = {TYPE1: dict(color="tab:blue", linestyle="-.", marker="s"),
+         TYPE2: dict(color="tab:red", linestyle="-", marker="o"),
          ("type1", "iait2f"): dict(color="tab:green", linestyle=":", marker="^"),
          ("it2", "baseline"): dict(color="tab:purple", linestyle="--", marker="v")}
-LABEL = {("type1", "baseline"): "type1+baseline (type-1 [24])", ("it2", "iait2f"): "it2+iait2f (IT2 IAIT2F)",
-         ("type1", "iait2f"): "type1+iait2f", ("it2", "baseline"): "it2+baseline"}
-IGNORED = ("name", "seeds", "n_jobs", "batch_size", "overwrite")
 
 
 def _identity(v):
@@ -57,130 +57,126 @@ def _outer_centre(v):
 
 @dataclass(frozen=True)
 class Ablation:
+    """One ablation: its sweep (from its `conf/experiment/ablation_<name>.yaml`) and its page's words."""
     name: str
+    case: str  # the experiment the sweep file builds on (its first default)
+    swept: str  # the override the sweep varies besides the cell (a key or a config group)
+    key: str  # dotted key of the stored config that holds the setting
     title: str
-    key: str  # dotted key of the stored config that the sweep varies
     label: str  # axis label of the setting
-    paper: object  # the paper's setting in the axis' terms (None: the paper does not state it)
-    default: object  # our default reading (the value `it2exp-run experiment=<case>` uses)
-    case: str = "case3"
+    paper: object = None  # the paper's setting in the axis' terms (None: the paper does not state it)
+    default: object = None  # our default reading (the value `it2exp-run experiment=<case>` uses)
     transform: Callable = _identity  # stored config value -> setting
     categorical: bool = False
     log_x: bool = False
     note: str = ""
-    sweep_key: str = ""  # the override the sweep varies, when it is not `key` (e.g. a config group)
     varies: Tuple[str, ...] = ()  # prefixes of keys that change with the setting besides `key`
 
-    @property
-    def swept(self) -> str:
-        return self.sweep_key or self.key
 
-
-ABLATIONS: Dict[str, Ablation] = {a.name: a for a in (
-    Ablation("reducer", "Type reducer", "approximator.reducer", "type reducer", None, "km", categorical=True,
-             note="Only the IT2 approximator has a type reducer. KM and EIASC are exact (they compute the same "
+PAGES = {  # what each page says of its setting; the sweeps themselves are conf/experiment/ablation_*.yaml
+    "reducer": dict(title="Type reducer", label="type reducer", paper=None, default="km", categorical=True,
+                  note="Only the IT2 approximator has a type reducer. KM and EIASC are exact (they compute the same "
                   "centroid), so their rows should agree to rounding; Nie-Tan is a closed-form approximation."),
-    Ablation("delta", "Footprint width δ", "approximator.delta", "uncertain-mean half-width δ", 0.5, 0.5,
-             note="δ = 0 is the type-1 limit of the IT2 approximator (the same firing as type1, exactly). "
+    "delta": dict(title="Footprint width δ", label="uncertain-mean half-width δ", paper=0.5, default=0.5,
+                  note="δ = 0 is the type-1 limit of the IT2 approximator (the same firing as type1, exactly). "
                   "The paper's ±0.5 displacement of the centres is δ = 0.5."),
-    Ablation("rules", "Number of rules", "approximator.centres", "number of rules M", 7, 7, transform=_n_rules,
-             sweep_key="experiment/ablation_rules_m@_global_", varies=("plant.theta0.",),
-             note="Centres linspace(−3, 3, M) on the diagonal layout. θ₀ needs M columns: θ_f = 1 and θ_g = the "
+    "rules": dict(title="Number of rules", key="approximator.centres", label="number of rules M", paper=7, default=7, transform=_n_rules, varies=("plant.theta0.",),
+                  note="Centres linspace(−3, 3, M) on the diagonal layout. θ₀ needs M columns: θ_f = 1 and θ_g = the "
                   "paper's 7-entry vectors linearly interpolated from the centres −3…3 onto the M centres "
                   "(conf/experiment/ablation_rules_m/m<M>.yaml), so M = 7 is exactly the paper's θ and the "
                   "default run."),
-    Ablation("spread", "Centre spread", "approximator.centres", "outermost centre s (7 centres on [−s, s])",
-             None, 3.0, transform=_outer_centre,
-             note="The paper gives 7 rules but no centres (errata 8a); our default is −3…3."),
-    Ablation("sigma", "σ convention", "approximator.sigma_is", "σ = 2 read as", "variance", "std",
-             categorical=True,
-             note="The paper writes \"variance σ = 2\" (errata 8b); our default reads σ = 2 as the standard "
+    "spread": dict(title="Centre spread", label="outermost centre s (7 centres on [−s, s])", paper=None, default=3.0, transform=_outer_centre,
+                  note="The paper gives 7 rules but no centres (errata 8a); our default is −3…3."),
+    "sigma": dict(title="σ convention", label="σ = 2 read as", paper="variance", default="std", categorical=True,
+                  note="The paper writes \"variance σ = 2\" (errata 8b); our default reads σ = 2 as the standard "
                   "deviation, `variance` uses a standard deviation of √2."),
-    Ablation("dt", "Integration step dt", "sim.dt", "dt [s]", 0.01, 0.01, log_x=True,
-             note="RK4 with the control law evaluated at every stage; the paper's step is 0.01 s."),
-    Ablation("delay", "Delay amplitude", "delay.amplitude", "delay amplitude a in τ(t) = a sin t [s]", 0.04, 0.04,
-             case="case2", note="Case 2 (delay on f₂, no hysteresis), so the delay's effect is alone; "
+    "dt": dict(title="Integration step dt", label="dt [s]", paper=0.01, default=0.01, log_x=True,
+                  note="RK4 with the control law evaluated at every stage; the paper's step is 0.01 s."),
+    "delay": dict(title="Delay amplitude", label="delay amplitude a in τ(t) = a sin t [s]", paper=0.04, default=0.04,
+                  note="Case 2 (delay on f₂, no hysteresis), so the delay's effect is alone; "
                                 "`delay.negative=abs` (errata 6)."),
-    Ablation("alpha", "Hysteresis α", "hysteresis.alpha", "α of (4)", 0.3, 0.3, log_x=True,
-             note="Case 3 with c = B₁ = 1 as printed."),
-    Ablation("c", "Hysteresis c", "hysteresis.c", "c of (4)", 1.0, 1.0,
-             note="Case 3, α = 0.3, B₁ = 1: c > B₁ gives a real backlash (errata 7); c also scales the "
+    "alpha": dict(title="Hysteresis α", label="α of (4)", paper=0.3, default=0.3, log_x=True,
+                  note="Case 3 with c = B₁ = 1 as printed."),
+    "c": dict(title="Hysteresis c", label="c of (4)", paper=1.0, default=1.0,
+                  note="Case 3, α = 0.3, B₁ = 1: c > B₁ gives a real backlash (errata 7); c also scales the "
                   "actuator's gain (ω ≈ c·v on long monotone strokes)."),
-    Ablation("b1", "Hysteresis B₁", "hysteresis.b1", "B₁ of (4)", 1.0, 1.0,
-             note="Case 3, α = 0.3, c = 1: B₁ < c gives a real backlash."),
-)}
+    "b1": dict(title="Hysteresis B₁", label="B₁ of (4)", paper=1.0, default=1.0,
+                  note="Case 3, α = 0.3, c = 1: B₁ < c gives a real backlash."),
+}
+
+
+def _ablation(path: Path) -> Ablation:
+    """The ablation a sweep file declares: the case it builds on, the override it sweeps (the
+    one that is not the cell) and, from PAGES, what its page calls them."""
+    name = path.stem.removeprefix("ablation_")
+    cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+    params = cfg["hydra"]["sweeper"]["params"]
+    swept = next(k for k in params if k not in ("approximator", "controller"))
+    words = {"key": swept, "title": name, "label": swept, **PAGES.get(name, {})}
+    return Ablation(name=name, case=cfg["defaults"][0], swept=swept, **words)
+
+
+def _ablations() -> Dict[str, Ablation]:
+    """Every conf/experiment/ablation_*.yaml, in the order of PAGES, then by name."""
+    found = {p.stem.removeprefix("ablation_"): p for p in (conf_dir() / "experiment").glob("ablation_*.yaml")}
+    order = [n for n in PAGES if n in found] + sorted(set(found) - set(PAGES))
+    return {n: _ablation(found[n]) for n in order}
+
+
+ABLATIONS: Dict[str, Ablation] = _ablations()
 
 
 # --------------------------------------------------------------------------- loading
-def _canonical(value) -> str:
-    return json.dumps(value, sort_keys=True)
-
-
-@dataclass
-class Point:
-    setting: object
-    cell: Tuple[str, str]
-    values: Dict[str, float]  # mean over ok runs
-    n_ok: int
-    n_runs: int
-    path: Path
-
-
-def load(spec: Ablation, sweep_dir) -> Tuple[List[Point], dict]:
-    """The points of one ablation sweep, and a config of it (for the page's setup lines)."""
-    import yaml
-
-    from .. import traces
-
-    files = find_traces([sweep_dir])
-    if not files:
+def load(spec: Ablation, sweep_dir) -> Tuple[pd.DataFrame, dict]:
+    """The points of one ablation sweep -- one row per (setting, cell): its ok runs' mean of
+    each metric, its ok and all runs, its file -- and a config of it (for the page's setup)."""
+    if not find_traces([sweep_dir]):
         raise ReportError(f"no traces.h5 found under {sweep_dir}; run `make ablation-{spec.name}` first")
-    points, rest_by_cell, rest_common = [], {}, {}
-    first = None
-    for f in files:
-        try:
-            meta, runs = traces.read_traces(f, datasets=False)
-        except (OSError, KeyError, ValueError) as exc:
-            raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
-        cfg = yaml.safe_load(str(meta.get("config", ""))) or {}
-        first = first or cfg
-        raw = cfg_get(cfg, spec.key)
-        if raw is None:
-            raise ReportError(f"{f}: its config has no {spec.key}")
-        setting = spec.transform(raw)
-        cell = (str(cfg_get(cfg, "approximator.kind")), str(cfg_get(cfg, "controller.kind")))
-        flat = {k: v for k, v in flatten({k: v for k, v in cfg.items() if k not in IGNORED}, _canonical).items()
-                if k != spec.key and not k.startswith(spec.varies or ("\0",))}
-        common = {k: v for k, v in flat.items() if not k.startswith(("approximator.", "controller."))}
-        for store, key, value in ((rest_by_cell, cell, flat), (rest_common, "all", common)):
-            ref = store.setdefault(key, (value, f))
-            diff = sorted(k for k in set(ref[0]) | set(value) if ref[0].get(k) != value.get(k))
-            if diff:
-                raise ReportError(f"{f} and {ref[1]} differ in {', '.join(diff[:6])}, not only in {spec.key} "
-                                  f"and the cell; remove the stray job or pass its own --dir")
-        ok = [r for r in runs.values() if r["status"] == "ok"]
-        values = {}
-        for m in METRICS:
-            base, i = m.split("_")
-            vals = [float(np.atleast_1d(r["metrics"][base])[int(i) - 1]) for r in ok if base in r["metrics"]]
-            values[m] = float(np.mean(vals)) if vals else math.nan
-        if any(p.setting == setting and p.cell == cell for p in points):
-            other = next(p.path for p in points if p.setting == setting and p.cell == cell)
-            raise ReportError(f"{f} and {other} are the same setting {setting!r} and cell {'+'.join(cell)}")
-        points.append(Point(setting, cell, values, len(ok), len(runs), f))
-    return points, first or {}
+    frame = runs([sweep_dir])
+    _refuse_strays(spec, frame)
+    raw = config_value(frame, spec.key)
+    if raw.isna().any():
+        raise ReportError(f"{frame['path'][raw.isna()].iloc[0]}: its config has no {spec.key}")
+    frame = frame.assign(setting=raw.map(spec.transform), cell=list(zip(frame["approximator"], frame["controller"])),
+                         ok=frame["status"] == "ok")
+    one = frame.groupby(["setting", "cell"])["path"].nunique()
+    if (one > 1).any():
+        setting, cell = one[one > 1].index[0]
+        files = sorted(frame.loc[(frame["setting"] == setting) & (frame["cell"] == cell), "path"].unique())
+        raise ReportError(f"{files[0]} and {files[1]} are the same setting {setting!r} and cell {cell_name(*cell)}")
+    means = frame[frame["ok"]].groupby(["setting", "cell"])[list(METRICS)].mean()
+    points = frame.groupby(["setting", "cell"]).agg(n_ok=("ok", "sum"), n_runs=("seed", "size"), path=("path", "first"))
+    points = points.join(means).reindex(columns=["n_ok", "n_runs", "path", *METRICS]).reset_index()
+    return points, config_of(frame)
 
 
-def _settings(spec: Ablation, points: List[Point]) -> list:
-    values = {p.setting for p in points}
+def _refuse_strays(spec: Ablation, frame: pd.DataFrame) -> None:
+    """Files of one sweep may differ in the swept key (and what changes with it) and, between
+    cells, in the cell's own keys; anything else is a stray job (e.g. another horizon)."""
+    free = (spec.key,) + spec.varies
+    settings = [k for k in frame.attrs["settings"] if not k.startswith(free)]
+    per_cell = [k for k in settings if k.startswith(("approximator.", "controller."))]
+    odd = [k for k in settings if k not in per_cell]
+    if per_cell:
+        mixed = frame.groupby(["approximator", "controller"])[per_cell].nunique(dropna=False).max() > 1
+        odd += [k for k in per_cell if mixed[k]]
+    if odd:
+        values = config_value(frame, odd[0]).map(json.dumps)
+        files = frame.groupby(values)["path"].first().sort_values()
+        raise ReportError(f"{files.iloc[0]} and {files.iloc[1]} differ in {', '.join(sorted(odd)[:6])}, not only "
+                          f"in {spec.key} and the cell; remove the stray job or pass its own --dir")
+
+
+def _settings(spec: Ablation, points: pd.DataFrame) -> list:
+    values = set(points["setting"])
     if spec.categorical:
         order = list(dict.fromkeys([spec.default, spec.paper]))
         return sorted(values, key=lambda v: (v not in order, order.index(v) if v in order else 0, str(v)))
     return sorted(values, key=float)
 
 
-def _cells(points: List[Point]) -> List[Tuple[str, str]]:
-    present = {p.cell for p in points}
+def _cells(points: pd.DataFrame) -> List[Tuple[str, str]]:
+    present = set(points["cell"])
     return [c for c in CELL_ORDER if c in present] + sorted(present - set(CELL_ORDER))
 
 
@@ -194,14 +190,14 @@ def _mark(spec: Ablation, s) -> str:
     return f" ({', '.join(marks)})" if marks else ""
 
 
-def sensitivity(points: List[Point], cell, metric) -> Optional[float]:
+def sensitivity(points: pd.DataFrame, cell, metric) -> Optional[float]:
     """max/min of a cell's metric over the settings where it is finite (None: < 2 settings)."""
-    v = np.array([p.values[metric] for p in points if p.cell == cell], dtype=float)
+    v = np.array([getattr(p, metric) for p in points.itertuples() if p.cell == cell], dtype=float)
     v = v[np.isfinite(v) & (v > 0)]
     return float(v.max() / v.min()) if v.size >= 2 else None
 
 
-def figure(spec: Ablation, points: List[Point]):
+def figure(spec: Ablation, points: pd.DataFrame):
     from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
@@ -211,15 +207,15 @@ def figure(spec: Ablation, points: List[Point]):
     axes = fig.subplots(1, len(METRICS))
     for ax, metric in zip(axes, METRICS):
         for cell in _cells(points):
-            pts = sorted((p for p in points if p.cell == cell), key=lambda p: xs[p.setting])
+            pts = sorted((p for p in points.itertuples() if p.cell == cell), key=lambda p: xs[p.setting])
             x = [xs[p.setting] for p in pts]
-            y = [p.values[metric] for p in pts]
-            ax.plot(x, y, label=LABEL.get(cell, "+".join(cell)), markersize=5, linewidth=1.3,
+            y = [getattr(p, metric) for p in pts]
+            ax.plot(x, y, label=LABEL.get(cell, cell_name(*cell)), markersize=5, linewidth=1.3,
                     **STYLE.get(cell, {}))
             bad = [xs[p.setting] for p in pts if p.n_ok < p.n_runs]
             if bad:
                 ax.plot(bad, [ax.get_ylim()[1]] * len(bad), "x", color=STYLE.get(cell, {}).get("color", "k"))
-        finite = [p.values[metric] for p in points if np.isfinite(p.values[metric])]
+        finite = [getattr(p, metric) for p in points.itertuples() if np.isfinite(getattr(p, metric))]
         if finite and min(finite) > 0 and max(finite) / min(finite) > 20:
             ax.set_yscale("log")
             ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
@@ -250,10 +246,10 @@ def figure(spec: Ablation, points: List[Point]):
     return fig
 
 
-def page(spec: Ablation, points: List[Point], cfg: dict, sweep_dir) -> str:
+def page(spec: Ablation, points: pd.DataFrame, cfg: dict, sweep_dir) -> str:
     settings = _settings(spec, points)
     cells = _cells(points)
-    seeds = sorted({p.n_runs for p in points})
+    seeds = sorted(set(points["n_runs"]))
     paper = "not stated in the paper" if spec.paper is None else f"the paper's: **{spec.paper}**"
     parts = [
         f"# Ablation: {spec.title}",
@@ -268,7 +264,7 @@ def page(spec: Ablation, points: List[Point], cfg: dict, sweep_dir) -> str:
         f"dt {cfg_get(cfg, 'sim.dt')} s" + (" (swept)" if spec.key == "sim.dt" else "") + f", engine "
         f"`{cfg_get(cfg, 'sim.engine', 'compiled')}`, {'/'.join(map(str, seeds))} run(s) per point (no random "
         "source: the paper's deterministic scenario).",
-        f"- Cells: {', '.join('`' + '+'.join(c) + '`' for c in cells)}. Metrics: IAE_i = ∫|e_i| dt, "
+        f"- Cells: {', '.join('`' + cell_name(*c) + '`' for c in cells)}. Metrics: IAE_i = ∫|e_i| dt, "
         "IAU_i = ∫|u_i| dt over the horizon (integral reading).",
         f"- {spec.note}" if spec.note else "",
         "",
@@ -280,28 +276,28 @@ def page(spec: Ablation, points: List[Point], cfg: dict, sweep_dir) -> str:
     body = []
     for cell in cells:
         for s in settings:
-            p = next((q for q in points if q.cell == cell and q.setting == s), None)
+            p = next((q for q in points.itertuples() if q.cell == cell and q.setting == s), None)
             if p is None:
                 continue
             ok = f"{p.n_ok}/{p.n_runs}" + (" diverged" if p.n_ok < p.n_runs else "")
-            body.append([f"{s}{_mark(spec, s)}", "+".join(cell), ok] + [g(p.values[m]) for m in METRICS])
+            body.append([f"{s}{_mark(spec, s)}", cell_name(*cell), ok] + [g(getattr(p, m)) for m in METRICS])
     parts.append(md_table(["setting", "cell", "ok runs"] + list(METRICS), body, ["l", "l", "r"] + ["r"] * 4))
     parts += ["## Sensitivity", "",
               "max / min of each metric over the settings (finite values only; 1 = no effect):", ""]
-    body = [["+".join(c)] + [g(sensitivity(points, c, m), 3) for m in METRICS] for c in cells]
+    body = [[cell_name(*c)] + [g(sensitivity(points, c, m), 3) for m in METRICS] for c in cells]
     parts.append(md_table(["cell"] + list(METRICS), body, ["l"] + ["r"] * 4))
     pair = [c for c in (("type1", "baseline"), ("it2", "iait2f")) if c in cells]
     if len(pair) == 2:
         parts += ["IT2 IAIT2F / type-1 [24] (it2+iait2f over type1+baseline) at each setting:", ""]
         body = []
         for s in settings:
-            a = next((q for q in points if q.cell == pair[0] and q.setting == s), None)
-            b = next((q for q in points if q.cell == pair[1] and q.setting == s), None)
+            a = next((q for q in points.itertuples() if q.cell == pair[0] and q.setting == s), None)
+            b = next((q for q in points.itertuples() if q.cell == pair[1] and q.setting == s), None)
             if a and b:
-                body.append([f"{s}{_mark(spec, s)}"] + [g(b.values[m] / a.values[m] if a.values[m] else math.nan, 3)
+                body.append([f"{s}{_mark(spec, s)}"] + [g(getattr(b, m) / getattr(a, m) if getattr(a, m) else math.nan, 3)
                                                         for m in METRICS])
         parts.append(md_table(["setting"] + list(METRICS), body, ["l"] + ["r"] * 4))
-    parts += ["## Sources", ""] + [f"- `{_shown(p.path)}`" for p in sorted(points, key=lambda p: str(p.path))] + [""]
+    parts += ["## Sources", ""] + [f"- `{_shown(p.path)}`" for p in sorted(points.itertuples(), key=lambda p: str(p.path))] + [""]
     return "\n".join(parts)
 
 
@@ -337,9 +333,9 @@ def index(results: Sequence[dict], missing: Sequence[str]) -> str:
                      ", ".join(str(s) for s in _settings(spec, points)),
                      "" if spec.paper is None else str(spec.paper),
                      sens(("it2", "iait2f")), sens(("type1", "baseline")),
-                     ", ".join(str(p.setting) for p in sorted(points, key=lambda p: str(p.setting))
+                     ", ".join(str(p.setting) for p in sorted(points.itertuples(), key=lambda p: str(p.setting))
                                if p.cell == ("it2", "iait2f") and p.n_ok < p.n_runs) or "none",
-                     f"{sum(p.n_ok < p.n_runs for p in points)}/{len(points)}"])
+                     f"{int((points['n_ok'] < points['n_runs']).sum())}/{len(points)}"])
     parts.append(md_table(["ablation", "key", "case", "settings", "paper", "IAE_1 sensitivity it2+iait2f",
                            "IAE_1 sensitivity type1+baseline", "it2+iait2f diverges at", "diverged points"], body,
                           ["l", "l", "l", "l", "l", "r", "r", "l", "r"]))
