@@ -26,16 +26,17 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+import pandas as pd
 
 from .. import stats
-from . import ReportError, atomic_write_text, cfg_get, paper_values
-from .cells import PAIR as SIDES, case_number
-from .frame import find_traces
+from . import ReportError, atomic_write_text, paper_values
+from ..metrics import tracking_metrics
+from .cells import PAIR as SIDES, case_number, side_of
+from .frame import config_value, find_traces, runs, traces_of
 from .render import md_table, shown as _shown, sig as g
 
 DEFAULT_INPUT = "experiments/calibration"
@@ -55,75 +56,62 @@ def spread_of(centres) -> float:
 
 
 # --------------------------------------------------------------------------- loading
-@dataclass
-class GridRun:
-    case: int
-    side: str
-    spread: float
-    sigma_is: str
-    delta: Optional[float]  # None on the type-1 side (it has no footprint)
-    horizon: float
-    integrals: Dict[float, np.ndarray]  # T -> (IAE_1, IAE_2, IAU_1, IAU_2) integrals; inf if diverged before T
-    path: Path
-    centres: Tuple[float, ...]
-
-
-def load(paths: Sequence, horizons: Sequence[float] = HORIZONS) -> Tuple[List[GridRun], List[str]]:
-    """The grid's runs (seed 0 of each file), their metrics per horizon, and consistency notes."""
-    import yaml
-
-    from .. import traces
-    from ..metrics import tracking_metrics
-
-    files = find_traces(paths)
-    if not files:
-        raise ReportError(f"no traces.h5 found under {', '.join(map(str, paths))}; run `make calibration` first")
-    runs, notes, seen = [], [], {}
-    for f in files:
-        try:
-            meta, stored = traces.read_traces(f, datasets=["t", "y", "y_ref", "u"])
-        except (OSError, KeyError, ValueError) as exc:
-            raise ReportError(f"{f}: cannot read ({type(exc).__name__}: {exc})") from None
-        cfg = yaml.safe_load(str(meta.get("config", ""))) or {}
-        case = case_number(cfg.get("name", ""))
-        cell = (cfg_get(cfg, "approximator.kind"), cfg_get(cfg, "controller.kind"))
-        side = next((s for s, pair in SIDES.items() if pair == cell), None)
-        if case is None or side is None or not stored:
-            notes.append(f"`{f}` skipped (not a case of the paper's pair)")
+def _integrals(run: dict, status: str, diverged_time: float, horizon: float, horizons: Sequence[float]) -> dict:
+    """T -> (IAE_1, IAE_2, IAU_1, IAU_2) integrals over t <= T of one run's traces; inf when it
+    diverged before T (or at an unknown time)."""
+    div_t = math.inf if status == "ok" else diverged_time
+    out = {}
+    for T in horizons:
+        if T > horizon + 1e-9:
             continue
-        run = stored[min(stored)]  # the lowest seed: the runs carry no randomness
-        d = run["datasets"]
-        t, y, y_ref, u = (np.asarray(d[k], dtype=float) for k in ("t", "y", "y_ref", "u"))
-        horizon = float(cfg_get(cfg, "sim.horizon"))
-        div_t = float(run.get("diverged_time", math.nan)) if run["status"] != "ok" else math.inf
-        integrals = {}
-        for T in horizons:
-            if T > horizon + 1e-9:
-                continue
-            if not math.isnan(div_t) and div_t <= T:
-                integrals[T] = np.full(4, np.inf)
-                continue
-            if math.isnan(div_t):
-                integrals[T] = np.full(4, np.inf)
-                continue
-            keep = t <= T + 1e-9
-            mt = tracking_metrics(t[keep], y[keep], y_ref[keep], u[keep])
-            integrals[T] = np.concatenate([np.atleast_1d(mt["IAE"])[:2], np.atleast_1d(mt["IAU"])[:2]])
-        if run["status"] == "ok" and horizon in integrals:  # our recomputation against the runner's
-            stored_v = np.concatenate([np.atleast_1d(run["metrics"]["IAE"])[:2], np.atleast_1d(run["metrics"]["IAU"])[:2]])
-            if not np.allclose(stored_v, integrals[horizon], rtol=1e-9, atol=1e-12):
-                raise ReportError(f"{f}: metrics recomputed from the traces {integrals[horizon]} differ from "
-                                  f"the stored ones {stored_v}")
-        centres = tuple(float(c) for c in cfg_get(cfg, "approximator.centres", []))
-        key = (case, side, spread_of(centres), str(cfg_get(cfg, "approximator.sigma_is")),
-               None if side == "type-1" else float(cfg_get(cfg, "approximator.delta")))
-        if key in seen:
-            raise ReportError(f"{f} and {seen[key]} are the same grid point {key}")
-        seen[key] = f
-        runs.append(GridRun(case, side, key[2], key[3], key[4], horizon, integrals, f, centres))
-    if not runs:
+        if math.isnan(div_t) or div_t <= T:
+            out[T] = np.full(4, np.inf)
+            continue
+        keep = run["t"] <= T + 1e-9
+        mt = tracking_metrics(run["t"][keep], run["y"][keep], run["y_ref"][keep], run["u"][keep])
+        out[T] = np.concatenate([np.atleast_1d(mt["IAE"])[:2], np.atleast_1d(mt["IAU"])[:2]])
+    return out
+
+
+def load(paths: Sequence, horizons: Sequence[float] = HORIZONS) -> Tuple[pd.DataFrame, List[str]]:
+    """The grid's runs, one row per file (its lowest seed: the runs carry no randomness) with
+    its case, side, settings, horizon, centres and metrics per horizon (`integrals`), and
+    consistency notes."""
+    if not find_traces(paths):
+        raise ReportError(f"no traces.h5 found under {', '.join(map(str, paths))}; run `make calibration` first")
+    frame = runs(paths).drop_duplicates("path")  # sorted by seed: each file's lowest
+    frame = frame.assign(case_no=frame["case"].map(case_number),
+                         side=[side_of(a, c) for a, c in zip(frame["approximator"], frame["controller"])])
+    paper = frame["case_no"].notna() & frame["side"].notna()
+    notes = [f"`{f}` skipped (not a case of the paper's pair)" for f in frame.loc[~paper, "path"]]
+    frame = frame[paper]
+    if frame.empty:
         raise ReportError("no run of the paper's pair (type1+baseline, it2+iait2f) on case 1-3 found")
-    return runs, notes
+    centres = config_value(frame, "approximator.centres", [])
+    grid = pd.DataFrame({
+        "case": frame["case_no"].astype(int), "side": frame["side"],
+        "spread": centres.map(spread_of), "sigma_is": config_value(frame, "approximator.sigma_is").astype(str),
+        "delta": pd.Series([None if side == "type-1" else float(d)  # object: None is not a NaN delta
+                            for side, d in zip(frame["side"], config_value(frame, "approximator.delta"))],
+                           index=frame.index, dtype=object),
+        "horizon": config_value(frame, "sim.horizon").astype(float),
+        "centres": centres.map(lambda c: tuple(float(x) for x in c)), "path": frame["path"]})
+    key = ["case", "side", "spread", "sigma_is", "delta"]
+    dup = grid[grid.astype({"delta": str}).duplicated(key, keep=False)]
+    if len(dup):
+        raise ReportError(f"{dup['path'].iloc[0]} and {dup['path'].iloc[1]} are the same grid point "
+                          f"{tuple(dup[key].iloc[0])}")
+    integrals = []
+    for (i, row), run in zip(frame.iterrows(), traces_of(frame)):
+        h = grid.loc[i, "horizon"]
+        values = _integrals(run, row["status"], row["diverged_time"], h, horizons)
+        if row["status"] == "ok" and h in values:  # our recomputation against the runner's
+            stored = row[["IAE_1", "IAE_2", "IAU_1", "IAU_2"]].to_numpy(dtype=float)
+            if not np.allclose(stored, values[h], rtol=1e-9, atol=1e-12):
+                raise ReportError(f"{row['path']}: metrics recomputed from the traces {values[h]} differ from "
+                                  f"the stored ones {stored}")
+        integrals.append(values)
+    return grid.assign(integrals=integrals).reset_index(drop=True), notes
 
 
 # --------------------------------------------------------------------------- the residual grid
@@ -147,16 +135,16 @@ def _numbers(lookup, spread, sigma, delta, T, reading: Tuple[str, str]) -> Optio
     return np.array(rows)
 
 
-def grid(runs: List[GridRun], split: bool = False, horizons: Sequence[float] = HORIZONS) -> List[dict]:
+def grid(runs: pd.DataFrame, split: bool = False, horizons: Sequence[float] = HORIZONS) -> List[dict]:
     """Every combination with all 6 runs present: settings, residual, our (6, 4) numbers.
 
     split=False: the IAE reading varies, IAU is the integral (the calibrated setting);
     split=True: every (IAE, IAU) reading pair (a diagnostic; `errata.metric` selects the
     equal pairs)."""
-    lookup = {(r.case, r.side, r.spread, r.sigma_is, r.delta): r for r in runs}
-    spreads = sorted({r.spread for r in runs})
-    sigmas = sorted({r.sigma_is for r in runs})
-    deltas = sorted({r.delta for r in runs if r.delta is not None})
+    lookup = {(r.case, r.side, r.spread, r.sigma_is, r.delta): r for r in runs.itertuples()}
+    spreads = sorted(set(runs["spread"]))
+    sigmas = sorted(set(runs["sigma_is"]))
+    deltas = sorted({d for d in runs["delta"] if d is not None})
     readings = (list(itertools.product(READINGS, READINGS)) if split else [(x, "integral") for x in READINGS])
     out = []
     for spread, sigma, delta, T, reading in itertools.product(spreads, sigmas, deltas, horizons, readings):
@@ -232,7 +220,7 @@ def _numbers_table(b: dict, d: Optional[dict]) -> str:
     return md_table(head, body, ["l", "l", "l", "r", "r", "r"] + (["r", "r"] if d is not None else []))
 
 
-def page(runs: List[GridRun], rows: List[dict], split_rows: List[dict], notes: List[str], sources: str,
+def page(runs: pd.DataFrame, rows: List[dict], split_rows: List[dict], notes: List[str], sources: str,
          defaults: dict = DEFAULTS) -> str:
     b = best(rows)
     d = next((r for r in rows if _is(r, defaults)), None)
@@ -302,7 +290,7 @@ def page(runs: List[GridRun], rows: List[dict], split_rows: List[dict], notes: L
                          g(r["residual"])] for i, r in enumerate(top)], ["r", "r", "l", "r", "r", "l", "r"])]
     parts += ["## How it was computed", "",
               "- Each grid point is one deterministic run (seed 0, no random source) of the paper's case to the "
-              f"longest horizon, {g(max(r.horizon for r in runs))} s; the metrics for a shorter T are recomputed "
+              f"longest horizon, {g(runs['horizon'].max())} s; the metrics for a shorter T are recomputed "
               "from its stored traces on t ≤ T (the trapezoid integrals of |e| and |u| of `it2exp.metrics`), which "
               "equal those of a T-second run. At the full horizon the recomputation is checked against the "
               "metrics the runner stored (to 1e-9).",
@@ -313,8 +301,8 @@ def page(runs: List[GridRun], rows: List[dict], split_rows: List[dict], notes: L
     return "\n".join(parts) + "\n"
 
 
-def experiment_files(b: dict, runs: List[GridRun]) -> Dict[str, str]:
-    centres = next(r.centres for r in runs if r.spread == b["spread"])
+def experiment_files(b: dict, runs: pd.DataFrame) -> Dict[str, str]:
+    centres = runs.loc[runs["spread"] == b["spread"], "centres"].iloc[0]
     files = {}
     for case in (1, 2, 3):
         files[f"calibrated_case{case}.yaml"] = "\n".join([
