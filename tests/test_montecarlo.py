@@ -195,9 +195,9 @@ def test_submitit_local_seed_batches_merge_into_one_cell(cli, tmp_path):
                "hydra.sweep.subdir=${name}/${approximator.kind}-${controller.kind}/job${hydra.job.num}")
     assert proc.returncode == 0, proc.stderr
     assert len(list(sweep.rglob("traces.h5"))) == 2 and (sweep / ".submitit").is_dir()
-    cells = mc.load([sweep])
-    assert list(cells) == [("case3", "it2", "iait2f")]
-    cell = cells[("case3", "it2", "iait2f")]
-    assert cell.seeds.tolist() == [0, 1, 2, 3] and len(cell.files) == 2
-    assert np.all(np.isfinite(cell.metrics["IAE_1"]))
-    assert not math.isnan(mc.summary_rows(cells, B=200)[0]["mean"])
+    frame = mc.load([sweep])
+    assert frame.groupby(["case", "approximator", "controller"]).ngroups == 1
+    assert frame[["case", "approximator", "controller"]].iloc[0].tolist() == ["case3", "it2", "iait2f"]
+    assert frame["seed"].tolist() == [0, 1, 2, 3] and frame["path"].nunique() == 2
+    assert np.all(np.isfinite(frame["IAE_1"]))
+    assert not math.isnan(mc.summary_rows(frame, B=200)[0]["mean"])

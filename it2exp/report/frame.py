@@ -142,12 +142,14 @@ def config_of(frame: pd.DataFrame, path: Optional[str] = None) -> dict:
 
 
 @functools.lru_cache(maxsize=64)
-def _datasets(path: str, names: tuple) -> dict:
+def _datasets(path: str, stamp: tuple, names: tuple) -> dict:
+    """The datasets `names` of every run of a file; `stamp` (mtime, size) keys the cache, so a
+    file rewritten since (a resumed run) is read again."""
     _, stored = traces.read_traces(path, datasets=list(names))
     out = {}
     for rid, run in stored.items():
         data = {k: np.asarray(v, dtype=float) for k, v in run["datasets"].items()}
-        for k in data.keys() - {"t"}:  # one output stored as (T,): the pages index channels
+        for k in data.keys() - {"t"} if "t" in data else ():  # one output stored as (T,): pages index channels
             data[k] = data[k].reshape(len(data["t"]), -1)
         out[rid] = data
     return out
@@ -155,7 +157,10 @@ def _datasets(path: str, names: tuple) -> dict:
 
 def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u")) -> List[dict]:
     """The datasets `names` of each run in `rows`, in row order (read once per file and cached)."""
-    return [_datasets(path, tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
+    def stamp(path: str) -> tuple:
+        st = Path(path).stat()
+        return st.st_mtime_ns, st.st_size
+    return [_datasets(path, stamp(path), tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
 
 
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
