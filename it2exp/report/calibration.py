@@ -198,7 +198,7 @@ def _marks(is_best: bool, is_default: bool) -> str:
     return f" ({', '.join(marks)})" if marks else ""
 
 
-def _settings_text(r: dict) -> str:
+def settings_text(r: dict) -> str:
     reading = r["reading"] if "," in r["reading"] else f"IAE {r['reading']}, IAU integral"
     return (f"s = {g(r['spread'])}, σ as `{r['sigma_is']}`, δ = {g(r['delta'])}, T = {g(r['horizon'])} s, "
             f"reading {reading}")
@@ -240,11 +240,11 @@ def page(runs: pd.DataFrame, rows: List[dict], split_rows: List[dict], notes: Li
         "",
         "## Result",
         "",
-        f"- **Best settings:** {_settings_text(b)}.",
+        f"- **Best settings:** {settings_text(b)}.",
         f"- **Residual at the best:** {g(b['residual'])} (typical factor ×{g(typical(b['residual']), 3)}).",
     ]
     if d is not None:
-        parts.append(f"- **Residual of our defaults** ({_settings_text(d)}): {g(d['residual'])} "
+        parts.append(f"- **Residual of our defaults** ({settings_text(d)}): {g(d['residual'])} "
                      f"(typical factor ×{g(typical(d['residual']), 3)}); the best is "
                      f"{g(d['residual'] / b['residual'], 3)}× lower.")
     else:

@@ -1,12 +1,19 @@
-"""`it2exp-report [RUN_OR_SWEEP_DIR ...] [--out reports/]`: figures, tables, claims, REPRODUCTION.md.
+"""`it2exp-report [SUBCOMMAND] ...`: the report pages from trace files; it never simulates.
 
-Collects every `traces.h5` below the given paths, identifies each file's cell from the
-config stored in it, and writes into the output directory:
-  fig01_hysteresis.{png,pdf}, fig06..fig14_<case>_{outputs,errors,control}.{png,pdf},
-  table1.{md,csv,tex}, table_2x2.{md,csv}, replicas.csv, claims.{md,json}, REPRODUCTION.md.
-It never simulates. Errors in the inputs give one line on stderr and exit status 2.
-The output directory must be new, empty, or one the report wrote before (it lists what
-it wrote in `.it2exp-report`), so a directory of other files is never overwritten.
+One parser, a subcommand per page; without one, `reproduce`:
+
+  reproduce   [RUN_OR_SWEEP_DIR ...] [--out reports/]: the paper's Section 5, i.e.
+              fig01_hysteresis.{png,pdf}, fig06..fig14_<case>_{outputs,errors,control}.{png,pdf},
+              table1.{md,csv,tex}, table_2x2.{md,csv}, replicas.csv, claims.{md,json}, REPRODUCTION.md
+  montecarlo  [DIR ...] [--out reports/montecarlo]
+  ablation    NAME [--dir DIR] | --all [--root DIR]  [--out reports/ablations]
+  calibration [DIR] [--out reports/calibration.md] [--experiments conf/experiment]
+  guard       FRESH_DIR [--committed reports/replicas.csv] [--claims reports/claims.json]
+
+Errors in the inputs give one line on stderr and exit status 2 (the guard: 1 when a fresh
+number leaves its committed band). `reproduce` writes only into a directory that is new,
+empty, or one it wrote before (it lists what it wrote in `.it2exp-report`), so a directory
+of other files is never overwritten.
 """
 from __future__ import annotations
 
@@ -234,7 +241,7 @@ def _calibration(args) -> str:
     r = calibration.write(args.paths or [calibration.DEFAULT_INPUT], args.out, args.experiments, horizons)
     b = r["best"]
     return (f"{len(r['runs'])} runs, {len(r['rows'])} combinations; best residual {b['residual']:.4g} "
-            f"({calibration._settings_text(b)}) -> {r['page']}")
+            f"({calibration.settings_text(b)}) -> {r['page']}")
 
 
 def _guard(args):

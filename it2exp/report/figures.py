@@ -14,9 +14,8 @@ sample, and the median with its band is what any machine reproduces.
 """
 from __future__ import annotations
 
-import os
+import io
 import re
-import tempfile
 from pathlib import Path
 from typing import Callable, Dict, List, Optional
 
@@ -25,7 +24,7 @@ from matplotlib.figure import Figure
 
 import pandas as pd
 
-from . import paper_values
+from . import atomic_write_bytes, paper_values
 from .cells import PAIR, SIDES, case_number
 from .frame import case_names, cell_runs, channels, horizon, representative, traces_of
 from .replicas import BAND, ERRATIC, STABLE
@@ -53,20 +52,15 @@ FIG1 = dict(amplitude=6.5, omega=2.3, alpha=1.0, c=3.1635, b1=0.345, w0=0.0, t_e
 
 # --------------------------------------------------------------------------- saving
 def _save(fig: Figure, out_dir: Path, stem: str) -> Dict[str, Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """The figure as `<stem>.png` and `<stem>.pdf`, each written atomically; the PDF without
+    its creation date, so reruns on the same traces give the same bytes."""
     paths = {}
     for ext in ("png", "pdf"):
-        final = out_dir / f"{stem}.{ext}"
-        fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".{ext}.tmp", dir=out_dir)
-        os.close(fd)
-        try:
-            kwargs = {"metadata": {"CreationDate": None}} if ext == "pdf" else {"dpi": PNG_DPI}
-            fig.savefig(tmp, format=ext, **kwargs)
-            os.replace(tmp, final)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        paths[ext] = final
+        buf = io.BytesIO()
+        kwargs = {"metadata": {"CreationDate": None}} if ext == "pdf" else {"dpi": PNG_DPI}
+        fig.savefig(buf, format=ext, **kwargs)
+        paths[ext] = out_dir / f"{stem}.{ext}"
+        atomic_write_bytes(paths[ext], buf.getvalue())
     return paths
 
 

@@ -43,7 +43,7 @@ Key = Tuple[str, str, str]
 
 
 def _float(text: str) -> float:
-    return float(text) if text not in ("", "—") else math.nan
+    return float(text) if text else math.nan
 
 
 def load_committed(path) -> Dict[Key, dict]:

@@ -33,7 +33,7 @@ import pandas as pd
 from .. import stats
 from . import atomic_write_bytes, atomic_write_text, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
-from .frame import CELL, config_of, one_config_per_cell, runs
+from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
 from .render import MISSING, csv_text, interval, md_table, pct, png, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
@@ -57,12 +57,6 @@ def load(paths: Sequence) -> pd.DataFrame:
     return frame
 
 
-def _cases(frame: pd.DataFrame) -> List[str]:
-    """Case names, paper cases first in numeric order, then the others alphabetically."""
-    names = frame["case"].unique().tolist()
-    return sorted(names, key=lambda n: (case_number(n) is None, case_number(n) or 0, n))
-
-
 def _metrics(frame: pd.DataFrame) -> List[str]:
     """IAE_1.., IAU_1..: the per-output integral metrics present."""
     cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
@@ -71,8 +65,7 @@ def _metrics(frame: pd.DataFrame) -> List[str]:
 
 def _cell(frame: pd.DataFrame, case: str, cell) -> pd.DataFrame:
     """One cell's runs indexed by seed (empty if the cell is absent)."""
-    rows = frame[(frame["case"] == case) & (frame["approximator"] == cell[0]) & (frame["controller"] == cell[1])]
-    return rows.set_index("seed")
+    return cell_runs(frame, case, cell).set_index("seed")
 
 
 def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
@@ -88,7 +81,7 @@ def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
 def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
                  seed=stats.DEFAULT_SEED) -> List[dict]:
     rows = []
-    for case in _cases(frame):
+    for case in case_names(frame):
         for ak in CELLS:
             cell = _cell(frame, case, ak)
             if cell.empty:
@@ -103,7 +96,7 @@ def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT
 def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
                 seed=stats.DEFAULT_SEED) -> List[dict]:
     rows = []
-    for case in _cases(frame):
+    for case in case_names(frame):
         for cid, title, a_key, b_key in COMPARISONS:
             pair = _pairs(frame, case, a_key, b_key)
             if pair is None:
@@ -174,7 +167,7 @@ def _setup_lines(frame: pd.DataFrame) -> List[str]:
     per_cell = sorted(set(frame.groupby(CELL).size().tolist()))
     d = cfg_get(c, "disturbance", {}) or {}
     lines = [
-        f"- Cells: {frame.groupby(CELL).ngroups} ({', '.join(_cases(frame))} × approximator × controller); "
+        f"- Cells: {frame.groupby(CELL).ngroups} ({', '.join(case_names(frame))} × approximator × controller); "
         f"seeds per cell: {', '.join(map(str, per_cell))} (seeds {seeds[0]}…{seeds[-1]}, the same seeds in every cell).",
         f"- Simulation: horizon {cfg_get(c, 'sim.horizon')} s, dt = {cfg_get(c, 'sim.dt')} s, method "
         f"`{cfg_get(c, 'sim.method')}`, engine `{cfg_get(c, 'sim.engine', 'compiled')}`.",
@@ -207,7 +200,7 @@ def _range(rows, comparison, case) -> str:
 def headline_lines(frame: pd.DataFrame, paired: List[dict]) -> List[str]:
     """One sentence per case: the paper pair, then what each factor alone contributes."""
     lines = []
-    for case in _cases(frame):
+    for case in case_names(frame):
         rows = [r for r in paired if r["case"] == case and r["comparison"] == "paper_pair"]
         if not rows:
             continue
@@ -303,7 +296,7 @@ def _plain_log_ticks(ax) -> None:
 def boxes_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
-    cases, metrics = _cases(frame), _metrics(frame)
+    cases, metrics = case_names(frame), _metrics(frame)
     fig = Figure(figsize=(3.6 * len(cases), 2.4 * len(metrics)), layout="constrained")
     axes = fig.subplots(len(metrics), len(cases), squeeze=False)
     colors = {TYPE1: "tab:blue", TYPE2: "tab:red"}
@@ -348,7 +341,7 @@ def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
 def paired_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
-    cases, metrics = _cases(frame), _metrics(frame)
+    cases, metrics = case_names(frame), _metrics(frame)
     comps = [c for c in COMPARISONS if any(_pairs(frame, k, c[2], c[3]) is not None for k in cases)]
     fig = Figure(figsize=(3.6 * len(cases), 2.3 * max(1, len(comps))), layout="constrained")
     axes = fig.subplots(max(1, len(comps)), len(cases), squeeze=False)

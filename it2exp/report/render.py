@@ -22,14 +22,11 @@ def _missing(x) -> bool:
 
 
 def _special(x) -> Optional[str]:
-    """The text of a value that is not a finite number, else None."""
-    if _missing(x):
+    """The text of a value that is not a finite number ("" when missing), else None."""
+    if x is None or math.isnan(float(x)):
         return ""
-    x = float(x)
-    if math.isnan(x):
-        return ""
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
+    if math.isinf(float(x)):
+        return "inf" if float(x) > 0 else "-inf"
     return None
 
 
