@@ -18,7 +18,7 @@ from it2exp.report.cli import load
 from it2exp.report import claims as C
 
 H, DT = 10.0, 0.1
-TABLE1 = {  # (case, side): (IAE1, IAE2, IAU1, IAU2), as printed
+TABLE1 = {  # (case, side): (IAE_1, IAE_2, IAU_1, IAU_2), as printed
     (1, "type-1"): (0.17, 0.19, 63.7, 31.7), (1, "type-2"): (0.14, 0.16, 61.0, 30.0),
     (2, "type-1"): (0.22, 0.76, 66.7, 32.7), (2, "type-2"): (0.15, 0.18, 62.0, 30.5),
     (3, "type-1"): (0.38, 1.99, 71.9, 35.9), (3, "type-2"): (0.17, 0.21, 62.6, 30.8),

@@ -182,16 +182,16 @@ def write_fake_cell(root, cell, rows):
 STABLE_CELL = ("case1", "it2", "iait2f")
 ERRATIC_CELL = ("case1", "type1", "baseline")
 DIVERGING_CELL = ("case2", "it2", "baseline")
-ERRATIC_IAE1 = list(np.linspace(10.0, 50.0, 17))  # 17 ok replicas: at least MIN_OK_FOR_BAND
+ERRATIC_IAE_1 = list(np.linspace(10.0, 50.0, 17))  # 17 ok replicas: at least MIN_OK_FOR_BAND
 
 
 def fake_reproduce(root, *, stable_scale=1.0, erratic_shift=0.0, diverging=2, stable_status="ok"):
-    """A stable cell (replicas agree to 1e-7), an erratic one (IAE1 10..50), one with diverged replicas."""
+    """A stable cell (replicas agree to 1e-7), an erratic one (IAE_1 10..50), one with diverged replicas."""
     write_fake_cell(root, STABLE_CELL, [
         (stable_scale * np.array([2.425, 1.415]) * (1 + 1e-7 * k), stable_scale * np.array([128.274, 39.848]),
          stable_status if k == 4 else "ok") for k in range(5)])
     write_fake_cell(root, ERRATIC_CELL, [
-        ([v + erratic_shift, 48.0 + k / 4], [579.0 - 2.5 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE1)])
+        ([v + erratic_shift, 48.0 + k / 4], [579.0 - 2.5 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE_1)])
     write_fake_cell(root, DIVERGING_CELL, [
         ([12.0, 31.0], [290.0, 121.0], "diverged" if k < diverging else "ok") for k in range(8)])
     return root
@@ -201,7 +201,7 @@ def test_classification_and_spread_of_a_fake_reproduction(tmp_path):
     reps = replicas_of(fake_reproduce(tmp_path / "r"))
     stable, erratic, diverging = reps[STABLE_CELL], reps[ERRATIC_CELL], reps[DIVERGING_CELL]
     assert (stable.klass, erratic.klass, diverging.klass) == ("stable", "erratic", "erratic")
-    # IAE1 of the stable cell: 2.425 (1 + 1e-7 k), k = 0..4: (max - min) / median = 4e-7 / (1 + 2e-7)
+    # IAE_1 of the stable cell: 2.425 (1 + 1e-7 k), k = 0..4: (max - min) / median = 4e-7 / (1 + 2e-7)
     assert stable.metrics["IAE_1"]["spread"] == pytest.approx(4e-7 / (1 + 2e-7), rel=1e-6)
     assert stable.metrics["IAU_1"]["spread"] == 0.0
     assert erratic.metrics["IAE_1"]["spread"] == pytest.approx((50 - 10) / 30)
@@ -247,7 +247,7 @@ def test_an_erratic_cell_with_few_ok_replicas_is_guarded_by_its_divergence_share
     move anywhere (they estimate nothing), its share of diverged replicas may not."""
     from it2exp.report.guard import MIN_OK_FOR_BAND
 
-    assert 8 - 2 < MIN_OK_FOR_BAND <= len(ERRATIC_IAE1)
+    assert 8 - 2 < MIN_OK_FOR_BAND <= len(ERRATIC_IAE_1)
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
     moved = tmp_path / "b"
     fake_reproduce(moved)
@@ -284,12 +284,12 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     rows = {(r["case"], r["controller"]): r for r in _csv(out / "table1.csv")}
     t2, t1 = rows[("1", "Type-2")], rows[("1", "Type-1")]
     assert (t2["class"], t2["IAE_1"], t2["IAE_1_p5"], t2["IAU_2"]) == ("stable", "2.425", "", "39.848")
-    # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
+    # erratic IAE_1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
     assert (t1["class"], t1["IAE_1"], t1["IAE_1_p5"], t1["IAE_1_p95"]) == ("erratic", "30", "12", "48")
-    # IAE2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
+    # IAE_2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
     # a unit 0.1 of 50.0 is 0.5 of the ratio)
     assert (t1["IAE_2"], t1["IAE_2_p5"], t1["IAE_2_p95"], t1["IAE_2_ratio"]) == ("50.0", "48.2", "51.8", "263")
-    # IAU1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
+    # IAU_1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
     assert (t1["IAU_1"], t1["IAU_1_p5"], t1["IAU_1_p95"]) == ("559", "541", "577")
     md = (out / "table1.md").read_text()
     assert "| 30† [12, 48] |" in md and "erratic †" in md and "2.425 |" in md
@@ -308,7 +308,7 @@ def test_claims_state_the_statistic_they_were_decided_on(tmp_path):
     results = claims_mod.evaluate(load([fake_reproduce(tmp_path / "r")]))
     similar = next(r for r in results if r["id"] == "c1-similar")
     assert similar["statistic"] == "median over replicas of IAE (a diverged replica = inf)"
-    # case 1: type-1 IAE1 median 30 (replicas 10..50), type-2 2.425 (1 + 1e-7 k), k = 0..4
+    # case 1: type-1 IAE_1 median 30 (replicas 10..50), type-2 2.425 (1 + 1e-7 k), k = 0..4
     assert similar["numbers"]["IAE type-1"][0] == 30.0
     assert similar["numbers"]["IAE type-2"][0] == pytest.approx(2.425 * (1 + 2e-7))
 
