@@ -1,7 +1,8 @@
-"""The extended Table 1 page (it2exp/report/comparators.py) on synthetic cells whose
-answers are known in closed form: a cell that is the reference plus a constant has that
-constant as its paired difference with a zero-width interval; k of n diverged has the
-Clopper–Pearson interval of the binomial tails; the page regenerates byte for byte."""
+"""The extended Table 1 page (it2exp/report/comparators.py): the summary on synthetic runs
+whose answers are known in closed form (a cell that is the reference plus a constant has
+that constant as its paired difference, with a zero-width interval; k of n diverged has
+the Wilson score interval), the page regenerating byte for byte, and the whole stage,
+it2exp-run of each controller then `it2exp-report comparators`, on tiny runs."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,64 +10,76 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from it2exp.report import cli as report_cli
 from it2exp.report import comparators
+
+from conftest import TINY, run_cli
 
 SEEDS = np.arange(40)
 
 
-def _cell(root, case, cell, iae, iau, diverged=()):
-    rows = []
-    for seed in SEEDS:
-        ok = seed not in diverged
-        value = (lambda v: v if ok else np.nan)
-        rows.append({"run_id": f"seed_{seed:06d}", "seed": seed, "status": "ok" if ok else "diverged",
-                     "IAE_1": value(iae[seed]), "IAE_2": value(1.0), "IAU_1": value(iau[seed]), "IAU_2": value(2.0)})
-    path = root / case / cell
-    path.mkdir(parents=True)
-    pd.DataFrame(rows).to_csv(path / "metrics.csv", index=False)
+def _runs(cell, iae, iau, diverged=()):
+    case, approximator, controller = cell
+    finished = ~np.isin(SEEDS, diverged)
+    masked = lambda v: np.where(finished, v, np.nan)  # noqa: E731
+    return pd.DataFrame({"case": case, "approximator": approximator, "controller": controller, "seed": SEEDS,
+                         "status": np.where(finished, "ok", "diverged"), "IAE_1": masked(iae), "IAE_2": masked(1.0),
+                         "IAU_1": masked(iau), "IAU_2": masked(2.0)})
 
 
-@pytest.fixture
-def cells(tmp_path):
+@pytest.fixture(scope="module")
+def synthetic():
     rng = np.random.default_rng(0)
     iae, iau = rng.uniform(1, 2, SEEDS.size), rng.uniform(100, 200, SEEDS.size)
-    _cell(tmp_path, "case1", "it2-iait2f", iae, iau)
-    _cell(tmp_path, "case1", "none-pd", iae + 0.5, iau - 3.0)
-    _cell(tmp_path, "case1", "type1-baseline", 3 * iae, 2 * iau, diverged=(1, 5, 9))
-    return tmp_path, iae
+    frame = pd.concat([_runs(("case1", "it2", "iait2f"), iae, iau),
+                       _runs(("case1", "none", "pd"), iae + 0.5, iau - 3.0),
+                       _runs(("case1", "type1", "baseline"), 3 * iae, 2 * iau, diverged=(1, 5, 9))], ignore_index=True)
+    frame = frame.assign(IAE=frame.IAE_1 + frame.IAE_2, IAU=frame.IAU_1 + frame.IAU_2)
+    return comparators.summarise(frame).set_index("controller"), iae
 
 
-def test_a_shifted_cell_has_the_shift_as_its_paired_difference(cells):
-    cells, _ = cells
-    table = comparators.summarise(comparators.load(cells)).set_index("controller")
+def test_a_shifted_cell_has_the_shift_as_its_paired_difference(synthetic):
+    table, _ = synthetic
     pd_row = table.loc["pd"]
-    assert pd_row.dIAE == pytest.approx(0.5) and pd_row.dIAE_low == pytest.approx(0.5) and pd_row.dIAE_high == pytest.approx(0.5)
-    assert pd_row.dIAU == pytest.approx(-3.0) and pd_row.dIAU_high == pytest.approx(-3.0)
+    assert (pd_row.dIAE, pd_row.dIAE_low, pd_row.dIAE_high) == pytest.approx((0.5, 0.5, 0.5))
+    assert (pd_row.dIAU, pd_row.dIAU_low, pd_row.dIAU_high) == pytest.approx((-3.0, -3.0, -3.0))
     assert np.isnan(table.loc["iait2f"].dIAE)  # the reference is not paired with itself
-    assert comparators.findings(comparators.summarise(comparators.load(cells)))[0].count("PD") == 0  # lower IAU, higher IAE
+    text = comparators.findings(table.reset_index())[0]
+    assert "Lower on both (paired 95 % intervals below 0): none" in text  # PD: higher IAE, lower IAU
 
 
-def test_the_diverged_share_has_the_clopper_pearson_interval(cells):
-    cells, iae = cells
-    row = comparators.summarise(comparators.load(cells)).set_index("controller").loc["baseline"]
-    k, n = 3, SEEDS.size
-    # the exact interval's ends solve the binomial tail equations at 2.5 % each
-    assert stats.binom.sf(k - 1, n, row.diverged_low) == pytest.approx(0.025, rel=1e-6)
-    assert stats.binom.cdf(k, n, row.diverged_high) == pytest.approx(0.025, rel=1e-6)
+def test_the_diverged_share_and_the_means_over_the_runs_that_finished(synthetic):
+    table, iae = synthetic
+    row = table.loc["baseline"]
+    k, n, z = 3, SEEDS.size, stats.norm.ppf(0.975)
+    p = k / n  # the Wilson score interval in closed form
+    centre, half = (p + z**2 / (2 * n)) / (1 + z**2 / n), z / (1 + z**2 / n) * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
+    assert (row.diverged_low, row.diverged_high) == pytest.approx((centre - half, centre + half))
     assert (row.diverged, row.runs, row.paired_seeds) == (3, 40, 37)
     finished = ~np.isin(SEEDS, (1, 5, 9))
-    assert row.IAE_1 == pytest.approx(np.mean(3 * iae[finished]))  # the mean over the runs that finished
+    assert row.IAE_1 == pytest.approx(np.mean(3 * iae[finished]))
 
 
-def test_the_page_regenerates_byte_for_byte(cells, tmp_path):
-    cells, _ = cells
-    first, second = tmp_path / "a", tmp_path / "b"
-    comparators.write(cells, first)
-    comparators.write(cells, second)
+def test_the_page_regenerates_byte_for_byte(synthetic, tmp_path):
+    table, _ = synthetic
+    for out in (tmp_path / "a", tmp_path / "b"):
+        comparators.publish(table.reset_index(), out)
     for name in ("README.md", "summary.csv", "comparators.png"):
-        assert (first / name).read_bytes() == (second / name).read_bytes()
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 
 
-def test_a_directory_without_cells_is_one_line_error(tmp_path, capsys):
-    assert comparators.main([str(tmp_path)]) == 2
-    assert "no <case>/<approximator>-<controller>/metrics.csv" in capsys.readouterr().err
+def test_every_controller_runs_and_reaches_the_page(tmp_path):
+    """it2exp-run of the reference and of each comparator into the layout of `make
+    comparators`, then `it2exp-report comparators` over them (and the paper's report, which
+    names the comparator cells without a row of Table 1)."""
+    options = [("it2", "iait2f"), ("type1", "baseline_projected"), ("none", "pd"), ("none", "computed_torque"),
+               ("none", "slotine_li"), ("none", "sliding_mode")]
+    for approximator, controller in options:
+        extra = [f"approximator={approximator}"] if approximator != "none" else []
+        proc = run_cli(*TINY, "experiment=case1", f"controller={controller}", *extra, "seeds=3",
+                       f"hydra.run.dir={tmp_path / 'mc' / 'case1' / f'{approximator}-{controller}'}")
+        assert proc.returncode == 0, proc.stderr
+    assert report_cli.main(["comparators", str(tmp_path / "mc"), "--out", str(tmp_path / "page"), "--no-figures"]) == 0
+    table = pd.read_csv(tmp_path / "page" / "summary.csv")
+    assert sorted(table.controller) == sorted(c for _, c in options)
+    assert (table.runs == 3).all() and table[table.controller != "iait2f"].dIAE.notna().all()

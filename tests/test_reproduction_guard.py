@@ -30,7 +30,9 @@ from omegaconf import OmegaConf
 
 from it2exp.compose import compose
 from it2exp.experiment import batch_inputs, describe, design, run_batch
-from it2exp.report import cli, collect, figures
+from it2exp.report import cli, figures
+from it2exp.report.cli import load
+from it2exp.report.frame import cell_runs
 from it2exp.report import claims as claims_mod
 from it2exp.report import replicas as replicas_mod
 from it2exp.report.guard import (DIVERGED_CONFIDENCE, STABLE_FACTOR, load_committed, stable_tolerance,
@@ -89,12 +91,12 @@ def simulate(root: Path, first_seed: int, change=None, cells=CELLS) -> Path:
 
 
 def replicas_of(root):
-    return replicas_mod.classify_all(collect([root]))
+    return replicas_mod.classify_all(load([root]))
 
 
 def committed_from(root, out):
     """What the report commits for the replicas under `root`, read back as the guard reads it."""
-    replicas_mod.write_replicas(collect([root]), out)
+    replicas_mod.write_replicas(load([root]), out)
     return load_committed(out / "replicas.csv")
 
 
@@ -140,7 +142,7 @@ def test_committed_replicas_match_fresh_replicas(fresh_root):
 @pytest.mark.slow
 @committed_only
 def test_committed_claim_verdicts_match_fresh_replicas(fresh_root):
-    fresh = {c["id"]: c["verdict"] for c in claims_mod.evaluate(collect([fresh_root]))}
+    fresh = {c["id"]: c["verdict"] for c in claims_mod.evaluate(load([fresh_root]))}
     committed = {c["id"]: c["verdict"] for c in json.loads((REPORTS / "claims.json").read_text())}
     assert fresh == committed
 
@@ -180,16 +182,16 @@ def write_fake_cell(root, cell, rows):
 STABLE_CELL = ("case1", "it2", "iait2f")
 ERRATIC_CELL = ("case1", "type1", "baseline")
 DIVERGING_CELL = ("case2", "it2", "baseline")
-ERRATIC_IAE1 = list(np.linspace(10.0, 50.0, 17))  # 17 ok replicas: at least MIN_OK_FOR_BAND
+ERRATIC_IAE_1 = list(np.linspace(10.0, 50.0, 17))  # 17 ok replicas: at least MIN_OK_FOR_BAND
 
 
 def fake_reproduce(root, *, stable_scale=1.0, erratic_shift=0.0, diverging=2, stable_status="ok"):
-    """A stable cell (replicas agree to 1e-7), an erratic one (IAE1 10..50), one with diverged replicas."""
+    """A stable cell (replicas agree to 1e-7), an erratic one (IAE_1 10..50), one with diverged replicas."""
     write_fake_cell(root, STABLE_CELL, [
         (stable_scale * np.array([2.425, 1.415]) * (1 + 1e-7 * k), stable_scale * np.array([128.274, 39.848]),
          stable_status if k == 4 else "ok") for k in range(5)])
     write_fake_cell(root, ERRATIC_CELL, [
-        ([v + erratic_shift, 48.0 + k / 4], [579.0 - 2.5 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE1)])
+        ([v + erratic_shift, 48.0 + k / 4], [579.0 - 2.5 * k, 250.0], "ok") for k, v in enumerate(ERRATIC_IAE_1)])
     write_fake_cell(root, DIVERGING_CELL, [
         ([12.0, 31.0], [290.0, 121.0], "diverged" if k < diverging else "ok") for k in range(8)])
     return root
@@ -199,14 +201,14 @@ def test_classification_and_spread_of_a_fake_reproduction(tmp_path):
     reps = replicas_of(fake_reproduce(tmp_path / "r"))
     stable, erratic, diverging = reps[STABLE_CELL], reps[ERRATIC_CELL], reps[DIVERGING_CELL]
     assert (stable.klass, erratic.klass, diverging.klass) == ("stable", "erratic", "erratic")
-    # IAE1 of the stable cell: 2.425 (1 + 1e-7 k), k = 0..4: (max - min) / median = 4e-7 / (1 + 2e-7)
-    assert stable.metrics["IAE1"]["spread"] == pytest.approx(4e-7 / (1 + 2e-7), rel=1e-6)
-    assert stable.metrics["IAU1"]["spread"] == 0.0
-    assert erratic.metrics["IAE1"]["spread"] == pytest.approx((50 - 10) / 30)
-    assert (erratic.metrics["IAE1"]["p5"], erratic.metrics["IAE1"]["p95"]) == pytest.approx((12.0, 48.0))
+    # IAE_1 of the stable cell: 2.425 (1 + 1e-7 k), k = 0..4: (max - min) / median = 4e-7 / (1 + 2e-7)
+    assert stable.metrics["IAE_1"]["spread"] == pytest.approx(4e-7 / (1 + 2e-7), rel=1e-6)
+    assert stable.metrics["IAU_1"]["spread"] == 0.0
+    assert erratic.metrics["IAE_1"]["spread"] == pytest.approx((50 - 10) / 30)
+    assert (erratic.metrics["IAE_1"]["p5"], erratic.metrics["IAE_1"]["p95"]) == pytest.approx((12.0, 48.0))
     assert (diverging.diverged, diverging.runs, diverging.diverged_share) == (2, 8, 0.25)
     # the threshold decides: above the stable cell's spread, the erratic cell is still erratic
-    reps = replicas_mod.classify_all(collect([tmp_path / "r"]), threshold=1e-7)
+    reps = replicas_mod.classify_all(load([tmp_path / "r"]), threshold=1e-7)
     assert reps[STABLE_CELL].klass == "erratic"
 
 
@@ -219,7 +221,7 @@ def test_guard_passes_on_the_same_replicas_and_on_an_erratic_median_inside_its_b
 
 def test_guard_fails_when_a_stable_median_moves_beyond_its_tolerance(tmp_path):
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
-    tol = stable_tolerance(committed[STABLE_CELL]["metrics"]["IAE1"]["spread"])
+    tol = stable_tolerance(committed[STABLE_CELL]["metrics"]["IAE_1"]["spread"])
     assert tol == pytest.approx(STABLE_FACTOR * 4e-7 / (1 + 2e-7) + 1e-6, rel=1e-3)  # 7 digits printed
     moved = replicas_of(fake_reproduce(tmp_path / "b", stable_scale=1.001))  # 0.1 %, every metric
     found = violations(moved, committed)
@@ -237,7 +239,7 @@ def test_guard_fails_on_an_erratic_median_outside_its_band(tmp_path):
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
     fresh = replicas_of(fake_reproduce(tmp_path / "b", erratic_shift=20.0))  # median 50 > p95 48
     found = violations(fresh, committed)
-    assert len(found) == 1 and found[0].startswith("case1/type1/baseline IAE1: fresh median 50 outside")
+    assert len(found) == 1 and found[0].startswith("case1/type1/baseline IAE_1: fresh median 50 outside")
 
 
 def test_an_erratic_cell_with_few_ok_replicas_is_guarded_by_its_divergence_share_only(tmp_path):
@@ -245,7 +247,7 @@ def test_an_erratic_cell_with_few_ok_replicas_is_guarded_by_its_divergence_share
     move anywhere (they estimate nothing), its share of diverged replicas may not."""
     from it2exp.report.guard import MIN_OK_FOR_BAND
 
-    assert 8 - 2 < MIN_OK_FOR_BAND <= len(ERRATIC_IAE1)
+    assert 8 - 2 < MIN_OK_FOR_BAND <= len(ERRATIC_IAE_1)
     committed = committed_from(fake_reproduce(tmp_path / "a"), tmp_path / "out")
     moved = tmp_path / "b"
     fake_reproduce(moved)
@@ -281,14 +283,14 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert cli.main([str(tmp_path / "r"), "--out", str(out), "--no-figures"]) == 0
     rows = {(r["case"], r["controller"]): r for r in _csv(out / "table1.csv")}
     t2, t1 = rows[("1", "Type-2")], rows[("1", "Type-1")]
-    assert (t2["class"], t2["IAE1"], t2["IAE1_p5"], t2["IAU2"]) == ("stable", "2.425", "", "39.848")
-    # erratic IAE1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
-    assert (t1["class"], t1["IAE1"], t1["IAE1_p5"], t1["IAE1_p95"]) == ("erratic", "30", "12", "48")
-    # IAE2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
+    assert (t2["class"], t2["IAE_1"], t2["IAE_1_p5"], t2["IAU_2"]) == ("stable", "2.425", "", "39.848")
+    # erratic IAE_1 10..50: median 30, p5-p95 [12, 48]; a band 36 wide (2 significant digits) supports no decimal
+    assert (t1["class"], t1["IAE_1"], t1["IAE_1_p5"], t1["IAE_1_p95"]) == ("erratic", "30", "12", "48")
+    # IAE_2 48..52 (steps of 0.25): band [48.2, 51.8], 3.6 wide: one decimal; ratio to the paper's 0.19: 263 (no decimal:
     # a unit 0.1 of 50.0 is 0.5 of the ratio)
-    assert (t1["IAE2"], t1["IAE2_p5"], t1["IAE2_p95"], t1["IAE2_ratio"]) == ("50.0", "48.2", "51.8", "263")
-    # IAU1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
-    assert (t1["IAU1"], t1["IAU1_p5"], t1["IAU1_p95"]) == ("559", "541", "577")
+    assert (t1["IAE_2"], t1["IAE_2_p5"], t1["IAE_2_p95"], t1["IAE_2_ratio"]) == ("50.0", "48.2", "51.8", "263")
+    # IAU_1 539..579 (steps of 2.5): band [541, 577], 36 wide: no decimal
+    assert (t1["IAU_1"], t1["IAU_1_p5"], t1["IAU_1_p95"]) == ("559", "541", "577")
     md = (out / "table1.md").read_text()
     assert "| 30† [12, 48] |" in md and "erratic †" in md and "2.425 |" in md
     assert "30$^\\dagger$ [12, 48]" in (out / "table1.tex").read_text()
@@ -296,17 +298,17 @@ def test_tables_print_stable_values_exactly_and_erratic_ones_as_median_and_band(
     assert two[("case2", "it2", "baseline")]["diverged_share"] == "0.25"
     assert two[("case2", "it2", "baseline")]["class"] == "erratic"
     replicas = {(r["case"], r["approximator"], r["controller"]): r for r in _csv(out / "replicas.csv")}
-    assert replicas[ERRATIC_CELL]["IAE1_median"] == "30" and replicas[ERRATIC_CELL]["class"] == "erratic"
-    assert replicas[STABLE_CELL]["IAU1_median"] == "128.2740000"  # identical replicas: 10 significant digits
+    assert replicas[ERRATIC_CELL]["IAE_1_median"] == "30" and replicas[ERRATIC_CELL]["class"] == "erratic"
+    assert replicas[STABLE_CELL]["IAU_1_median"] == "128.2740000"  # identical replicas: 10 significant digits
     text = (out / "REPRODUCTION.md").read_text()
     assert "## Which numbers are exact: replicas" in text and "**Exact** (1 stable cells)" in text
 
 
 def test_claims_state_the_statistic_they_were_decided_on(tmp_path):
-    results = claims_mod.evaluate(collect([fake_reproduce(tmp_path / "r")]))
+    results = claims_mod.evaluate(load([fake_reproduce(tmp_path / "r")]))
     similar = next(r for r in results if r["id"] == "c1-similar")
     assert similar["statistic"] == "median over replicas of IAE (a diverged replica = inf)"
-    # case 1: type-1 IAE1 median 30 (replicas 10..50), type-2 2.425 (1 + 1e-7 k), k = 0..4
+    # case 1: type-1 IAE_1 median 30 (replicas 10..50), type-2 2.425 (1 + 1e-7 k), k = 0..4
     assert similar["numbers"]["IAE type-1"][0] == 30.0
     assert similar["numbers"]["IAE type-2"][0] == pytest.approx(2.425 * (1 + 2e-7))
 
@@ -339,11 +341,11 @@ def test_the_replicas_perturbation_moves_x0_of_every_seed_by_about_1e12():
 
 
 def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
-    coll = collect([fake_reproduce(tmp_path / "r")])
+    frame = load([fake_reproduce(tmp_path / "r")])
     # the fake run of seed k has e = 0.01 (k + 1): seeds 0..16 give 0.01..0.17 at every t
-    t, med, lo, hi = figures._median_band(coll.get(1, "type1", "baseline"), "errors", 0)
+    t, med, lo, hi = figures._median_band(figures._side(frame, cell_runs(frame, 1, ("type1", "baseline"))), "errors", 0)
     assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.09], [0.018], [0.162]], T.size, axis=1))
-    figs = figures.pair_figures(coll, tmp_path / "out", replicas_of(tmp_path / "r"))
+    figs = figures.pair_figures(frame, tmp_path / "out", replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
     assert all(f["png"].stat().st_size > 1000 for f in figs)
 

@@ -14,6 +14,7 @@ from scipy import linalg, optimize
 
 from it2exp.compose import compose
 from it2exp.control import theory
+from it2exp.report import cli as report_cli
 from it2exp.delay import ConstantDelay, NoDelay, SinusoidalDelay
 from it2exp.plants import canonical_form
 
@@ -212,12 +213,12 @@ def test_config_path_reuses_design_and_follows_overrides():
 
 def test_theory_md_is_generated_by_the_code():
     committed = (ROOT / "reports" / "THEORY.md").read_text(encoding="utf-8")
-    assert committed == theory.paper_cases_page(), "regenerate: python -m it2exp.control.theory --paper-cases --out reports/THEORY.md"
+    assert committed == theory.paper_cases_page(), "regenerate: it2exp-report theory --paper-cases --out reports/THEORY.md"
 
 
 def test_cli_prints_markdown_and_refuses_bad_override(capsys):
-    assert theory.main(["experiment=case2"]) == 0
+    assert report_cli.main(["theory", "experiment=case2"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("# Theorem 1 check") and "does not cover" in out and "| (3) |" in out
-    assert theory.main(["experiment=case1", "controller.rho=-1"]) == 2
-    assert capsys.readouterr().err.startswith("error: controller.rho:")
+    assert report_cli.main(["theory", "experiment=case1", "controller.rho=-1"]) == 2
+    assert capsys.readouterr().err.startswith("it2exp-report theory: error: controller.rho:")

@@ -14,10 +14,10 @@ residual norm, 1 − τ₁, ...). ``required`` is False for a row the proof does
 (Remark 1's c > B₁). The last row, ``theorem1``, holds iff every required row holds.
 
 The computation (`conditions`, `evaluate`, `summary`) is separate from the rendering
-(`to_markdown`, `theory_page`) and from the command line (`main`):
-``python -m it2exp.control.theory [overrides...]`` prints the page of one config,
-``python -m it2exp.control.theory --paper-cases --out reports/THEORY.md`` writes the
-page of the paper's three cases.
+(`to_markdown`, `theory_page`, `paper_cases_page`); the command line is the report's:
+``it2exp-report theory [overrides...]`` prints the page of one config,
+``it2exp-report theory --paper-cases --out reports/THEORY.md`` writes the page of the
+paper's three cases (`make reproduce` does).
 
 References
 ----------
@@ -31,7 +31,6 @@ References
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping, Sequence
 
@@ -526,40 +525,10 @@ def paper_cases_page(overrides: Sequence[str] = ()) -> str:
 
     cfgs = {name: compose([*case, *overrides]) for name, case in PAPER_CASES.items()}
     frames = {name: evaluate(cfg) for name, cfg in cfgs.items()}
-    command = "python -m it2exp.control.theory --paper-cases --out reports/THEORY.md" + "".join(f" {o}" for o in overrides)
+    command = "it2exp-report theory --paper-cases --out reports/THEORY.md" + "".join(f" {o}" for o in overrides)
     c = {name: cfg.controller for name, cfg in cfgs.items()}
     settings = {f"approximator={cfg.approximator.kind}, controller={cfg.controller.kind}: ρ = {c[n].rho:g}, "
                 f"R = {c[n].R_scale:g}ρ²I, Q₁ = {c[n].Q1_scale:g}·I, Q₂ = {c[n].Q2_scale:g}·I" for n, cfg in cfgs.items()}
     preamble = (f"Each case is `conf/experiment/<case>.yaml` with {'; '.join(sorted(settings))}. Equation numbers "
                 "are the paper's; errata items are those of [ERRATA.md](ERRATA.md).")
     return cases_page(frames, command, preamble)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m it2exp.control.theory [--paper-cases] [--out FILE] [overrides...]``."""
-    from ..compose import compose
-    from ..config import ConfigError
-
-    args = list(sys.argv[1:] if argv is None else argv)
-    out = None
-    if "--out" in args:
-        i = args.index("--out")
-        out = args[i + 1]
-        del args[i:i + 2]
-    paper = "--paper-cases" in args
-    args = [a for a in args if a != "--paper-cases"]
-    try:
-        text = paper_cases_page(args) if paper else theory_page(compose(args))
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if out:
-        with open(out, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    else:
-        print(text)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

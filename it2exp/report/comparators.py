@@ -1,11 +1,11 @@
 """The extended Table 1: every controller against IAIT2F on the Monte Carlo randomness.
 
-`it2exp-report comparators DIR --out reports/comparators` reads the cells
-DIR/<case>/<approximator>-<controller option>/metrics.csv that `make comparators` writes
-(cases 1–3 × IAIT2F, the two readings of [24] (errata 9, 9b), PD, computed torque and
-Slotine–Li and sliding mode, each on the same seeds of conf/experiment/montecarlo.yaml) and writes:
+`it2exp-report comparators DIR --out reports/comparators` reads the runs below DIR (the
+report's one loader, `frame.runs`) that `make comparators` writes (cases 1–3 × IAIT2F, the
+two readings of [24] (errata 9, 9b), PD, computed torque, Slotine–Li and sliding mode,
+each on the same seeds of conf/experiment/montecarlo.yaml) and writes:
 
-- summary.csv: per cell, the share of diverged runs with its Clopper–Pearson 95 % interval,
+- summary.csv: per cell, the share of diverged runs with its Wilson 95 % interval,
   the mean of IAE₁, IAE₂, IAU₁, IAU₂ over the runs that finished with its 95 % percentile
   bootstrap interval, and the paired difference of IAE = IAE₁ + IAE₂ and IAU = IAU₁ + IAU₂
   against IAIT2F (it2-iait2f of the same case) over the seeds where both finished;
@@ -17,8 +17,9 @@ conf/perturbation/replicas.yaml), each cell is also classified as `make reproduc
 classifies Table 1's: stable when no replica diverged and every IAE/IAU relative spread is
 below STABLE_THRESHOLD, erratic otherwise (it2exp/report/replicas.py).
 
-Intervals: scipy.stats.bootstrap (method="percentile", 2000 resamples, a fixed seed, so the
-page regenerates byte for byte) and scipy.stats.binomtest(...).proportion_ci.
+Intervals: it2exp.stats (scipy.stats.bootstrap's percentile interval, 2000 resamples, a
+fixed seed, so the page regenerates byte for byte; binomtest's Wilson interval), as on the
+Monte Carlo page.
 
 References
 ----------
@@ -26,20 +27,19 @@ J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991, Se
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
-from . import atomic_write_text
+from .. import stats
+from . import ReportError, atomic_write_bytes, atomic_write_text
+from .frame import runs as load_runs
+from .render import MISSING, csv_text, interval, md_table, png, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
 
-PROG = "it2exp-report comparators"
 REFERENCE = ("it2", "iait2f")  # the cell every other one is paired with
-# (option, label) in the order of the table; the option is the cell directory's suffix.
+# (option, label) in the order of the table: the controller option chosen (conf/controller/).
 CONTROLLERS = {
     "iait2f": "IAIT2F (40)–(47)",
     "baseline": "[24], first reading (errata 9)",
@@ -50,50 +50,21 @@ CONTROLLERS = {
     "sliding_mode": "sliding mode (boundary layer)",
 }
 METRICS = ("IAE_1", "IAE_2", "IAU_1", "IAU_2")
-LEVEL = 0.95
-RESAMPLES = 2000
-SEED = 20261217
+CELL = ["case", "controller", "approximator"]
 
 
-class ComparatorError(ValueError):
-    """The input directory does not hold the cells of the page."""
-
-
-def load(root: Path) -> pd.DataFrame:
-    """One row per run: case, approximator, controller (the option), seed, status and the
-    metrics of DIR/<case>/<approximator>-<controller>/metrics.csv."""
-    frames = []
-    for path in sorted(root.glob("*/*-*/metrics.csv")):
-        approximator, controller = path.parent.name.split("-", 1)
-        if controller not in CONTROLLERS:
-            continue
-        frame = pd.read_csv(path)
-        frames.append(frame.assign(case=path.parent.parent.name, approximator=approximator, controller=controller))
-    if not frames:
-        raise ComparatorError(f"{root}: no <case>/<approximator>-<controller>/metrics.csv of the controllers "
-                              f"{', '.join(CONTROLLERS)} (run `make comparators`)")
-    runs = pd.concat(frames, ignore_index=True)
-    return runs.assign(IAE=runs.IAE_1 + runs.IAE_2, IAU=runs.IAU_1 + runs.IAU_2)
-
-
-def _mean_interval(values: np.ndarray) -> tuple:
-    values = values[np.isfinite(values)]
-    if values.size < 2:
-        return (float(values.mean()) if values.size else np.nan, np.nan, np.nan)
-    ci = stats.bootstrap((values,), np.mean, confidence_level=LEVEL, n_resamples=RESAMPLES, method="percentile",
-                         random_state=np.random.default_rng(SEED)).confidence_interval
-    return float(values.mean()), float(ci.low), float(ci.high)
-
-
-def _paired_interval(reference: np.ndarray, other: np.ndarray) -> tuple:
-    both = np.isfinite(reference) & np.isfinite(other)
-    a, b = reference[both], other[both]
-    if a.size < 2:
-        return (np.nan, np.nan, np.nan, int(a.size))
-    ci = stats.bootstrap((a, b), lambda a, b, axis: np.mean(b - a, axis=axis), paired=True, vectorized=True,
-                         confidence_level=LEVEL, n_resamples=RESAMPLES, method="percentile",
-                         random_state=np.random.default_rng(SEED)).confidence_interval
-    return float(np.mean(b - a)), float(ci.low), float(ci.high), int(a.size)
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` (frame.runs), one row each, with the controller option chosen
+    (the baseline with a Ĝ floor is `baseline_projected`) and IAE = IAE₁ + IAE₂, IAU likewise."""
+    frame = load_runs(list(paths))
+    frame.attrs = {}  # the files' metadata (numpy arrays) would break pandas' attrs checks in merge
+    unknown = sorted(set(frame.controller) - set(CONTROLLERS))
+    if unknown:
+        raise ReportError(f"controllers {', '.join(unknown)} have no row in the extended table")
+    if "controller.g_min" in frame:
+        projected = (frame.controller == "baseline") & frame["controller.g_min"].notna()
+        frame.loc[projected, "controller"] = "baseline_projected"
+    return frame.assign(IAE=frame.IAE_1 + frame.IAE_2, IAU=frame.IAU_1 + frame.IAU_2)
 
 
 def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
@@ -114,44 +85,32 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per cell (case, controller, approximator): see the module docstring."""
     rows = []
     order = {name: k for k, name in enumerate(CONTROLLERS)}
-    for (case, controller, approximator), cell in runs.groupby(["case", "controller", "approximator"]):
+    for (case, controller, approximator), cell in runs.groupby(CELL):
         cell = cell.sort_values("seed")
-        ok = cell.status == "ok"
-        diverged = int((~ok).sum())
-        share = stats.binomtest(diverged, len(cell)).proportion_ci(LEVEL, method="exact")
+        diverged = int((cell.status != "ok").sum())
+        low, high = stats.wilson_interval(diverged, len(cell))
         row = {"case": case, "controller": controller, "approximator": approximator, "runs": len(cell),
-               "diverged": diverged, "diverged_share": diverged / len(cell),
-               "diverged_low": share.low, "diverged_high": share.high}
+               "diverged": diverged, "diverged_share": diverged / len(cell), "diverged_low": low, "diverged_high": high}
         for metric in METRICS + ("IAE", "IAU"):
-            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = _mean_interval(cell[metric].to_numpy(float))
+            d = stats.describe(cell[metric].to_numpy(float))
+            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = d["mean"], d["ci_low"], d["ci_high"]
         reference = runs[(runs.case == case) & (runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
         paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
         for metric in ("IAE", "IAU"):
-            (row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"],
-             row["paired_seeds"]) = (np.nan, np.nan, np.nan, len(cell)) if (approximator, controller) == REFERENCE \
-                else _paired_interval(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float))
+            if (approximator, controller) == REFERENCE:
+                d = {"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)}
+            else:
+                d = stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float))
+            row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"] = d["diff"], d["diff_low"], d["diff_high"]
+            row["paired_seeds"] = d["n"]
         row["order"] = order[controller]
         rows.append(row)
     table = pd.DataFrame(rows).sort_values(["case", "order", "approximator"])
     return table.drop(columns="order").reset_index(drop=True)
 
 
-def _number(value: float) -> str:
-    if not np.isfinite(value):
-        return "—"
-    digits = 3 if abs(value) < 10 else (1 if abs(value) < 1000 else 0)
-    return f"{value:.{digits}f}"
-
-
 def _with_interval(row, metric: str) -> str:
-    if not np.isfinite(row[metric]):
-        return "—"
-    return f"{_number(row[metric])} [{_number(row[f'{metric}_low'])}, {_number(row[f'{metric}_high'])}]"
-
-
-def _dominates(row, reference) -> bool:
-    """Lower IAE and lower IAU than the reference, each paired interval below 0."""
-    return bool(row.dIAE_high < 0 and row.dIAU_high < 0)
+    return f"{sig(row[metric], 4)} {interval(row[f'{metric}_low'], row[f'{metric}_high'], sig, 4)}".strip()
 
 
 def findings(table: pd.DataFrame) -> list[str]:
@@ -164,7 +123,7 @@ def findings(table: pd.DataFrame) -> list[str]:
                   if (r.controller, r.approximator) != REFERENCE and r.dIAE_high < 0 and r.dIAU_high < 0]
         worse = [f"{CONTROLLERS[r.controller]} ({r.approximator})" for r in rows.itertuples()
                  if (r.controller, r.approximator) != REFERENCE and r.dIAE_low > 0 and r.dIAU_low > 0]
-        out.append(f"- **{case}.** IAIT2F (it2): IAE {_number(reference.IAE)}, IAU {_number(reference.IAU)}, "
+        out.append(f"- **{case}.** IAIT2F (it2): IAE {sig(reference.IAE)}, IAU {sig(reference.IAU)}, "
                    f"{reference.diverged} of {reference.runs} diverged. Lower on both (paired 95 % intervals below 0): "
                    f"{', '.join(better) or 'none'}. Higher on both: {', '.join(worse) or 'none'}.")
         for approximator in ("type1", "it2"):
@@ -173,14 +132,14 @@ def findings(table: pd.DataFrame) -> list[str]:
             if len(first) and len(second):
                 f, s = first.iloc[0], second.iloc[0]
                 out.append(f"  - [24] ({approximator}): diverged {f.diverged}/{f.runs} in the first reading, "
-                           f"{s.diverged}/{s.runs} with Ĝ projected; IAE {_number(f.IAE)} → {_number(s.IAE)}, "
-                           f"IAU {_number(f.IAU)} → {_number(s.IAU)} (means over the runs that finished).")
+                           f"{s.diverged}/{s.runs} with Ĝ projected; IAE {sig(f.IAE)} → {sig(s.IAE)}, "
+                           f"IAU {sig(f.IAU)} → {sig(s.IAU)} (means over the runs that finished).")
     return out
 
 
 def _replica_mark(row) -> str:
     if "replica_class" not in row or not isinstance(row["replica_class"], str):
-        return "—"
+        return MISSING
     if row["replica_class"] == "stable":
         return f"stable ({row['replica_spread']:.0e})"
     return f"erratic ({row['replicas_diverged']}/{row['replicas']} div., spread {row['replica_spread']:.2g})"
@@ -194,23 +153,22 @@ def markdown(table: pd.DataFrame, figure: str | None) -> str:
         "from the Monte Carlo cells (conf/experiment/montecarlo.yaml: band-limited d(t), noise on y, ±10 % "
         "payload parameters, x(0) perturbed, drawn per seed; the same seeds in every cell, so differences are "
         "paired). Means over the runs that finished, with 95 % percentile bootstrap intervals; the diverged "
-        "share with its Clopper–Pearson 95 % interval; ΔIAE, ΔIAU: the paired mean difference against IAIT2F "
+        "share with its Wilson 95 % interval; ΔIAE, ΔIAU: the paired mean difference against IAIT2F "
         "(it2) of the same case, IAE = IAE₁ + IAE₂ and IAU = IAU₁ + IAU₂, over the seeds where both finished "
-        "(negative: lower than IAIT2F). The controllers and their gains: README.md, \"Composing a run\"; "
+        "(negative: lower than IAIT2F). The controllers and their gains: README.md, \"Beyond the paper\"; "
         "computed torque uses the nominal parameters, so the ±10 % payload is the error of its model. "
         "Replicas: the cell without the Monte Carlo randomness, run as 32 replicas with x(0) moved by 1e-12, "
         "classified as Table 1's cells are (stable: the largest IAE/IAU relative spread; erratic: diverged "
         "replicas and the spread of the rest).",
         "",
-        "| case | controller | approximator | diverged | IAE₁ | IAE₂ | IAU₁ | IAU₂ | ΔIAE | ΔIAU | replicas |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in table.itertuples():
-        row = table.loc[r.Index]
-        lines.append(
-            f"| {r.case} | {CONTROLLERS[r.controller]} | {r.approximator} | {r.diverged}/{r.runs} "
-            f"[{r.diverged_low:.2f}, {r.diverged_high:.2f}] | "
-            + " | ".join(_with_interval(row, m) for m in METRICS + ("dIAE", "dIAU")) + f" | {_replica_mark(row)} |")
+    headers = ["case", "controller", "approximator", "diverged", "IAE₁", "IAE₂", "IAU₁", "IAU₂", "ΔIAE", "ΔIAU",
+               "replicas"]
+    body = [[r.case, CONTROLLERS[r.controller], r.approximator,
+             f"{r.diverged}/{r.runs} {interval(r.diverged_low, r.diverged_high, sig, 2)}",
+             *(_with_interval(table.loc[r.Index], m) for m in METRICS + ("dIAE", "dIAU")), _replica_mark(table.loc[r.Index])]
+            for r in table.itertuples()]
+    lines.append(md_table(headers, body).rstrip("\n"))
     lines += ["", "## What it shows", ""] + findings(table)
     if figure:
         lines += ["", f"![IAE against IAU per case]({figure})"]
@@ -246,14 +204,23 @@ def plot(table: pd.DataFrame, path: Path) -> None:
     fig.suptitle("Mean over the Monte Carlo seeds that finished, 95 % bootstrap intervals (lower left is better; "
                  "open marks: type-1)")
     fig.tight_layout(rect=(0, 0.12, 1, 1))
-    fig.savefig(path, dpi=120, metadata={"Software": None})
+    atomic_write_bytes(path, png(fig))
     plt.close(fig)
 
 
-def write(root: Path, out: Path, figures: bool = True, replicas: Path | None = None) -> pd.DataFrame:
-    table = summarise(load(root))
-    if replicas is not None:
-        table = table.merge(replica_classes(load(replicas)), on=["case", "controller", "approximator"], how="left")
+def write(paths, out: Path, figures: bool = True, replicas=None) -> pd.DataFrame:
+    """summary.csv, comparators.png and README.md of the runs below `paths` into `out`;
+    `replicas`: the directories of the same cells' replicas (their stable/erratic column)."""
+    table = summarise(load(paths))
+    if replicas:
+        table = table.merge(replica_classes(load(replicas)), on=CELL, how="left")
+    publish(table, out, figures)
+    return table
+
+
+def publish(table: pd.DataFrame, out, figures: bool = True) -> None:
+    """The page's files from the summary table."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     figure = None
@@ -261,21 +228,3 @@ def write(root: Path, out: Path, figures: bool = True, replicas: Path | None = N
         plot(table, out / "comparators.png")
         figure = "comparators.png"
     atomic_write_text(out / "README.md", markdown(table, figure))
-    return table
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument("root", metavar="DIR", help="the Monte Carlo directory of `make comparators`")
-    p.add_argument("--out", default="reports/comparators", help="output directory (default reports/comparators)")
-    p.add_argument("--replicas", metavar="DIR", help="the same cells as replicas (perturbation=replicas)")
-    p.add_argument("--no-figures", action="store_true")
-    args = p.parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        table = write(Path(args.root), Path(args.out), figures=not args.no_figures,
-                      replicas=Path(args.replicas) if args.replicas else None)
-    except ComparatorError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"{PROG}: {len(table)} cells -> {args.out}")
-    return 0
