@@ -45,6 +45,7 @@ reproduce: check-replicas $(STAMP)
 	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(REPRO_DIR) \
 	    'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}' $(REPRO_ARGS)
 	$(VENV)/bin/it2exp-report $(REPRO_DIR) --out $(REPRO_OUT)
+	$(VENV)/bin/it2exp-report theory --paper-cases --out $(REPRO_OUT)/THEORY.md
 
 # `make reproduce-check`: the CI check of IAE/IAU on this machine. Fresh replicas of the 12
 # cells (seeds REPRO_CHECK_SEED0.., another 1e-12 draw of x(0) than the committed seeds
