@@ -94,17 +94,18 @@ montecarlo: $(STAMP)
 
 # `make comparators`: the extended Table 1 (issue 21): every controller (IAIT2F, the two
 # readings of [24], PD, computed torque, Slotine-Li, sliding mode) x approximator where one applies x
-# cases 1-3, MC_SEEDS seeds of the Monte Carlo randomness each, into MC_DIR beside (and
-# resuming) the cells of `make montecarlo`; then reports/comparators/. A cell's directory
-# is named by the controller option chosen, so the two readings of [24] stay apart.
+# cases 1-3, MC_SEEDS seeds of the Monte Carlo randomness each, into CMP_DIR (a rerun
+# resumes); then reports/comparators/. A cell's directory is named by the controller option
+# chosen, so the two readings of [24] stay apart.
 # The cells also run as REPRO_REPLICAS replicas (x(0) moved by 1e-12, as `make reproduce`)
 # into CMP_REPLICAS, which classifies each stable or erratic.
 CMP_OUT ?= reports/comparators
+CMP_DIR ?= experiments/comparators
 CMP_REPLICAS ?= experiments/comparators-replicas
 CMP_CELL = 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${hydra:runtime.choices.controller}'
 CMP_MC = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
 	    'experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]' seeds=$(MC_SEEDS) \
-	    hydra.sweep.dir=$(MC_DIR) $(CMP_CELL)
+	    hydra.sweep.dir=$(CMP_DIR) $(CMP_CELL)
 CMP_REP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) experiment=case1,case2,case3 \
 	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(CMP_REPLICAS) $(CMP_CELL)
 
@@ -114,7 +115,7 @@ comparators: check-replicas $(STAMP)
 	$(CMP_MC) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
 	$(CMP_REP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
 	$(CMP_REP) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
-	$(REPORT) comparators $(MC_DIR) --replicas $(CMP_REPLICAS) --out $(CMP_OUT)
+	$(REPORT) comparators $(CMP_DIR) --replicas $(CMP_REPLICAS) --out $(CMP_OUT)
 
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra
 # multirun each, into ABL_ROOT/<name>/; reruns resume) and its page reports/ablations/<name>.md,

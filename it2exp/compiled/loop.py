@@ -497,21 +497,28 @@ def feedback_row(c):
 
 
 @jit
+def add_state_feedback(c, X, x_d, out):
+    """out += K_Cᵀ (x_d − x̂) (13) in every lane, x̂ or x as feedback_row says."""
+    row = feedback_row(c)
+    L = X.shape[1]
+    for i in range(c.m):
+        for a in range(c.n):
+            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
+            for l in range(L):
+                out[i, l] += K_C_ai * (x_d_a - X[row + a, l])
+
+
+@jit
 def pd_law(c, X, x_d, hold, u_hold, ws, u):
     """Decentralised PD without a model: u = K_Cᵀ (x_d − x̂), i.e. on each joint
     u_i = k_p,i (y_m,i − ŷ_i) + k_d,i (ẏ_m,i − ŷ̇_i) with the gains of K_C (13) (the K_C
     poles for a unit-inertia joint); the observer is a linear differentiator (applied = 0)."""
-    n, m = c.n, c.m
     L = X.shape[1]
-    row = feedback_row(c)
-    for i in range(m):
+    for i in range(c.m):
         for l in range(L):
             u[i, l] = 0.0
             ws.applied[i, l] = 0.0
-        for a in range(n):
-            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
-            for l in range(L):
-                u[i, l] += K_C_ai * (x_d_a - X[row + a, l])
+    add_state_feedback(c, X, x_d, u)
     if hold:
         copy(u_hold, u)
 
@@ -521,18 +528,14 @@ def computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u):
     """Computed torque (exact feedback linearisation): u = G(x̂)⁻¹ (y_m^(r) + K_Cᵀ ê − F(x̂))
     with the nominal plant's F, G (10), so the error obeys ê^(r) + K_Cᵀ ê = 0 (13) once x̂ = x;
     the observer (29) runs with the same model (applied = F + G u)."""
-    n, m = c.n, c.m
+    m = c.m
     L = X.shape[1]
-    row = feedback_row(c)
     F_hat, G_hat, v = ws.F_hat, ws.G_hat, ws.v
-    drift_and_gain(c.nominal, nominal_P, X, row, F_hat, G_hat)
+    drift_and_gain(c.nominal, nominal_P, X, feedback_row(c), F_hat, G_hat)
     for i in range(m):
         for l in range(L):
             v[i, l] = y_m_r[i] - F_hat[i, l]
-        for a in range(n):
-            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
-            for l in range(L):
-                v[i, l] += K_C_ai * (x_d_a - X[row + a, l])
+    add_state_feedback(c, X, x_d, v)
     if hold:
         copy(u_hold, u)
     else:
