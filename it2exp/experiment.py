@@ -91,6 +91,9 @@ def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
             raise ConfigError("plant.gains.K_C_printed", f"errata.kc=printed needs the printed K_C of plant {plant.name}")
         return _matrix("plant.gains.K_C_printed", _get(gains, "K_C_printed"), shape)
     if _get(gains, key) is not None:
+        if _get(gains, poles_key) is not None:
+            raise ConfigError(f"plant.gains.{poles_key}", f"plant {plant.name} gives {key} too; give one of them "
+                              f"(e.g. plant.gains.{key}=null plant.gains.{poles_key}=...)")
         return _matrix(f"plant.gains.{key}", _get(gains, key), shape)
     if _get(gains, poles_key) is not None:
         try:
@@ -143,10 +146,6 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     return np.concatenate([f, g.reshape(m * m, M)], axis=0)
 
 
-# The plants whose manipulator equations (64) Slotine–Li's regressor writes out.
-_SLOTINE_LI_PARAMETERS = {"robot2dof": 4, "robot2dof_vertical": 7}
-
-
 def _law_parts(cfg, plant) -> tuple:
     """The approximator, the initial adaptive parameters Θ(0) (K, p) and the extra gains of
     controller.kind: the fuzzy systems and their consequents for iait2f and baseline, â(0)
@@ -172,11 +171,12 @@ def _law_parts(cfg, plant) -> tuple:
         return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), None
     if kind != ControllerKind.slotine_li:
         return None, np.zeros((0, 0)), _law_gains(cfg, plant, kind, 0)
-    P = _SLOTINE_LI_PARAMETERS.get(plant.name)
+    P = plant.REGRESSOR_PARAMETERS
     if P is None or cfg.errata.drift_sign != DriftSign.eq64:
-        raise ConfigError("controller.kind", f"slotine_li has the regressor of (64) for plants "
-                          f"{', '.join(_SLOTINE_LI_PARAMETERS)} with errata.drift_sign=eq64; got plant "
-                          f"{plant.name}, drift_sign {cfg.errata.drift_sign}")
+        with_regressor = ", ".join(name for name, cls in PLANTS.items() if cls.REGRESSOR_PARAMETERS)
+        raise ConfigError("controller.kind", f"slotine_li needs the regressor of (64), written for plants "
+                          f"{with_regressor} with errata.drift_sign=eq64; got plant {plant.name}, "
+                          f"drift_sign {cfg.errata.drift_sign}")
     a_hat0 = _get(c.slotine_li, "a_hat0")
     a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
     return None, a_hat0[None, :], _law_gains(cfg, plant, kind, P)
@@ -198,8 +198,8 @@ def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
         values = np.asarray(list(node[key]), dtype=float)
         if values.shape not in ((1,), (size,)) or not np.all(np.isfinite(values) & (values > 0)):
             raise ConfigError(f"controller.{str(kind)}.{key}", f"must hold 1 or {size} finite values > 0 "
-                              f"({'one per parameter' if key == 'Gamma' else 'one per joint'}: "
-                              f"> 0 keeps the error dynamics Hurwitz), got {values.tolist()}")
+                              f"({'one per parameter' if key == 'Gamma' else 'one per joint'}; the law is "
+                              f"stable only for positive gains), got {values.tolist()}")
         gains.append(np.broadcast_to(values, (size,)))
     return np.concatenate(gains)
 
@@ -229,9 +229,12 @@ def design(cfg) -> Design:
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
     c = cfg.controller
     fuzzy = c.kind in Controller.FUZZY
-    try:  # a comparator's error dynamics are A − B K_Cᵀ: the printed K_C runs only under the fuzzy law
+    # PD's and computed torque's error dynamics are A − B K_Cᵀ: the printed K_C runs only under
+    # the fuzzy law, and Slotine–Li and sliding mode do not use K_C at all
+    reads_K_C = fuzzy or c.kind in (ControllerKind.pd, ControllerKind.computed_torque)
+    try:
         eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T,
-                              allow_unstable=fuzzy and cfg.errata.kc == KcReading.printed)
+                              allow_unstable=not reads_K_C or (fuzzy and cfg.errata.kc == KcReading.printed))
         eig_o = check_hurwitz("A - K_O C^T (plant.gains.K_O)", A - K_O @ C.T)
     except ValueError as exc:
         raise ConfigError("plant.gains", str(exc) if fuzzy else f"controller {c.kind}: {exc}") from None

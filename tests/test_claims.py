@@ -7,7 +7,6 @@ published ones exactly and every claim the paper's own numbers support must come
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import h5py
 import numpy as np

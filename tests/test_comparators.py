@@ -14,7 +14,7 @@ from scipy import integrate, optimize
 from it2exp.compiled import loop, simulate
 from it2exp.compose import compose
 from it2exp.config import ConfigError
-from it2exp.experiment import batch_inputs, design
+from it2exp.experiment import batch_inputs, check, design
 from it2exp.plants import make_plant
 
 
@@ -204,10 +204,19 @@ def test_the_arms_true_g_lies_in_the_projection_set_of_the_9b_config():
     (["controller=pd", "controller.g_min=0.1"], "controller.g_min", "has none"),
     (["controller=pd", "approximator=it2"], "approximator.kind", "approximator=none"),
     (["controller=sliding_mode", "controller.sliding_mode.phi=[0]"], "controller.sliding_mode.phi", "> 0"),
+    (["controller=pd", "plant.gains.controller_poles=[[-1,-2],[-1,-2]]"], "plant.gains.controller_poles", "K_C too"),
+    (["controller=sliding_mode", "plant=belt_mass"], "controller.kind", "relative degree"),
     (["controller=iait2f", "approximator=none"], "approximator.kind", "it2 or type1"),
     (["controller=iait2f", "controller.feedback=state"], "controller.feedback", "observer"),
 ])
 def test_bad_comparator_settings_are_refused_before_any_work(overrides, key, fragment):
     with pytest.raises(ConfigError) as caught:
-        design(compose(overrides))
+        check(compose(overrides))
     assert caught.value.key == key and fragment in str(caught.value)
+
+
+@pytest.mark.parametrize("controller", ["slotine_li", "sliding_mode"])
+def test_a_law_that_does_not_read_K_C_runs_with_the_printed_one(controller):
+    """errata.kc=printed makes A − B K_Cᵀ unstable (errata 1); Slotine–Li and sliding mode
+    have their own error dynamics (s = q̃̇ + Λq̃), so it is no reason to refuse them."""
+    check(compose([f"controller={controller}", "errata.kc=printed"]))

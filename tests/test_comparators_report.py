@@ -83,3 +83,16 @@ def test_every_controller_runs_and_reaches_the_page(tmp_path):
     table = pd.read_csv(tmp_path / "page" / "summary.csv")
     assert sorted(table.controller) == sorted(c for _, c in options)
     assert (table.runs == 3).all() and table[table.controller != "iait2f"].dIAE.notna().all()
+
+
+def test_a_comparator_runs_through_an_ablation_sweep_and_its_page(tmp_path):
+    """The ablation stage takes a comparator as it takes the fuzzy cells: the dt sweep of
+    conf/experiment/ablation_dt.yaml with controller=pd (approximator=none replaces the
+    sweep's approximators), then `it2exp-report ablation dt`."""
+    sweep = tmp_path / "dt"
+    proc = run_cli("-m", "experiment=ablation_dt", "controller=pd", "approximator=none", "sim.horizon=0.4",
+                   "n_jobs=1", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr
+    assert report_cli.main(["ablation", "dt", "--dir", str(sweep), "--out", str(tmp_path / "page"), "--no-figures"]) == 0
+    page = (tmp_path / "page" / "dt.md").read_text()
+    assert page.count("| none+pd | 1/1 |") == 5  # one point per dt of the sweep, each finished

@@ -1,2 +1,3 @@
-# No fuzzy system: what the comparators (controller=pd, computed_torque, slotine_li) select.
+# No fuzzy system: what the comparators (controller=pd, computed_torque, slotine_li,
+# sliding_mode) select.
 kind: none

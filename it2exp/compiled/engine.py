@@ -116,7 +116,7 @@ def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Cont
                                "(it needs 2 on every channel)")
     if c.kind == "slotine_li":
         regressor = plant_kernel(plant, "plant")
-        if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != (4 if regressor == loop.ROBOT2DOF else 7):
+        if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != plant.REGRESSOR_PARAMETERS:
             raise UnsupportedError("controller.kind", f"slotine_li on the plant {type(plant).__name__} with {K * p} parameters")
     return Controller(
         n=n, m=c.m, K=K, p=p, A=_array(c.A), B=_array(c.B), C=_array(c.C), K_C=_array(c.K_C), K_O=_array(c.K_O),

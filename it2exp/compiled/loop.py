@@ -176,7 +176,7 @@ def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, 
 @jit
 def drift_and_gain(kind, P, x, row, F, G):
     """F(x) (m, L) and G(x) (m, m, L) of (10) at the states x[row:row + n], P the lanes'
-    parameter rows (P, L) packed by the plant's `kernel_parameters`."""
+    parameter rows (P, L) packed by the plant's packer in compiled/plants.py."""
     L = x.shape[1]
     if kind == ROBOT2DOF or kind == ROBOT2DOF_VERTICAL:
         for l in range(L):
@@ -784,7 +784,7 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
     non-finite or leaves md.divergence_bound is frozen at its last state, marked diverged
     at t + dt (alive[l] = False, diverged_time[l]) and no longer recorded (trace comes
     filled with NaN). Returns the number of lanes still running (0 once all have stopped)."""
-    n, m, p = c.n, c.m, c.p
+    n, p = c.n, c.p
     size, L = X.shape
     dt = md.dt
     Theta = 2 * n + 1

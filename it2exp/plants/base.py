@@ -25,7 +25,7 @@ import abc
 import copy
 import functools
 import types
-from typing import ClassVar
+from typing import ClassVar, Optional
 
 import numpy as np
 
@@ -89,6 +89,10 @@ class Plant(abc.ABC):
     ``input_units``, ``DEFAULTS`` (parameter name → default value) and optionally
     ``POSITIVE`` (parameter names that must be > 0).
     """
+
+    # Parameters of a linear-in-parameters regressor Y(q, q̇, q̇_r, q̈_r) a of the plant's
+    # dynamics, for the slotine_li law; None: the plant has none.
+    REGRESSOR_PARAMETERS: ClassVar[Optional[int]] = None
 
     name: ClassVar[str]
     relative_degrees: ClassVar[tuple[int, ...]]

@@ -50,6 +50,9 @@ class Robot2Dof(Plant):
     DEFAULTS = {"m1": 1.0, "me": 2.0, "l1": 1.0, "lc1": 0.5, "lce": 0.6, "I1": 0.12, "Ie": 0.25, "delta_e": np.pi / 6}
     POSITIVE = frozenset({"m1", "me", "l1", "lc1", "lce", "I1", "Ie"})
     DRIFT_SIGNS = {DriftSign.eq64: -1.0, DriftSign.eq65: +1.0}  # the sign of F for each reading
+    # M q̈_r + C q̇_r (+ g) = Y(q, q̇, q̇_r, q̈_r) a is linear in a = (a_1 … a_4) (Slotine & Li
+    # 1991, Example 9.2), the regressor the slotine_li law writes out (loop.slotine_li_law).
+    REGRESSOR_PARAMETERS = 4
 
     def __init__(self, drift_sign: DriftSign = DriftSign.eq64, **params):
         if drift_sign not in self.DRIFT_SIGNS:
@@ -131,6 +134,7 @@ class Robot2DofVertical(Robot2Dof):
 
     name = "robot2dof_vertical"
     DEFAULTS = {**Robot2Dof.DEFAULTS, "g": 9.81}
+    REGRESSOR_PARAMETERS = 7  # a_1 … a_4 and g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e
     DRIFT_SIGNS = {DriftSign.eq64: -1.0}
 
     def _gravity(self, x, p) -> np.ndarray:

@@ -261,8 +261,8 @@ def page(spec: Ablation, points: pd.DataFrame, cfg: dict, sweep_dir) -> str:
         f"- Swept: `{spec.key}` → {spec.label}: {', '.join(str(s) for s in settings)} ({paper}; our default: "
         f"**{spec.default}**).",
         f"- Scenario: {spec.case} (`name: {cfg.get('name')}`), horizon {cfg_get(cfg, 'sim.horizon')} s, "
-        f"dt {cfg_get(cfg, 'sim.dt')} s" + (" (swept)" if spec.key == "sim.dt" else "") + f", engine "
-        f"`{cfg_get(cfg, 'sim.engine', 'compiled')}`, {'/'.join(map(str, seeds))} run(s) per point (no random "
+        f"dt {cfg_get(cfg, 'sim.dt')} s" + (" (swept)" if spec.key == "sim.dt" else "") + ", "
+        f"{'/'.join(map(str, seeds))} run(s) per point (no random "
         "source: the paper's deterministic scenario).",
         f"- Cells: {', '.join('`' + cell_name(*c) + '`' for c in cells)}. Metrics: IAE_i = ∫|e_i| dt, "
         "IAU_i = ∫|u_i| dt over the horizon (integral reading).",

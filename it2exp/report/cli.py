@@ -272,14 +272,22 @@ def _comparators(args) -> str:
 
 
 def _theory(args) -> str:
+    from hydra.errors import HydraException
+
     from ..compose import compose
     from ..config import ConfigError
     from ..control import theory
 
     try:
-        text = theory.paper_cases_page(args.overrides) if args.paper_cases else theory.theory_page(compose(args.overrides))
+        cfg = compose(args.overrides)
+        if cfg.controller.kind != "iait2f":
+            raise ReportError(f"controller.kind: Theorem 1 is about the IAIT2F law, got {cfg.controller.kind}")
+        text = theory.paper_cases_page(args.overrides) if args.paper_cases else theory.theory_page(cfg)
     except ConfigError as exc:
         raise ReportError(str(exc)) from None
+    except HydraException as exc:  # an unknown option or key, a wrong type: Hydra's message and its cause
+        cause = f": {exc.__cause__}" if exc.__cause__ is not None else ""
+        raise ReportError(" ".join(f"{exc}{cause}".split())) from None
     if not args.out:
         print(text, end="")
         return "printed"

@@ -34,8 +34,9 @@ import pandas as pd
 
 from .. import stats
 from . import ReportError, atomic_write_bytes, atomic_write_text
+from .frame import config_value, one_config_per_cell
 from .frame import runs as load_runs
-from .render import MISSING, csv_text, interval, md_table, png, sig
+from .render import MISSING, interval, md_table, png, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
 
 REFERENCE = ("it2", "iait2f")  # the cell every other one is paired with
@@ -45,7 +46,7 @@ CONTROLLERS = {
     "baseline": "[24], first reading (errata 9)",
     "baseline_projected": "[24] with Ĝ projected (errata 9b)",
     "pd": "PD (K_C gains)",
-    "computed_torque": "computed torque (exact model)",
+    "computed_torque": "computed torque (nominal model)",
     "slotine_li": "Slotine–Li adaptive",
     "sliding_mode": "sliding mode (boundary layer)",
 }
@@ -55,15 +56,18 @@ CELL = ["case", "controller", "approximator"]
 
 def load(paths) -> pd.DataFrame:
     """The runs below `paths` (frame.runs), one row each, with the controller option chosen
-    (the baseline with a Ĝ floor is `baseline_projected`) and IAE = IAE₁ + IAE₂, IAU likewise."""
+    (a baseline whose file sets a Ĝ floor, controller.g_min, is `baseline_projected`), one
+    config per cell (frame.one_config_per_cell), and IAE = IAE₁ + IAE₂, IAU likewise."""
     frame = load_runs(list(paths))
-    frame.attrs = {}  # the files' metadata (numpy arrays) would break pandas' attrs checks in merge
     unknown = sorted(set(frame.controller) - set(CONTROLLERS))
     if unknown:
         raise ReportError(f"controllers {', '.join(unknown)} have no row in the extended table")
-    if "controller.g_min" in frame:
-        projected = (frame.controller == "baseline") & frame["controller.g_min"].notna()
-        frame.loc[projected, "controller"] = "baseline_projected"
+    if "IAE_2" not in frame or "IAE_3" in frame:
+        raise ReportError("the extended table is for the two-output arm (IAE = IAE_1 + IAE_2)")
+    projected = (frame.controller == "baseline") & config_value(frame, "controller.g_min").notna()
+    frame.loc[projected, "controller"] = "baseline_projected"
+    frame = one_config_per_cell(frame)
+    frame.attrs = {}  # the files' metadata (numpy arrays) would break pandas' attrs checks in merge
     return frame.assign(IAE=frame.IAE_1 + frame.IAE_2, IAU=frame.IAU_1 + frame.IAU_2)
 
 
@@ -95,6 +99,8 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
             d = stats.describe(cell[metric].to_numpy(float))
             row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = d["mean"], d["ci_low"], d["ci_high"]
         reference = runs[(runs.case == case) & (runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
+        if reference.empty:
+            raise ReportError(f"{case}: no it2-iait2f cell, the reference every other cell is paired with")
         paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
         for metric in ("IAE", "IAU"):
             if (approximator, controller) == REFERENCE:

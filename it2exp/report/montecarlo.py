@@ -170,7 +170,7 @@ def _setup_lines(frame: pd.DataFrame) -> List[str]:
         f"- Cells: {frame.groupby(CELL).ngroups} ({', '.join(case_names(frame))} × approximator × controller); "
         f"seeds per cell: {', '.join(map(str, per_cell))} (seeds {seeds[0]}…{seeds[-1]}, the same seeds in every cell).",
         f"- Simulation: horizon {cfg_get(c, 'sim.horizon')} s, dt = {cfg_get(c, 'sim.dt')} s, method "
-        f"`{cfg_get(c, 'sim.method')}`, engine `{cfg_get(c, 'sim.engine', 'compiled')}`.",
+        f"`{cfg_get(c, 'sim.method')}`.",
         "- Randomness, drawn per seed from the run's own streams (identical across cells for one seed):",
         f"  - disturbance d(t): `{d.get('kind')}`, RMS amplitude {d.get('amplitude')}"
         + (f", bandwidth {d.get('bandwidth')} rad/s" if d.get("kind") == "bandlimited" else
