@@ -398,7 +398,7 @@ def conditions(cfg, gamma: float | None = None) -> list[Condition]:
     n, m = d.plant.n, d.plant.m
     Q1 = c.Q1_scale * np.eye(n)  # (13), errata 8d
     Q2 = c.Q2_scale * np.eye(n)  # (14), (38), errata 8d
-    R = c.R_scale * c.rho**2 * np.eye(m)  # (41), as it2exp.experiment.design builds it
+    R = np.linalg.inv(ctl.R_inv)  # (41): the R that design built and the law uses
     out = linear_conditions(ctl.A, ctl.B, ctl.C, ctl.K_C, ctl.K_O, Q1, Q2, R, c.rho,
                             P1=ctl.P1, P1_residual=d.report["lyapunov_P1_residual"])
     bounds = delay_bounds(d.delay)
