@@ -185,8 +185,8 @@ def _law_parts(cfg, plant) -> tuple:
 def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
     """The gains of controller.<kind> (a group of the schema, if the law has one) in the
     order the law reads them: each list holds one value > 0 per joint (per adapted
-    parameter for Gamma), or one value for all of them; > 0 is what makes the law's error dynamics Hurwitz (s = q̃̇ + Λq̃
-    with K_D > 0) or its adaptation a gradient flow (Γ > 0)."""
+    parameter for Gamma), or one value for all of them; > 0 is what makes the law's error
+    dynamics Hurwitz (s = q̃̇ + Λq̃ with K_D > 0) or its adaptation a gradient flow (Γ > 0)."""
     node = _get(cfg.controller, str(kind))
     if node is None:
         return np.zeros(0)

@@ -102,7 +102,7 @@ LAWS = {ControllerKind.iait2f: loop.IAIT2F, ControllerKind.baseline: loop.BASELI
         ControllerKind.sliding_mode: loop.SLIDING_MODE}
 
 
-def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Controller:
+def controller_constants(controller, n: int, K: int, p: int, plant) -> Controller:
     c = controller
     if c.kind not in LAWS:
         raise UnsupportedError("controller.kind", f"the controller {c.kind!r}")
@@ -111,10 +111,10 @@ def controller_constants(controller, n: int, K: int, p: int, plant=None) -> Cont
         raise UnsupportedError("controller.g_min", f"the G_hat projection for m = {c.m} > 2 outputs")
     fuzzy = c.fuzzy
     regressor = -1
-    if c.kind == "sliding_mode" and tuple(plant.relative_degrees) != (2,) * c.m:
+    if c.kind == ControllerKind.sliding_mode and tuple(plant.relative_degrees) != (2,) * c.m:
         raise UnsupportedError("controller.kind", f"sliding_mode on relative degrees {tuple(plant.relative_degrees)} "
                                "(it needs 2 on every channel)")
-    if c.kind == "slotine_li":
+    if c.kind == ControllerKind.slotine_li:
         regressor = plant_kernel(plant, "plant")
         if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != plant.REGRESSOR_PARAMETERS:
             raise UnsupportedError("controller.kind", f"slotine_li on the plant {type(plant).__name__} with {K * p} parameters")

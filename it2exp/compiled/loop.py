@@ -322,7 +322,8 @@ def clip_to_ball(X, start, count, radius, sums):
 def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
     """The controller at one stage, in every lane: its law (engine.Controller.law) puts u
     into u (u_hold when `hold`), the observer's input term into ws.applied and the rates of
-    its adaptive states into dX (rows 2n … size − 1, zero unless the law sets them); then
+    its adaptive states into dX (θ̂₀'s row 2n is zero unless the law adds to it; a law with
+    rows beyond it, Θ or â, sets every one of them); then
     the observer (29) into dX rows n … 2n − 1.
 
     c: the controller's constants (engine.Controller); y_measured (m, L); x_d (n,),
@@ -337,9 +338,8 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
             C_ai = c.C[a, i]
             for l in range(L):
                 e_y[i, l] -= C_ai * X[n + a, l]  # y − Cᵀx̂ = Cᵀe, measurable
-    for r in range(2 * n, X.shape[0]):
-        for l in range(L):
-            dX[r, l] = 0.0
+    for l in range(L):
+        dX[2 * n, l] = 0.0
     if c.law == PD:
         pd_law(c, X, x_d, hold, u_hold, ws, u)
     elif c.law == COMPUTED_TORQUE:

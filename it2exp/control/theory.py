@@ -390,8 +390,13 @@ def to_frame(conditions: Iterable[Condition], with_summary: bool = True) -> pd.D
 
 
 def conditions(cfg, gamma: float | None = None) -> list[Condition]:
-    """Every condition for a composed config (see `evaluate`)."""
+    """Every condition for a composed config (see `evaluate`); ConfigError for a controller
+    other than IAIT2F, the law Theorem 1 is about."""
+    from ..config import ConfigError
     from ..experiment import design
+
+    if cfg.controller.kind != "iait2f":
+        raise ConfigError("controller.kind", f"Theorem 1 is about the IAIT2F law, got {cfg.controller.kind}")
 
     d = design(cfg)  # validates cfg and computes K_C, K_O, P₁ (13) as the runs use them
     ctl, c = d.controller, cfg.controller

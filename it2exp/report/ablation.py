@@ -30,6 +30,7 @@ import yaml
 
 from ..compose import conf_dir
 from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get
+from .calibration import spread_of
 from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, cell_name
 from .frame import config_of, config_value, find_traces, runs
 from .render import md_table, png as _png, shown as _shown, sig as g
@@ -49,10 +50,6 @@ def _identity(v):
 
 def _n_rules(v):
     return len(v)
-
-
-def _outer_centre(v):
-    return round(float(max(abs(float(c)) for c in v)), 6)
 
 
 @dataclass(frozen=True)
@@ -85,7 +82,7 @@ PAGES = {  # what each page says of its setting; the sweeps themselves are conf/
                   "paper's 7-entry vectors linearly interpolated from the centres −3…3 onto the M centres "
                   "(conf/experiment/ablation_rules_m/m<M>.yaml), so M = 7 is exactly the paper's θ and the "
                   "default run."),
-    "spread": dict(title="Centre spread", label="outermost centre s (7 centres on [−s, s])", paper=None, default=3.0, transform=_outer_centre,
+    "spread": dict(title="Centre spread", label="outermost centre s (7 centres on [−s, s])", paper=None, default=3.0, transform=spread_of,
                   note="The paper gives 7 rules but no centres (errata 8a); our default is −3…3."),
     "sigma": dict(title="σ convention", label="σ = 2 read as", paper="variance", default="std", categorical=True,
                   note="The paper writes \"variance σ = 2\" (errata 8b); our default reads σ = 2 as the standard "

@@ -52,6 +52,7 @@ LABELS = {"spread": "centre spread s (7 centres on [−s, s])", "sigma_is": "σ 
 
 
 def spread_of(centres) -> float:
+    """The outermost |centre|: the spread s of 7 centres on [−s, s] (also the ablation's setting)."""
     return round(float(max(abs(float(c)) for c in centres)), 6)
 
 

@@ -279,10 +279,8 @@ def _theory(args) -> str:
     from ..control import theory
 
     try:
-        cfg = compose(args.overrides)
-        if cfg.controller.kind != "iait2f":
-            raise ReportError(f"controller.kind: Theorem 1 is about the IAIT2F law, got {cfg.controller.kind}")
-        text = theory.paper_cases_page(args.overrides) if args.paper_cases else theory.theory_page(cfg)
+        text = (theory.paper_cases_page(args.overrides) if args.paper_cases
+                else theory.theory_page(compose(args.overrides)))
     except ConfigError as exc:
         raise ReportError(str(exc)) from None
     except HydraException as exc:  # an unknown option or key, a wrong type: Hydra's message and its cause

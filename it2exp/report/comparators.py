@@ -33,13 +33,14 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import ReportError, atomic_write_bytes, atomic_write_text
+from . import ReportError, atomic_write_bytes, atomic_write_text, paper_values
+from .cells import TYPE2
 from .frame import config_value, one_config_per_cell
 from .frame import runs as load_runs
 from .render import MISSING, interval, md_table, png, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
 
-REFERENCE = ("it2", "iait2f")  # the cell every other one is paired with
+REFERENCE = TYPE2  # it2 + iait2f: the cell every other one is paired with
 # (option, label) in the order of the table: the controller option chosen (conf/controller/).
 CONTROLLERS = {
     "iait2f": "IAIT2F (40)–(47)",
@@ -50,7 +51,7 @@ CONTROLLERS = {
     "slotine_li": "Slotine–Li adaptive",
     "sliding_mode": "sliding mode (boundary layer)",
 }
-METRICS = ("IAE_1", "IAE_2", "IAU_1", "IAU_2")
+METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
 CELL = ["case", "controller", "approximator"]
 
 

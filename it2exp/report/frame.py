@@ -101,21 +101,21 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
     if not files:
         shown = ", ".join(str(p) for p in paths) or "(no path given)"
         raise ReportError(f"no {TRACES_NAME} found under {shown}")
-    metas, frames, flat = {}, [], {}
+    metas, frames, flat, raw = {}, [], {}, {}
     for f in files:
         meta, frame = _read_file(f, check_datasets)
         cfg = meta["config"]
         metas[str(f)] = meta
-        flat[str(f)] = {k: v for k, v in flatten(cfg, json.dumps).items() if k not in NOT_SETTINGS}
+        raw[str(f)] = flatten(cfg)
+        flat[str(f)] = {k: json.dumps(v) for k, v in raw[str(f)].items() if k not in NOT_SETTINGS}
         frames.append(frame.assign(path=str(f), case=str(cfg.get("name", "default")),
                                    approximator=str((cfg.get("approximator") or {}).get("kind", "?")),
                                    controller=str((cfg.get("controller") or {}).get("kind", "?"))))
     keys = sorted(set().union(*flat.values()))
     settings = [k for k in keys if len({flat[p].get(k) for p in flat}) > 1]
     for frame, f in zip(frames, files):
-        cfg_flat = flatten(metas[str(f)]["config"])
         for k in settings:
-            frame[k] = [_hashable(cfg_flat.get(k))] * len(frame)
+            frame[k] = [_hashable(raw[str(f)].get(k))] * len(frame)
     frame = pd.concat(frames, ignore_index=True)
     lead = ["path", "run_id", "seed", "status", "diverged_time"] + CELL + settings
     frame = frame[lead + [c for c in frame.columns if c not in lead]]

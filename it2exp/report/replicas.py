@@ -29,7 +29,7 @@ import pandas as pd
 from . import ReportError, atomic_write_text, cfg_get
 from .cells import metric_column, table_columns as metric_columns
 from .frame import cell_runs, cells, channels, config_of, table_values
-from .render import MISSING, csv_text, md_table
+from .render import MISSING, csv_text, fixed, md_table, sig
 
 STABLE_THRESHOLD = 1e-3
 STABLE, ERRATIC, SINGLE = "stable", "erratic", "single"
@@ -137,26 +137,17 @@ def band_decimals(p5: float, p95: float, at_most: int) -> int:
     return int(min(at_most, 1 - math.floor(math.log10(width))))
 
 
-def _sig(x: float, digits: int) -> str:
-    """x to `digits` significant digits (exponent notation, as for the spreads)."""
-    if math.isnan(x):
-        return ""
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.{digits}g}"
-
-
 def _plain(x: float, digits: int) -> str:
     """x to `digits` significant digits in positional notation (950, not 9.5e+02)."""
     if math.isnan(x) or math.isinf(x) or x == 0.0:
-        return _sig(x, digits)
+        return sig(x, digits)
     decimals = max(0, digits - 1 - math.floor(math.log10(abs(x))))
     return f"{round(x, digits - 1 - math.floor(math.log10(abs(x)))) + 0.0:.{decimals}f}"
 
 
 def _prints_alike(s: Dict[str, float], decimals: int) -> bool:
     """Whether every replica prints the same at `decimals` (its min and max round alike)."""
-    return f"{round(s['min'], decimals) + 0.0:.{decimals}f}" == f"{round(s['max'], decimals) + 0.0:.{decimals}f}"
+    return fixed(s["min"], decimals) == fixed(s["max"], decimals)
 
 
 def replicas_csv(reps: Sequence[Replicas]) -> str:
@@ -173,7 +164,7 @@ def replicas_csv(reps: Sequence[Replicas]) -> str:
                 line += [""] * (len(STATS) + 1)
                 continue
             digits = supported_digits(s["spread"])
-            line += [_plain(s[k], digits) for k in STATS] + [_sig(s["spread"], 2)]
+            line += [_plain(s[k], digits) for k in STATS] + [sig(s["spread"], 2)]
         body.append(line)
     return csv_text(headers, body)
 
@@ -191,8 +182,8 @@ def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int)
             differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
             alike = "all" if not differ else "all but " + ", ".join(differ)
         body.append([r.key[0], f"`{r.key[1]}`", f"`{r.key[2]}`", f"**{r.klass}**",
-                     _sig(r.spread, 2)]
-                    + [", ".join(_sig(v, 2) for v in by_kind[k]) for k in ("IAE", "IAU")]
+                     sig(r.spread, 2)]
+                    + [", ".join(sig(v, 2) for v in by_kind[k]) for k in ("IAE", "IAU")]
                     + [f"{r.diverged}/{r.runs}", alike])
     text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r", "l"])
     text += (f"\nSpread = (max - min) / |median| of a metric over a cell's ok replicas. **stable**: no "
