@@ -24,7 +24,7 @@ from typing import Any, Callable, Dict, List, Optional
 
 from omegaconf import MISSING
 
-from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
+from .options import (AdaptSign, ApproximatorKind, DelayKind, DisturbanceKind, DriftSign,
                       Feedback, KcReading, Layout, Method, MetricReading, NegativeDelay, Nominal, Reducer,
                       Regularization, SigmaConvention)
 
@@ -93,7 +93,9 @@ class ThetaConf:
 class PlantConf:
     # What is particular to a plant (its name, parameters, initial states, gains and
     # theta0) has no schema default: each conf/plant/<name>.yaml states it.
-    name: str = MISSING  # a key of it2exp.plants.PLANTS
+    name: str = MISSING  # a built-in plant (it2exp.plants.PLANTS), or the name of yours
+    # a plant of yours: the class (a subclass of it2exp.plants.Plant), e.g. my_study.duffing.Duffing
+    _target_: Optional[str] = None
     params: Dict[str, float] = field(default_factory=dict)  # over the plant class's DEFAULTS
     x0: List[float] = MISSING
     xhat0: List[float] = MISSING
@@ -166,7 +168,10 @@ class SlidingModeConf:
 @dataclass
 class ControllerConf:
     # Sec. 5.1's gains: R = 2 rho^2 I, rho = 0.04, gamma0 = 2, gamma1 = 5, gamma2 = 15.
-    kind: ControllerKind = ControllerKind.iait2f
+    kind: str = "iait2f"  # a built-in controller (it2exp.control.plugins.CONTROLLERS), or the name of yours
+    # a controller of yours: the class (a subclass of it2exp.control.plugins.ControllerPlugin)
+    _target_: Optional[str] = None
+    params: Dict[str, Any] = field(default_factory=dict)  # a controller plug-in's own Params
     rho: float = constrained(0.04, POSITIVE)
     R_scale: float = constrained(2.0, POSITIVE)  # R = R_scale * rho^2 * I
     gamma0: float = constrained(2.0, NONNEGATIVE)

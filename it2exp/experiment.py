@@ -22,9 +22,12 @@ from .delay import ConstantDelay, NoDelay, SinusoidalDelay
 from .fuzzy.approximator import IT2Approximator, Type1Approximator
 from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
-from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
-                      Feedback, KcReading, Method, Nominal, Regularization)
-from .plants import PLANTS, canonical_form, make_plant
+from hydra.utils import get_class
+
+from .control.plugins import CONTROLLERS, ControllerPlugin
+from .options import (AdaptSign, ApproximatorKind, DelayKind, DisturbanceKind, DriftSign, Feedback, KcReading,
+                      Method, Nominal, Regularization)
+from .plants import PLANTS, Plant, canonical_form
 from .sim import Backlash, Reference, Result, Scenario, Settings
 
 # Streams spawned from each run's SeedSequence, by purpose (order fixed forever).
@@ -68,17 +71,46 @@ def _matrix(key: str, value, shape) -> np.ndarray:
     return M
 
 
+def _target(node, key: str, registry: dict, base: type, what: str):
+    """The plug-in class of a plant or controller config node: its ``_target_`` (a class the
+    user's module defines, 'package.module.Class'), else the built-in one of its name."""
+    target = _get(node, "_target_")
+    if target is None:
+        name = node[key]
+        if name not in registry:
+            raise ConfigError(f"{what}.{key}", f"must be one of {', '.join(registry)}, or name a class of "
+                              f"yours with {what}._target_ (docs/extending.md); got {name!r}")
+        return registry[name]
+    try:
+        cls = get_class(str(target))
+    except Exception as exc:  # Hydra wraps the import error; its first line names the cause
+        cause = exc.__cause__ or exc
+        raise ConfigError(f"{what}._target_", f"cannot import {target!r}: {type(cause).__name__}: "
+                          f"{str(cause).splitlines()[0] if str(cause) else ''}") from None
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        raise ConfigError(f"{what}._target_", f"{target!r} must be a subclass of {base.__module__}.{base.__qualname__}")
+    return cls
+
+
+def plant_class(cfg) -> type:
+    """The plant plug-in of `cfg` (plant._target_, or the built-in plant.name)."""
+    return _target(cfg.plant, "name", PLANTS, Plant, "plant")
+
+
+def controller_plugin(cfg) -> ControllerPlugin:
+    """The controller plug-in of `cfg` (controller._target_, or the built-in controller.kind)."""
+    return _target(cfg.controller, "kind", CONTROLLERS, ControllerPlugin, "controller")()
+
+
 def _plant(cfg):
-    name = cfg.plant.name
-    if name not in PLANTS:
-        raise ConfigError("plant.name", f"must be one of {', '.join(PLANTS)}; got {name!r}")
+    cls = plant_class(cfg)
     options = {}
-    if "drift_sign" in inspect.signature(PLANTS[name].__init__).parameters:
+    if "drift_sign" in inspect.signature(cls.__init__).parameters:
         options["drift_sign"] = cfg.errata.drift_sign
     elif cfg.errata.drift_sign != DriftSign.eq64:
-        raise ConfigError("errata.drift_sign", f"plant {name} has no printed (65) reading; use eq64")
+        raise ConfigError("errata.drift_sign", f"plant {cfg.plant.name} has no printed (65) reading; use eq64")
     try:
-        return make_plant(name, **options, **dict(cfg.plant.params))
+        return cls(**options, **dict(cfg.plant.params))
     except ValueError as exc:
         raise ConfigError("plant.params", str(exc)) from None
 
@@ -146,62 +178,27 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     return np.concatenate([f, g.reshape(m * m, M)], axis=0)
 
 
-def _law_parts(cfg, plant) -> tuple:
-    """The approximator, the initial adaptive parameters Θ(0) (K, p) and the extra gains of
-    controller.kind: the fuzzy systems and their consequents for iait2f and baseline, â(0)
-    (1, P) for slotine_li, nothing (0, 0) for pd and computed_torque."""
+def fuzzy_state(cfg, plant) -> tuple:
+    """The fuzzy law's approximator and initial consequents Θ(0) (K, p) from the config."""
+    approximator = _approximator(cfg, plant.n)
+    consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
+    return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset)
+
+
+def _law_parts(cfg, plant, plugin: ControllerPlugin) -> tuple:
+    """The approximator, the initial adaptive state Θ(0) (K, p), the gains and the params of
+    the controller plug-in, after the checks every plug-in gets."""
     c, kind = cfg.controller, cfg.controller.kind
-    fuzzy = kind in Controller.FUZZY
-    if fuzzy == (cfg.approximator.kind == ApproximatorKind.none):
-        need = "approximator=it2 or type1" if fuzzy else "approximator=none (conf/controller/%s.yaml selects it)" % kind
+    if plugin.fuzzy == (cfg.approximator.kind == ApproximatorKind.none):
+        need = "approximator=it2 or type1" if plugin.fuzzy else "approximator=none (conf/controller/%s.yaml selects it)" % kind
         raise ConfigError("approximator.kind", f"controller {kind} needs {need}, got {cfg.approximator.kind}")
-    if c.feedback != Feedback.observer and fuzzy:
+    if c.feedback != Feedback.observer and plugin.output_feedback:
         raise ConfigError("controller.feedback", f"must be observer for controller {kind} (output feedback by design)")
-    if c.g_min is not None:
-        if not fuzzy:
-            raise ConfigError("controller.g_min", f"projects the fuzzy G_hat; controller {kind} has none (use null)")
-        if not (math.isfinite(c.g_min) and c.g_min > 0):
-            raise ConfigError("controller.g_min", f"must be finite and > 0 (the floor on the eigenvalues of "
-                              f"(G_hat + G_hat^T)/2), or null for no projection; got {c.g_min}")
-        if plant.m > 2:
-            raise ConfigError("controller.g_min", f"is implemented for m <= 2 outputs, plant {plant.name} has {plant.m}")
-    if fuzzy:
-        approximator = _approximator(cfg, plant.n)
-        consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
-        return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset), None
-    if kind != ControllerKind.slotine_li:
-        return None, np.zeros((0, 0)), _law_gains(cfg, plant, kind, 0)
-    P = plant.REGRESSOR_PARAMETERS
-    if P is None or cfg.errata.drift_sign != DriftSign.eq64:
-        with_regressor = ", ".join(name for name, cls in PLANTS.items() if cls.REGRESSOR_PARAMETERS)
-        raise ConfigError("controller.kind", f"slotine_li needs the regressor of (64), written for plants "
-                          f"{with_regressor} with errata.drift_sign=eq64; got plant {plant.name}, "
-                          f"drift_sign {cfg.errata.drift_sign}")
-    a_hat0 = _get(c.slotine_li, "a_hat0")
-    a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
-    return None, a_hat0[None, :], _law_gains(cfg, plant, kind, P)
-
-
-def _law_gains(cfg, plant, kind: str, parameters: int) -> np.ndarray:
-    """The gains of controller.<kind> (a group of the schema, if the law has one) in the
-    order the law reads them: each list holds one value > 0 per joint (per adapted
-    parameter for Gamma), or one value for all of them; > 0 is what makes the law's error
-    dynamics Hurwitz (s = q̃̇ + Λq̃ with K_D > 0) or its adaptation a gradient flow (Γ > 0)."""
-    node = _get(cfg.controller, str(kind))
-    if node is None:
-        return np.zeros(0)
-    gains = []
-    for key in node.keys():
-        if key == "a_hat0":  # initial estimates, not a gain
-            continue
-        size = parameters if key == "Gamma" else plant.m
-        values = np.asarray(list(node[key]), dtype=float)
-        if values.shape not in ((1,), (size,)) or not np.all(np.isfinite(values) & (values > 0)):
-            raise ConfigError(f"controller.{str(kind)}.{key}", f"must hold 1 or {size} finite values > 0 "
-                              f"({'one per parameter' if key == 'Gamma' else 'one per joint'}; the law is "
-                              f"stable only for positive gains), got {values.tolist()}")
-        gains.append(np.broadcast_to(values, (size,)))
-    return np.concatenate(gains)
+    if c.g_min is not None and not plugin.fuzzy:
+        raise ConfigError("controller.g_min", f"projects the fuzzy G_hat; controller {kind} has none (use null)")
+    plugin.check(cfg, plant)
+    approximator, Theta0 = plugin.initial_state(cfg, plant)
+    return approximator, Theta0, plugin.gains(cfg, plant, Theta0.size), plugin.params(cfg)
 
 
 def _delay(cfg):
@@ -228,10 +225,10 @@ def design(cfg) -> Design:
     K_C = _gain(cfg, "K_C", "controller_poles", controller_gain_from_poles, plant)
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
     c = cfg.controller
-    fuzzy = c.kind in Controller.FUZZY
-    # PD's and computed torque's error dynamics are A − B K_Cᵀ: the printed K_C runs only under
-    # the fuzzy law, and Slotine–Li and sliding mode do not use K_C at all
-    reads_K_C = fuzzy or c.kind in (ControllerKind.pd, ControllerKind.computed_torque)
+    plugin = controller_plugin(cfg)
+    fuzzy, reads_K_C = plugin.fuzzy, plugin.reads_K_C
+    # a law that reads K_C has the error dynamics A − B K_Cᵀ: the printed K_C runs only under
+    # the fuzzy law (errata 1), and a law that does not read K_C may have any
     try:
         eig_c = check_hurwitz("A - B K_C^T (plant.gains.K_C)", A - B @ K_C.T,
                               allow_unstable=not reads_K_C or (fuzzy and cfg.errata.kc == KcReading.printed))
@@ -241,18 +238,17 @@ def design(cfg) -> Design:
     P1 = lyapunov(A - B @ K_C.T, c.Q1_scale * np.eye(n))  # (13)
     R = c.R_scale * c.rho**2 * np.eye(m)
     P2 = observer_riccati(A - K_O @ C.T, C, c.Q2_scale * np.eye(n), R, c.rho)  # (38)
-    approximator, Theta0, gains = _law_parts(cfg, plant)
-    nominal = c.nominal == Nominal.exact or c.kind == ControllerKind.computed_torque
+    approximator, Theta0, gains, params = _law_parts(cfg, plant, plugin)
+    nominal = c.nominal == Nominal.exact or plugin.nominal
     controller = Controller(
         A=A, B=B, C=C, K_C=K_C, K_O=K_O, P1=P1.P, R_inv=np.linalg.inv(R),
         gamma0=c.gamma0, gamma1=c.gamma1, gamma2=c.gamma2, D1=c.D1, D2=c.D2,
         adapt_sign=1.0 if cfg.errata.adapt_sign == AdaptSign.derived else -1.0,
-        kind=c.kind,
+        kind=c.kind, law=plugin.law, fuzzy=fuzzy, compensators=plugin.compensators,
         epsilon=c.epsilon if c.regularization == Regularization.tikhonov else None,
-        approximator=approximator,
-        nominal_drift=plant.drift_unchecked if nominal else None,
-        nominal_gain=plant.input_gain_unchecked if nominal else None,
+        approximator=approximator, nominal=plant if nominal else None,
         g_min=0.0 if c.g_min is None else float(c.g_min), state_feedback=c.feedback == Feedback.state, gains=gains,
+        params=params,
     )
     x_hat0 = np.asarray(list(cfg.plant.xhat0), dtype=float)
     if fuzzy and not controller.epsilon and not controller.g_min:  # the plain inverse of an unprojected Ĝ

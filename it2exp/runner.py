@@ -366,14 +366,12 @@ def batches(seeds: list[int], batch_size: int) -> list[list[int]]:
 def simulate_batches(cfg: DictConfig, work: list[list[int]], n_jobs: int,
                      progress=None) -> Iterator[tuple[list[int], list[dict]]]:
     """Yield (batch, results) as batches finish, on min(n_jobs, batches) threads of this
-    process (the engine releases the GIL), after the engine has been compiled or loaded
-    here once (`warm_up`), so that no two threads compile it. cfg: the job's typed config;
+    process (the engine releases the GIL; it compiles or loads each kernel once per process
+    under a lock, so no two threads compile it). cfg: the job's typed config;
     progress: called with the runs' worth of steps simulated, as the engine goes (from the
     simulating threads)."""
-    from .compiled import warm_up
     from .experiment import run_batch
 
-    warm_up()
     workers = min(n_jobs, len(work))
     if workers <= 1:
         for batch in work:

@@ -91,9 +91,18 @@ def normalise(value):
     return value
 
 
+# Keys added to the schema after runs existed, with the value that changes no result: a key
+# at that value is left out of the hash, so directories written before it resume.
+HASH_NEUTRAL = {("plant", "_target_"): None, ("controller", "_target_"): None, ("controller", "params"): {}}
+
+
 def config_hash(cfg, ignored: Iterable[str] = HASH_IGNORED_KEYS) -> str:
-    """sha256 (hex) of the resolved config without the top-level keys in `ignored`."""
+    """sha256 (hex) of the resolved config without the top-level keys in `ignored` and the
+    keys of HASH_NEUTRAL at their neutral value."""
     plain = {k: v for k, v in _plain(cfg).items() if k not in set(ignored)}
+    for (group, key), neutral in HASH_NEUTRAL.items():
+        if isinstance(plain.get(group), dict) and key in plain[group] and plain[group][key] == neutral:
+            plain[group] = {k: v for k, v in plain[group].items() if k != key}
     text = json.dumps(normalise(plain), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 

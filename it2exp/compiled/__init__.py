@@ -18,7 +18,6 @@ file lock so that concurrent workers wait for one compile), and cached on disk b
 (it2exp/compiled/__pycache__, or NUMBA_CACHE_DIR). `NUMBA_DISABLE_JIT=1` runs the same
 functions as plain Python, for debugging.
 """
-from .engine import build, evaluate, simulate, warm_up
-from .plants import UnsupportedError
+from .engine import UnsupportedError, build, evaluate, simulate
 
-__all__ = ["UnsupportedError", "build", "evaluate", "simulate", "warm_up"]
+__all__ = ["UnsupportedError", "build", "evaluate", "simulate"]

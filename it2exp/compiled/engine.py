@@ -9,11 +9,13 @@ traces as an it2exp.sim.Result.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import os
 import sys
 import threading
 import time
+import types
 from collections import namedtuple
 
 import numpy as np
@@ -21,11 +23,18 @@ import numpy as np
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
 from ..fuzzy.approximator import IT2Approximator, Type1Approximator
 from ..fuzzy.typereduce import EXACT_METHODS
-from ..options import ControllerKind, Method, NegativeDelay
+from ..options import Method, NegativeDelay
 from ..plants import Plant
 from ..sim import Result
-from . import loop
-from .plants import UnsupportedError, pack_parameters, plant_kernel
+from . import kernel, loop
+
+
+class UnsupportedError(ValueError):
+    """A part of the loop the engine does not implement; `key` names the config key."""
+
+    def __init__(self, key: str, what: str):
+        super().__init__(f"{what} is not supported by the engine")
+        self.key = key
 
 # Runs advanced together, one per lane: wide enough for the vector units, small enough that
 # a block's working set stays in the L2 cache.
@@ -41,21 +50,20 @@ SINUSOIDAL_KERNELS = {NegativeDelay.abs: loop.SINUSOIDAL_ABS, NegativeDelay.clip
 LOOP_METHODS = (Method.rk4, Method.zoh)
 
 Model = namedtuple("Model", (
-    "dt", "n_steps", "record_every", "zoh", "divergence_bound",
-    "plant", "block_ends", "delayed", "delayed_any", "delay_kind", "delay_amplitude", "delay_omega",
+    "dt", "n_steps", "record_every", "zoh", "divergence_bound", "block_ends", "delayed", "delayed_any", "delay_kind", "delay_amplitude", "delay_omega",
     "hysteresis", "alpha", "c", "b1", "w0",
     "reference",  # [x_d, y_m^(r)] at t_k, t_k + dt/2, t_k + dt (rows 3k, 3k + 1, 3k + 2)
     "disturbance",  # d at the same rows, (rows, N, m), or (0, N, m)
     "noise"))  # measurement noise on y held over step k, (n_steps + 1, N, m), or (0, N, m)
 Controller = namedtuple("Controller", (
     "n", "m", "K", "p", "A", "B", "C", "K_C", "K_O", "P1_K_O", "R_inv", "gamma0", "gain1", "gain2",
-    "D1", "D2", "split", "law", "regularised", "epsilon", "nominal", "g_min", "state_feedback",
-    "gains", "regressor",
+    "D1", "D2", "split", "compensators", "regularised", "epsilon", "has_nominal", "g_min", "state_feedback",
+    "gains", "params",
     "approximator", "weight", "centres", "delta", "sigma"))
 Scratch = namedtuple("Scratch", (
     "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
     "u", "u_hold", "w", "v_last", "w_last", "y", "y_measured", "solve", "F", "G", "F_delayed", "G_delayed",
-    "x_delayed", "x0", "plant_P", "nominal_P", "history_x", "history_v", "history_count",
+    "x_delayed", "x0", "plant_P", "nominal_P", "Y", "history_x", "history_v", "history_count",
     "stages", "X_stage", "X_new"))
 
 
@@ -83,52 +91,41 @@ def _approximator_fields(approximator, n: int = 0) -> dict:
                 delta=_array(np.broadcast_to(rules.delta, shape)), sigma=_array(np.broadcast_to(rules.sigma, shape)))
 
 
-def _nominal_owner(controller):
-    """The plant whose drift and input_gain are F₀₁, G₀ (Remark 2), or None for a zero model."""
-    drift, gain = controller.nominal_drift, controller.nominal_gain
-    if drift is None and gain is None:
-        return None
-    owner = getattr(drift, "__self__", None)
-    if not (getattr(drift, "__func__", None) in (Plant.drift, Plant.drift_unchecked)
-            and getattr(gain, "__func__", None) in (Plant.input_gain, Plant.input_gain_unchecked)
-            and getattr(gain, "__self__", None) is owner):
-        raise UnsupportedError("controller.nominal", "a nominal model other than one plant's drift and input_gain")
-    return owner
+def coefficient_records(plant, N: int) -> np.ndarray:
+    """The plant's kernel coefficients (`Plant.kernel_coefficients`) as N records, one per
+    run (a float is repeated N times), the `k` its definition reads by name."""
+    columns = plant.kernel_coefficients(types.SimpleNamespace(**plant.params))
+    records = np.zeros(N, dtype=[(name, float) for name in columns])
+    for name, value in columns.items():
+        records[name] = np.broadcast_to(np.asarray(value, dtype=float), (N,))
+    return records
 
 
-# controller.kind -> the loop's law id (each a function of loop.py).
-LAWS = {ControllerKind.iait2f: loop.IAIT2F, ControllerKind.baseline: loop.BASELINE, ControllerKind.pd: loop.PD,
-        ControllerKind.computed_torque: loop.COMPUTED_TORQUE, ControllerKind.slotine_li: loop.SLOTINE_LI,
-        ControllerKind.sliding_mode: loop.SLIDING_MODE}
+def _params_record(params) -> np.ndarray:
+    """A controller plug-in's Params as one record (c.params[0].<name>); a dummy field for none."""
+    fields = {} if params is None else {f.name: float(getattr(params, f.name)) for f in dataclasses.fields(params)}
+    fields = fields or {"none": 0.0}
+    record = np.zeros(1, dtype=[(name, float) for name in fields])
+    for name, value in fields.items():
+        record[name] = value
+    return record
 
 
 def controller_constants(controller, n: int, K: int, p: int, plant) -> Controller:
     c = controller
-    if c.kind not in LAWS:
-        raise UnsupportedError("controller.kind", f"the controller {c.kind!r}")
-    owner = _nominal_owner(c)
     if c.g_min and c.m > 2:
         raise UnsupportedError("controller.g_min", f"the G_hat projection for m = {c.m} > 2 outputs")
     fuzzy = c.fuzzy
-    regressor = -1
-    if c.kind == ControllerKind.sliding_mode and tuple(plant.relative_degrees) != (2,) * c.m:
-        raise UnsupportedError("controller.kind", f"sliding_mode on relative degrees {tuple(plant.relative_degrees)} "
-                               "(it needs 2 on every channel)")
-    if c.kind == ControllerKind.slotine_li:
-        regressor = plant_kernel(plant, "plant")
-        if regressor not in (loop.ROBOT2DOF, loop.ROBOT2DOF_VERTICAL) or K * p != plant.REGRESSOR_PARAMETERS:
-            raise UnsupportedError("controller.kind", f"slotine_li on the plant {type(plant).__name__} with {K * p} parameters")
     return Controller(
         n=n, m=c.m, K=K, p=p, A=_array(c.A), B=_array(c.B), C=_array(c.C), K_C=_array(c.K_C), K_O=_array(c.K_O),
         P1_K_O=_array(c.P1 @ c.K_O), R_inv=_array(c.R_inv), gamma0=float(c.gamma0),
         gain1=float(c.adapt_sign * c.gamma1), gain2=float(c.adapt_sign * c.gamma2),  # (44), (45), errata 2
         # the fuzzy law's balls (46)–(47) hold Θ₁ (the first m·p) and Θ₂; Slotine–Li's â has none
         D1=float(c.D1) if fuzzy else np.inf, D2=float(c.D2) if fuzzy else np.inf,
-        split=c.m * p if fuzzy else K * p, law=LAWS[c.kind], regularised=c.epsilon is not None,
-        epsilon=0.0 if c.epsilon is None else float(c.epsilon),
-        nominal=-1 if owner is None else plant_kernel(owner, "controller.nominal"),
+        split=c.m * p if fuzzy else K * p, compensators=bool(c.compensators), regularised=c.epsilon is not None,
+        epsilon=0.0 if c.epsilon is None else float(c.epsilon), has_nominal=c.nominal is not None,
         g_min=float(c.g_min), state_feedback=bool(c.state_feedback),
-        gains=np.zeros(0) if c.gains is None else _array(c.gains), regressor=regressor,
+        gains=np.zeros(0) if c.gains is None else _array(c.gains), params=_params_record(c.params),
         **_approximator_fields(c.approximator, n))
 
 
@@ -188,12 +185,11 @@ def build(plant, controller, scenario, settings, N: int, K: int, p: int) -> tupl
     steps = int(settings.n_steps)
     if settings.method not in LOOP_METHODS:
         raise UnsupportedError("sim.method", f"the method {settings.method!r}")
-    plant_kernel(plant)
     times = stage_times(float(settings.dt), steps)
     noise = np.zeros((0, N, plant.m)) if scenario.noise is None else _array(scenario.noise)
     md = Model(dt=float(settings.dt), n_steps=steps, record_every=int(settings.record_every),
                zoh=settings.method == Method.zoh, divergence_bound=float(settings.divergence_bound),
-               plant=plant_kernel(plant), block_ends=np.cumsum(plant.relative_degrees).astype(np.int64) - 1,
+               block_ends=np.cumsum(plant.relative_degrees).astype(np.int64) - 1,
                **_delay_fields(plant, scenario), **_backlash_fields(scenario.backlash),
                reference=_reference_table(scenario.reference, times),
                disturbance=_disturbance_table(scenario.disturbance, times, N, plant.m), noise=noise)
@@ -208,7 +204,7 @@ def _scratch(md: Model, c: Controller, plant_P, nominal_P, x0, history_size: int
         e_y=z(m, L), robust=z(m, L), theta0_term=z(m, L), v=z(m, L), applied=z(m, L), u=z(m, L), u_hold=z(m, L),
         w=z(m, L), v_last=z(m, L), w_last=z(m, L), y=z(m, L), y_measured=z(m, L), solve=z(m, m + 1),
         F=z(m, L), G=z(m, m, L), F_delayed=z(m, L), G_delayed=z(m, m, L), x_delayed=z(n, L), x0=x0,
-        plant_P=plant_P, nominal_P=nominal_P, history_x=z(history_size, n, L), history_v=z(history_size, n, L),
+        plant_P=plant_P, nominal_P=nominal_P, Y=z(m, c.K * c.p), history_x=z(history_size, n, L), history_v=z(history_size, n, L),
         history_count=np.zeros(1, dtype=np.int64), stages=z(4, size, L), X_stage=z(size, L), X_new=z(size, L))
 
 
@@ -240,7 +236,6 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     do not depend on the other runs of the batch or on its block. progress: called (from
     this thread) with the runs' worth of work done after every CHUNK steps of a block; the
     calls of one simulate add up to N."""
-    warm_up()
     N, n = x0.shape
     _, K, p = Theta0.shape
     m = plant.m
@@ -248,9 +243,10 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     _check_shapes(plant, controller, scenario, settings, x0, x_hat0, Theta0)
     theta0_hat0 = np.zeros(N) if theta0_hat0 is None else np.asarray(theta0_hat0, dtype=float)
     X0 = np.concatenate([x0, x_hat0, theta0_hat0[:, None], Theta0.reshape(N, -1)], axis=1).astype(float)
-    plant_P = pack_parameters(plant, N)
-    owner = _nominal_owner(controller)
-    nominal_P = pack_parameters(owner, N) if owner is not None else np.zeros((N, 1))
+    plant_P = coefficient_records(plant, N)
+    nominal = plant if controller.nominal is None else controller.nominal  # F₀₁, G₀ (Remark 2)
+    nominal_P = coefficient_records(nominal, N)
+    run_block = kernel.entry(type(plant), controller.law).run_block
     history_size = HistoryBuffer(x0, md.dt, scenario.delay.max_delay).capacity if md.delayed_any else 1
     T = md.n_steps // md.record_every + 1
     widths = dict(zip(TRACE_ROWS, (m, m, m, n, n, 1, 1, 1)))  # the rows of loop.record, in order
@@ -262,14 +258,15 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     for base in range(0, N, BLOCK):
         runs = np.arange(base, min(N, base + BLOCK))
         X = np.ascontiguousarray(X0[runs].T)
-        ws = _scratch(md, c, np.ascontiguousarray(plant_P[runs].T), np.ascontiguousarray(nominal_P[runs].T),
+        ws = _scratch(md, c, plant_P[runs], nominal_P[runs],
                       np.ascontiguousarray(x0[runs].T), history_size, X.shape[0])
         trace = np.full((T, ends[TRACE_ROWS[-1]], runs.size), np.nan)
         alive = np.ones(runs.size, dtype=np.bool_)
         block_time = np.full(runs.size, np.nan)
+        _ready(run_block, (md, c, runs, X, ws, trace, alive, block_time, 0, 0))
         for k_start in range(0, md.n_steps + 1, CHUNK):
             k_end = min(k_start + CHUNK, md.n_steps + 1)
-            running = loop.run_block(md, c, runs, X, ws, trace, alive, block_time, k_start, k_end)
+            running = run_block(md, c, runs, X, ws, trace, alive, block_time, k_start, k_end)
             if progress is not None:  # runs' worth of steps done (all of them once every lane stopped)
                 progress(runs.size * ((k_end if running else md.n_steps + 1) - k_start) / (md.n_steps + 1))
             if not running:
@@ -308,54 +305,39 @@ def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     return values.T.reshape(leading + (K,)), regressor.T.reshape(leading + (K, p))
 
 
-_WARM = []
+_READY: set = set()
+_READY_LOCK = threading.Lock()
 
 
-def warm_up() -> None:
-    """Compile the loop, or load it from numba's on-disk cache, once in this process and
-    under a file lock beside that cache, before any worker calls it: two workers (threads,
-    or the processes of a joblib sweep) never compile the same kernel at the same time. A
-    compile (a cache load takes about a second) announces itself with one line on stderr."""
-    if _WARM:
-        return
-    started = time.perf_counter()
-    with _compile_lock():
-        _smoke_run()
-    _WARM.append(time.perf_counter() - started)
+def _ready(run_block, args) -> None:
+    """Compile the kernel, or load it from numba's cache, once in this process, under a
+    file lock beside it: two workers (threads, or the processes of a joblib sweep) never
+    compile one kernel at the same time. `args`: a block's arguments with no step to take.
+    A compile (a cache load takes about a second) announces itself on stderr."""
+    with _READY_LOCK:
+        if run_block in _READY:
+            return
+        notice = threading.Timer(3.0, lambda: print(
+            f"it2exp: compiling the closed loop ({run_block.__module__}) for this CPU, once per machine and "
+            "source of its plug-ins: about 30 s", file=sys.stderr, flush=True))
+        notice.daemon = True
+        notice.start()
+        try:
+            with _compile_lock(run_block):
+                run_block(*args)
+        finally:
+            notice.cancel()
+        _READY.add(run_block)
 
 
 @contextlib.contextmanager
-def _compile_lock():
-    cache = getattr(loop.run_block, "_cache", None)
+def _compile_lock(run_block):
+    cache = getattr(run_block, "_cache", None)
     directory = getattr(cache, "_cache_path", None)
     if directory is None:  # NUMBA_DISABLE_JIT=1: nothing to compile
         yield
         return
     os.makedirs(directory, exist_ok=True)
-    with open(os.path.join(directory, "it2exp-compile.lock"), "w") as handle:
+    with open(os.path.join(directory, f"{run_block.__module__.rpartition('.')[2]}.lock"), "w") as handle:
         fcntl.flock(handle, fcntl.LOCK_EX)  # released when the file closes, or the process dies
         yield
-
-
-def _smoke_run() -> None:
-    """A two-step run through every function of the loop with the array types every run
-    passes, so that numba compiles (or loads) the one specialisation that all runs use."""
-    from ..compose import compose
-    from ..experiment import batch_inputs, design
-
-    cfg = compose(["sim.horizon=0.02", "delay=paper", "hysteresis=case3"])
-    d = design(cfg)
-    inputs = batch_inputs(cfg, d, [0])
-    notice = threading.Timer(3.0, lambda: print(
-        "it2exp: compiling the closed loop (it2exp/compiled/loop.py) for this CPU, once per machine and "
-        "code version: about 30 s", file=sys.stderr, flush=True))
-    notice.daemon = True
-    notice.start()
-    _WARM.append(0.0)  # the simulate call below must not warm up again
-    try:
-        simulate(*inputs)
-        approximator = d.controller.approximator
-        evaluate(approximator, np.zeros(approximator.n_inputs), np.zeros((1, approximator.n_params)))
-    finally:
-        _WARM.pop()
-        notice.cancel()

@@ -31,11 +31,10 @@ from numba import njit
 # the GIL released, so the runner's threads run blocks in parallel.
 jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
-# Kernel ids, chosen by engine.py from the Python objects (an unknown one is refused there).
-ROBOT2DOF, ROBOT2DOF_VERTICAL, INVERTED_PENDULUM, BELT_MASS = 0, 1, 2, 3
+# The approximator and delay kinds the loop implements (engine.py chooses them from the
+# Python objects; an unknown one is refused there).
 IT2_EXACT, IT2_NIE_TAN, TYPE1 = 0, 1, 2
 NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
-IAIT2F, BASELINE, PD, COMPUTED_TORQUE, SLOTINE_LI, SLIDING_MODE = 0, 1, 2, 3, 4, 5
 
 
 # ===================================================================== the fuzzy systems
@@ -170,48 +169,46 @@ def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, 
             values[q, l] = value  # (22)–(24): θᵀ ξ
 
 
-# ===================================================================== the plants
+# ===================================================================== the plug-ins
 
 
-@jit
-def drift_and_gain(kind, P, x, row, F, G):
-    """F(x) (m, L) and G(x) (m, m, L) of (10) at the states x[row:row + n], P the lanes'
-    parameter rows (P, L) packed by the plant's packer in compiled/plants.py."""
-    L = x.shape[1]
-    if kind == ROBOT2DOF or kind == ROBOT2DOF_VERTICAL:
-        for l in range(L):
-            a1, a2, a3, a4, sign = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l]
-            q1, dq1, q2, dq2 = x[row, l], x[row + 1, l], x[row + 2, l], x[row + 3, l]
-            c2, s2 = math.cos(q2), math.sin(q2)
-            m11 = a1 + 2.0 * a3 * c2 + 2.0 * a4 * s2  # (64): M(q)
-            m12 = a2 + a3 * c2 + a4 * s2
-            det = m11 * a2 - m12 * m12
-            g11, g12, g22 = a2 / det, -m12 / det, m11 / det  # (65): G = M⁻¹
-            h = a3 * s2 - a4 * c2
-            force0 = -h * dq2 * dq1 - h * (dq1 + dq2) * dq2  # C(q, q̇) q̇ of (64)
-            force1 = h * dq1 * dq1
-            if kind == ROBOT2DOF_VERTICAL:  # + g(q)
-                load = P[6, l] * math.cos(q1 + q2 - P[7, l])
-                force0 += P[5, l] * math.cos(q1) + load
-                force1 += load
-            F[0, l] = sign * (g11 * force0 + g12 * force1)  # (64): F = −M⁻¹ (C q̇ + g)
-            F[1, l] = sign * (g12 * force0 + g22 * force1)
-            G[0, 0, l], G[0, 1, l], G[1, 0, l], G[1, 1, l] = g11, g12, g12, g22
-    elif kind == INVERTED_PENDULUM:
-        for l in range(L):
-            g, m, length, total_mass, ml = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l]
-            c0, s0, omega = math.cos(x[row, l]), math.sin(x[row, l]), x[row + 1, l]
-            denominator = length * (4.0 / 3.0 - m * c0 * c0 / total_mass)
-            F[0, l] = (g * s0 - ml * omega * omega * c0 * s0 / total_mass) / denominator
-            G[0, 0, l] = c0 / total_mass / denominator
-    elif kind == BELT_MASS:
-        for l in range(L):
-            b_c, b_b, m_b, k, k3, m_s = P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l]
-            v, position, velocity = x[row, l], x[row + 1, l], x[row + 2, l]
-            coupling = b_c * (v - velocity)
-            F[0, l] = (-b_b * v - coupling) / m_b
-            F[1, l] = (-k * position - k3 * position * position * position + coupling) / m_s
-            G[0, 0, l], G[0, 1, l], G[1, 0, l], G[1, 1, l] = 1.0 / m_b, -1.0 / m_b, 0.0, 1.0 / m_s
+def kernel_function(fn):
+    """Mark `fn` (plain Python) as part of a kernel: kernel.assemble compiles a copy of it
+    per plant and controller, with the plug-ins bound to the hook names it uses."""
+    fn.kernel_function = True
+    return fn
+
+
+def hook(fn):
+    """A name a kernel function calls and kernel.assemble binds to a plug-in's function."""
+    fn.hook = True
+    return fn
+
+
+@hook
+def plant_definition(x, k, F, G):
+    """The plant's `drift_and_gain(x, k, F, G)` (it2exp.plants.Plant), for one run."""
+    raise NotImplementedError("bound by it2exp.compiled.kernel.assemble")
+
+
+@hook
+def plant_regressor(x, k, vr1, vr2, ar1, ar2, Y):
+    """The plant's `regressor` (Slotine–Li's Y), for one run."""
+    raise NotImplementedError("bound by it2exp.compiled.kernel.assemble")
+
+
+@hook
+def controller_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
+    """The controller's `law` (it2exp.control.plugins.ControllerPlugin), in every lane."""
+    raise NotImplementedError("bound by it2exp.compiled.kernel.assemble")
+
+
+@kernel_function
+def plant_lanes(P, x, row, F, G):
+    """F(x) (m, L) and G(x) (m, m, L) of (10) at the states x[row:row + n] of every lane, by
+    the plant's definition; P: the lanes' coefficient records (L,)."""
+    for l in range(x.shape[1]):
+        plant_definition(x[row:, l], P[l], F[:, l], G[:, :, l])
 
 
 # ===================================================================== the controller
@@ -318,16 +315,17 @@ def clip_to_ball(X, start, count, radius, sums):
                 X[e, l] *= factor[l]
 
 
-@jit
-def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
-    """The controller at one stage, in every lane: its law (engine.Controller.law) puts u
-    into u (u_hold when `hold`), the observer's input term into ws.applied and the rates of
-    its adaptive states into dX (θ̂₀'s row 2n is zero unless the law adds to it; a law with
-    rows beyond it, Θ or â, sets every one of them); then
-    the observer (29) into dX rows n … 2n − 1.
+@kernel_function
+def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, ws, u, dX):
+    """The controller at one stage, in every lane: its law (the controller plug-in's `law`)
+    puts u into u (u_hold when `hold`), the observer's input term into ws.applied and the
+    rates of its adaptive states into dX (θ̂₀'s row 2n is zero unless the law adds to it; a
+    law with rows beyond it, Θ or â, sets every one of them); then the observer (29) into
+    dX rows n … 2n − 1.
 
     c: the controller's constants (engine.Controller); y_measured (m, L); x_d (n,),
-    y_m_r (m,): the reference; ws: the stage's scratch (engine.Scratch)."""
+    y_m_r (m,): the reference; ws: the stage's scratch (engine.Scratch), whose e_y the law
+    finds filled with y − Cᵀx̂."""
     n, m = c.n, c.m
     L = X.shape[1]
     e_y = ws.e_y
@@ -340,16 +338,7 @@ def laws(c, X, y_measured, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
                 e_y[i, l] -= C_ai * X[n + a, l]  # y − Cᵀx̂ = Cᵀe, measurable
     for l in range(L):
         dX[2 * n, l] = 0.0
-    if c.law == PD:
-        pd_law(c, X, x_d, hold, u_hold, ws, u)
-    elif c.law == COMPUTED_TORQUE:
-        computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u)
-    elif c.law == SLOTINE_LI:
-        slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX)
-    elif c.law == SLIDING_MODE:
-        sliding_mode_law(c, X, x_d, hold, u_hold, ws, u)
-    else:
-        fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX)
+    controller_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX)
     observer(c, X, ws.applied, e_y, dX)
 
 
@@ -371,247 +360,6 @@ def observer(c, X, applied, e_y, dX):
             B_ai, K_O_ai = c.B[a, i], c.K_O[a, i]
             for l in range(L):
                 dX[n + a, l] += B_ai * applied[i, l] + K_O_ai * e_y[i, l]
-
-
-@jit
-def fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u, dX):
-    """The IAIT2F law (40)–(47), or without u_a, u_s, θ̂₀ the baseline of [24] (errata 9):
-    u (40), the observer's input term of (29), the rates of θ̂₀ (31) and Θ (44)–(47)."""
-    n, m, K, p = c.n, c.m, c.K, c.p
-    L = X.shape[1]
-    x_hat, theta0_row, Theta = n, 2 * n, 2 * n + 1
-    compensators = c.law == IAIT2F
-    values, regressor = ws.values, ws.regressor
-    approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma,
-                ws.lower, ws.upper, values, regressor, ws.ys, ws.scan, ws.switch)
-    F_hat, G_hat = ws.F_hat, ws.G_hat
-    if c.nominal >= 0:  # F₀₁, G₀ (Remark 2): a plant's drift and gain at x̂
-        drift_and_gain(c.nominal, nominal_P, X, x_hat, F_hat, G_hat)
-    nominal = c.nominal >= 0
-    for i in range(m):
-        for l in range(L):
-            F_hat[i, l] = values[i, l] + (F_hat[i, l] if nominal else 0.0)  # (27) (+ F₀₁)
-        for j in range(m):
-            for l in range(L):
-                G_hat[i, j, l] = values[m + i * m + j, l] + (G_hat[i, j, l] if nominal else 0.0)  # (28) (+ G₀)
-    if c.g_min > 0.0:  # errata 9b: Ĝ projected onto {½(Ĝ + Ĝᵀ) ⪰ g_min I}
-        floor_symmetric_part(G_hat, c.g_min)
-    e_y, robust, theta0_term, v = ws.e_y, ws.robust, ws.theta0_term, ws.v
-    norm_sq = 0.0
-    for a in range(n):
-        norm_sq += x_d[a] * x_d[a]
-    y_m_norm = math.sqrt(norm_sq)  # ‖Y_m‖ = ‖x_d‖ as used in (57)
-    for i in range(m):
-        for l in range(L):
-            robust[i, l] = 0.0
-            v[i, l] = y_m_r[i]
-        for j in range(m):
-            R_ij = c.R_inv[i, j]
-            for l in range(L):
-                robust[i, l] -= R_ij * e_y[j, l]  # (41): u_inf = −R⁻¹ Cᵀe
-        for a in range(n):
-            K_C_ai, P1_K_O_ai, x_d_a = c.K_C[a, i], c.P1_K_O[a, i], x_d[a]
-            for l in range(L):
-                e_hat = x_d_a - X[x_hat + a, l]  # ê = x_d − x̂
-                v[i, l] += K_C_ai * e_hat  # K_Cᵀ ê
-                if compensators:
-                    robust[i, l] += P1_K_O_ai * e_hat  # (43): u_s = K_Oᵀ P₁ ê
-        for l in range(L):
-            if compensators:
-                robust[i, l] -= e_y[i, l] * y_m_norm  # (42): u_a
-                theta0_term[i, l] = 0.5 * X[theta0_row, l] * e_y[i, l]
-            else:  # the baseline of [24] (errata 9): no u_a, u_s, θ̂₀
-                theta0_term[i, l] = 0.0
-            v[i, l] += -F_hat[i, l] + robust[i, l] - theta0_term[i, l]  # (40)
-    if hold:
-        copy(u_hold, u)
-    else:
-        solve_gain(G_hat, v, c.regularised, c.epsilon, u, ws.solve)  # (40): u = [Ĝ + G₀]⁻¹ (…)
-    applied = ws.applied
-    for i in range(m):  # (29): F̂ + Ĝ u − u_r + ½ θ̂₀ Cᵀe
-        for l in range(L):
-            applied[i, l] = F_hat[i, l] - robust[i, l] + theta0_term[i, l]
-        for j in range(m):
-            for l in range(L):
-                applied[i, l] += G_hat[i, j, l] * u[j, l]
-    if compensators:
-        for i in range(m):
-            for l in range(L):
-                dX[theta0_row, l] += c.gamma0 * e_y[i, l] * e_y[i, l]  # (31)
-    for i in range(m):  # (44): θ̇_fi = γ₁ Γ Cᵀe, and (45): θ̇_gij = γ₂ Φ Cᵀe u_j (errata 2: adapt_sign)
-        for e in range(p):
-            for l in range(L):
-                dX[Theta + i * p + e, l] = c.gain1 * regressor[i * p + e, l] * e_y[i, l]
-        for j in range(m):
-            row = (m + i * m + j) * p
-            for e in range(p):
-                for l in range(L):
-                    dX[Theta + row + e, l] = c.gain2 * regressor[row + e, l] * e_y[i, l] * u[j, l]
-    project(X, dX, Theta, m * p, c.D1, ws.scan)  # (46)
-    project(X, dX, Theta + m * p, m * m * p, c.D2, ws.scan)  # (47)
-
-
-@jit
-def floor_symmetric_part(G, g_min):
-    """G ← the Frobenius-nearest matrix whose symmetric part S = ½(G + Gᵀ) has every
-    eigenvalue ≥ g_min, per lane: S's eigenvalues below g_min are raised to it, the skew
-    part kept. Then σ_min(G) ≥ λ_min(S) ≥ g_min, and the map is continuous (a projection
-    onto a convex set), so det G never changes sign. m ≤ 2 (engine.py refuses more)."""
-    m = G.shape[0]
-    L = G.shape[2]
-    if m == 1:
-        for l in range(L):
-            G[0, 0, l] = max(G[0, 0, l], g_min)
-        return
-    for l in range(L):
-        a, d, b = G[0, 0, l], G[1, 1, l], 0.5 * (G[0, 1, l] + G[1, 0, l])
-        half_gap = math.sqrt(0.25 * (a - d) * (a - d) + b * b)
-        low, high = 0.5 * (a + d) - half_gap, 0.5 * (a + d) + half_gap  # S's eigenvalues
-        if low >= g_min:
-            continue
-        if half_gap == 0.0:  # S = low·I: any basis
-            for i in range(2):
-                G[i, i, l] += g_min - low
-            continue
-        # unit eigenvector (cos, sin) of `high`: S − low·I = 2·half_gap·(cos, sin)(cos, sin)ᵀ
-        c_sq = (a - low) / (2.0 * half_gap)
-        cs = b / (2.0 * half_gap)
-        s_sq = (d - low) / (2.0 * half_gap)
-        raise_low = g_min - low
-        raise_high = max(g_min - high, 0.0)
-        # S' = S + raise_low·(I − vvᵀ) + raise_high·vvᵀ, v the eigenvector of `high`
-        G[0, 0, l] += raise_low * (1.0 - c_sq) + raise_high * c_sq
-        G[1, 1, l] += raise_low * (1.0 - s_sq) + raise_high * s_sq
-        G[0, 1, l] += (raise_high - raise_low) * cs
-        G[1, 0, l] += (raise_high - raise_low) * cs
-
-
-# ===================================================================== the comparators
-
-
-@jit
-def feedback_row(c):
-    """Where a comparator reads the state: x̂ (rows n …, output feedback through the
-    observer (29)) or, with controller.feedback=state, the plant's x (rows 0 …)."""
-    return 0 if c.state_feedback else c.n
-
-
-@jit
-def add_state_feedback(c, X, x_d, out):
-    """out += K_Cᵀ (x_d − x̂) (13) in every lane, x̂ or x as feedback_row says."""
-    row = feedback_row(c)
-    L = X.shape[1]
-    for i in range(c.m):
-        for a in range(c.n):
-            K_C_ai, x_d_a = c.K_C[a, i], x_d[a]
-            for l in range(L):
-                out[i, l] += K_C_ai * (x_d_a - X[row + a, l])
-
-
-@jit
-def pd_law(c, X, x_d, hold, u_hold, ws, u):
-    """Decentralised PD without a model: u = K_Cᵀ (x_d − x̂), i.e. on each joint
-    u_i = k_p,i (y_m,i − ŷ_i) + k_d,i (ẏ_m,i − ŷ̇_i) with the gains of K_C (13) (the K_C
-    poles for a unit-inertia joint); the observer is a linear differentiator (applied = 0)."""
-    L = X.shape[1]
-    for i in range(c.m):
-        for l in range(L):
-            u[i, l] = 0.0
-            ws.applied[i, l] = 0.0
-    add_state_feedback(c, X, x_d, u)
-    if hold:
-        copy(u_hold, u)
-
-
-@jit
-def computed_torque_law(c, X, x_d, y_m_r, hold, u_hold, nominal_P, ws, u):
-    """Computed torque (exact feedback linearisation): u = G(x̂)⁻¹ (y_m^(r) + K_Cᵀ ê − F(x̂))
-    with the nominal plant's F, G (10), so the error obeys ê^(r) + K_Cᵀ ê = 0 (13) once x̂ = x;
-    the observer (29) runs with the same model (applied = F + G u)."""
-    m = c.m
-    L = X.shape[1]
-    F_hat, G_hat, v = ws.F_hat, ws.G_hat, ws.v
-    drift_and_gain(c.nominal, nominal_P, X, feedback_row(c), F_hat, G_hat)
-    for i in range(m):
-        for l in range(L):
-            v[i, l] = y_m_r[i] - F_hat[i, l]
-    add_state_feedback(c, X, x_d, v)
-    if hold:
-        copy(u_hold, u)
-    else:
-        solve_gain(G_hat, v, False, 0.0, u, ws.solve)
-    for i in range(m):
-        for l in range(L):
-            ws.applied[i, l] = F_hat[i, l]
-        for j in range(m):
-            for l in range(L):
-                ws.applied[i, l] += G_hat[i, j, l] * u[j, l]
-
-
-@jit
-def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
-    """Slotine & Li's adaptive manipulator controller for the arm (64) (Applied Nonlinear
-    Control, Sect. 9.2), the estimates â at the Θ rows:
-
-        s = q̃̇ + Λ q̃,  q̇_r = q̇_d − Λ q̃,  q̈_r = q̈_d − Λ q̃̇,  q̃ = q − q_d,
-        u = Y(q, q̇, q̇_r, q̈_r) â − K_D s,  â̇ = −Γ Yᵀ s,
-
-    Y â = M(q) q̈_r + C(q, q̇) q̇_r (+ g(q) for the vertical arm) linear in
-    â = (a_1 … a_4) of (64) (+ (g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e)).
-    q, q̇ from x̂ (the observer (29) a linear differentiator, applied = 0) or, with
-    controller.feedback=state, from x. c.gains = [Λ₁, Λ₂, K_D,1, K_D,2, Γ₁ … Γ_P]."""
-    n = c.n
-    L = X.shape[1]
-    row, a_row = feedback_row(c), 2 * n + 1
-    gravity = c.regressor == ROBOT2DOF_VERTICAL
-    lam1, lam2, kd1, kd2 = c.gains[0], c.gains[1], c.gains[2], c.gains[3]
-    Gamma = c.gains[4:]
-    for l in range(L):
-        q1, dq1, q2, dq2 = X[row, l], X[row + 1, l], X[row + 2, l], X[row + 3, l]
-        e1, de1, e2, de2 = q1 - x_d[0], dq1 - x_d[1], q2 - x_d[2], dq2 - x_d[3]
-        vr1, vr2 = x_d[1] - lam1 * e1, x_d[3] - lam2 * e2  # q̇_r
-        ar1, ar2 = y_m_r[0] - lam1 * de1, y_m_r[1] - lam2 * de2  # q̈_r
-        s1, s2 = de1 + lam1 * e1, de2 + lam2 * e2
-        cos2, sin2 = math.cos(q2), math.sin(q2)
-        w = dq2 * vr1 + (dq1 + dq2) * vr2  # −(C q̇_r)₁ / h
-        Y1 = (ar1, ar2, 2.0 * cos2 * ar1 + cos2 * ar2 - sin2 * w, 2.0 * sin2 * ar1 + sin2 * ar2 + cos2 * w)
-        Y2 = (0.0, ar1 + ar2, cos2 * ar1 + sin2 * dq1 * vr1, sin2 * ar1 - cos2 * dq1 * vr1)
-        u1, u2 = -kd1 * s1, -kd2 * s2
-        for k in range(4):
-            u1 += Y1[k] * X[a_row + k, l]
-            u2 += Y2[k] * X[a_row + k, l]
-            dX[a_row + k, l] = -Gamma[k] * (Y1[k] * s1 + Y2[k] * s2)
-        if gravity:  # g(q) = (a_5 cos q_1 + a_6 cos q_12 + a_7 sin q_12, a_6 cos q_12 + a_7 sin q_12)
-            cos12, sin12 = math.cos(q1 + q2), math.sin(q1 + q2)
-            u1 += math.cos(q1) * X[a_row + 4, l] + cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
-            u2 += cos12 * X[a_row + 5, l] + sin12 * X[a_row + 6, l]
-            dX[a_row + 4, l] = -Gamma[4] * math.cos(q1) * s1
-            dX[a_row + 5, l] = -Gamma[5] * cos12 * (s1 + s2)
-            dX[a_row + 6, l] = -Gamma[6] * sin12 * (s1 + s2)
-        u[0, l], u[1, l] = u1, u2
-        ws.applied[0, l], ws.applied[1, l] = 0.0, 0.0
-    if hold:
-        copy(u_hold, u)
-
-
-@jit
-def sliding_mode_law(c, X, x_d, hold, u_hold, ws, u):
-    """Sliding mode with a boundary layer, no model (Slotine & Li 1991, Sect. 7.2), on
-    every channel of relative degree 2: s_i = q̃̇_i + Λ_i q̃_i (q̃ = y − y_m),
-    u_i = −K_D,i s_i − K_i sat(s_i / φ_i); the observer a linear differentiator (applied = 0).
-    c.gains = [Λ (m), K_D (m), K (m), φ (m)]."""
-    m = c.m
-    L = X.shape[1]
-    row = feedback_row(c)
-    for i in range(m):
-        lam, kd, k, phi = c.gains[i], c.gains[m + i], c.gains[2 * m + i], c.gains[3 * m + i]
-        a = 2 * i  # channel i's block [y_i, ẏ_i] of (10)
-        for l in range(L):
-            s = (X[row + a + 1, l] - x_d[a + 1]) + lam * (X[row + a, l] - x_d[a])
-            u[i, l] = -kd * s - k * max(-1.0, min(1.0, s / phi))
-            ws.applied[i, l] = 0.0
-    if hold:
-        copy(u_hold, u)
 
 
 # ===================================================================== actuator and delay
@@ -684,7 +432,7 @@ def copy(source, target):
             target[i, l] = source[i, l]
 
 
-@jit
+@kernel_function
 def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
     """dX/dt at (t, X) in every lane: the laws, the actuator, then the plant (1), (10).
 
@@ -707,7 +455,7 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
             for l in range(L):
                 y_measured[i, l] += md.noise[k, lanes[l], i]
     x_d, y_m_r = md.reference[d_row, :n], md.reference[d_row, n:]
-    laws(c, X, y_measured, x_d, y_m_r, md.zoh and stage > 0, ws.u_hold, ws.nominal_P, ws, ws.u, dX)
+    laws(c, X, y_measured, x_d, y_m_r, md.zoh and stage > 0, ws.u_hold, ws, ws.u, dX)
     u, w = ws.u, ws.w
     if md.hysteresis:
         if stage == 0 and k == 0:
@@ -722,11 +470,11 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
     else:
         copy(u, w)
     F, G = ws.F, ws.G
-    drift_and_gain(md.plant, ws.plant_P, X, 0, F, G)
+    plant_lanes(ws.plant_P, X, 0, F, G)
     if md.delayed_any:  # (67): f_i at x(t − τ(t)) on the delayed channels, G at x(t)
         history_query(ws.history_x, ws.history_v, ws.history_count[0], md.dt, ws.x0,
                       t - delay_tau(md.delay_kind, md.delay_amplitude, md.delay_omega, t), ws.x_delayed)
-        drift_and_gain(md.plant, ws.plant_P, ws.x_delayed, 0, ws.F_delayed, ws.G_delayed)
+        plant_lanes(ws.plant_P, ws.x_delayed, 0, ws.F_delayed, ws.G_delayed)
         for i in range(m):
             if md.delayed[i]:
                 for l in range(L):
@@ -749,7 +497,7 @@ def derivative(md, c, lanes, k, t, d_row, stage, X, ws, dX):
 # ===================================================================== the step loop
 
 
-@jit
+@kernel_function
 def record(c, j, X, ws, trace):
     """Record j of every lane into trace[j] (records, rows, L; rows y, u, ω, x, x̂, θ̂₀, ‖Θ₁‖, ‖Θ₂‖)."""
     n, m, p = c.n, c.m, c.p
@@ -773,7 +521,7 @@ def record(c, j, X, ws, trace):
         trace[j, 3 * m + 2 * n + 2, l] = math.sqrt(second)
 
 
-@jit
+@kernel_function
 def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
     """Steps k_start … k_end − 1 of the block's runs (X: their packed states (size, L), updated
     in place; k_end = md.n_steps + 1 takes the last record) of classical RK4, the control

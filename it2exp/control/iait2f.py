@@ -1,6 +1,7 @@
 """The gains and settings of the observer-based indirect adaptive fuzzy output-feedback
 controller, (29)–(31), (40)–(47). The laws themselves are written once, in
-it2exp.compiled.loop (`laws`); `Controller` is what they are built from.
+it2exp.control.laws, and their controllers are plug-ins (it2exp.control.plugins);
+`Controller` is what the compiled loop is built from.
 
 Array shapes (batch-first, N runs; n = Σ r_i states, m outputs, p parameters per
 fuzzy system, K = m + m² fuzzy systems):
@@ -12,7 +13,7 @@ Two variants share the fuzzy law:
 - ``baseline``: our reading of the type-1 method of [24] (errata 9): the same observer
   and indirect adaptive law without u_a, u_s and θ̂₀ (held at 0).
 
-Three comparators use no fuzzy system (each one law function in it2exp.compiled.loop):
+Comparators use no fuzzy system (each one law function in it2exp.control.laws), e.g.:
 - ``pd``: decentralised PD, u = K_Cᵀ(x_d − x̂), no model;
 - ``computed_torque``: u = G(x̂)⁻¹(y_m^(r) + K_Cᵀê − F(x̂)) with the nominal plant's F, G;
 - ``slotine_li``: Slotine & Li's adaptive controller with the regressor of (64).
@@ -36,17 +37,20 @@ class Controller:
     D1, D2: radii of Ω₁, Ω₂ (36)–(37) for the projection;
     adapt_sign: +1 for Θ̇ = +γΓCᵀe (derived from V̇ with (39) written with −Θ̃,
       errata 2), −1 for the sign printed in (44)–(45);
-    kind: the law (see the module docstring);
+    kind: controller.kind; law: its law function (the plug-in's ``law``);
+    fuzzy: the law reads the approximators; compensators: the fuzzy law's u_a, u_s, θ̂₀;
     epsilon: Tikhonov weight of the regularised inverse of Ĝ + G₀ (Remark 3), None for
       the plain inverse;
     approximator: evaluates all K fuzzy systems at x̂ (see it2exp.fuzzy.approximator);
-    nominal_drift, nominal_gain: F₀₁(x̂) (N, m) and G₀(x̂) (N, m, m), None for zero
-      (Remark 2: fully unknown model); computed torque's model F, G;
+    nominal: the plant whose drift and input_gain are F₀₁(x̂), G₀(x̂) (the config's plant at
+      its nominal parameters), None for zero (Remark 2: fully unknown model); computed
+      torque's model F, G;
     g_min: > 0 projects Ĝ onto {½(Ĝ + Ĝᵀ) ⪰ g_min I} before it is inverted (errata 9b);
       0 for none;
     state_feedback: a comparator reads x instead of x̂ (controller.feedback=state);
     gains: a comparator's own gains, flat, in the order its law reads them (controller.<kind>:
-      Slotine–Li's Λ, K_D per joint then Γ per parameter), None for the fuzzy law.
+      Slotine–Li's Λ, K_D per joint then Γ per parameter), None for the fuzzy law;
+    params: the plug-in's own Params (controller.params), None for none.
 
     References
     ----------
@@ -69,22 +73,14 @@ class Controller:
     kind: str
     epsilon: Optional[float]
     approximator: Optional[object]
-    nominal_drift: Optional[Callable] = None
-    nominal_gain: Optional[Callable] = None
+    law: Optional[Callable] = None
+    fuzzy: bool = True
+    compensators: bool = True
+    nominal: Optional[object] = None
     g_min: float = 0.0
     state_feedback: bool = False
     gains: Optional[np.ndarray] = None
-
-    FUZZY = ("iait2f", "baseline")
-
-    @property
-    def compensators(self) -> bool:
-        """The paper's u_a, u_s and θ̂₀ (iait2f), absent from the baseline of [24]."""
-        return self.kind == "iait2f"
-
-    @property
-    def fuzzy(self) -> bool:
-        return self.kind in self.FUZZY
+    params: Optional[object] = None
 
     @property
     def m(self) -> int:
@@ -100,8 +96,7 @@ class Controller:
         values, regressor = self.approximator.evaluate_unchecked(x_hat, Theta)
         F_hat = values[:, :m]  # (27)
         G_hat = values[:, m:].reshape(-1, m, m)  # (28)
-        if self.nominal_drift is not None:
-            F_hat = F_hat + self.nominal_drift(x_hat)
-        if self.nominal_gain is not None:
-            G_hat = G_hat + self.nominal_gain(x_hat)
+        if self.nominal is not None:
+            F_hat = F_hat + self.nominal.drift_unchecked(x_hat)
+            G_hat = G_hat + self.nominal.input_gain_unchecked(x_hat)
         return F_hat, G_hat, regressor[:, :m], regressor[:, m:].reshape(regressor.shape[0], m, m, -1)

@@ -10,9 +10,14 @@ block carries dynamics (10):
 
     y_i^(r_i) = f_i(x) + Σ_j G_ij(x) · actuator_j − d_i.
 
-Subclasses supply F(x) = [f_1, …, f_m] and G(x) = [G_ij] through the hooks
-``_drift(x, p)`` and ``_input_gain(x, p)``; they never see the integrator, the
-validation or the per-run parameter broadcasting, which live here.
+A subclass is a plug-in (docs/extending.md): it writes F(x) = [f_1, …, f_m] and
+G(x) = [G_ij] once, as the static method ``drift_and_gain(x, k, F, G)`` in plain
+Python that numba compiles (numpy functions on scalars, no allocation), and names its
+parameters (``DEFAULTS``) and, optionally, the per-run constants that function reads
+(``kernel_coefficients``). The compiled loop (it2exp.compiled) calls it per run at
+every RK4 stage; the numpy methods here (`drift`, `input_gain`, `rhs`, ...) call the
+same function on whole batches. A subclass never sees the integrator, the validation
+or the per-run parameter broadcasting, which live here.
 
 Parameters are Python floats or arrays of shape (N,) (one value per run). An array
 parameter is broadcast against the leading axis of the state, so a state batch
@@ -25,7 +30,7 @@ import abc
 import copy
 import functools
 import types
-from typing import ClassVar, Optional
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
@@ -91,8 +96,9 @@ class Plant(abc.ABC):
     """
 
     # Parameters of a linear-in-parameters regressor Y(q, q̇, q̇_r, q̈_r) a of the plant's
-    # dynamics, for the slotine_li law; None: the plant has none.
+    # dynamics, for the slotine_li law (the static method ``regressor``); None: none.
     REGRESSOR_PARAMETERS: ClassVar[Optional[int]] = None
+    regressor: ClassVar[Optional[Callable]] = None
 
     name: ClassVar[str]
     relative_degrees: ClassVar[tuple[int, ...]]
@@ -223,18 +229,39 @@ class Plant(abc.ABC):
         return types.SimpleNamespace(**{k: v.reshape(v.shape + trailing) if isinstance(v, np.ndarray) else v
                                         for k, v in self._params.items()})
 
-    # ----- model -----------------------------------------------------------------
+    # ----- model: the plug-in's definition, and its numpy evaluation ----------------
+    @staticmethod
     @abc.abstractmethod
-    def _drift(self, x: np.ndarray, p: types.SimpleNamespace) -> np.ndarray:
-        """F(x) (..., m): the f_i of (1). ``p`` holds the broadcast parameters."""
+    def drift_and_gain(x, k, F, G) -> None:
+        """F(x) and G(x) of (10) into F (m,) and G (m, m), written once for both engines.
 
-    @abc.abstractmethod
-    def _input_gain(self, x: np.ndarray, p: types.SimpleNamespace) -> np.ndarray:
-        """G(x) (..., m, m): the g_ij of (1)."""
+        x: the n states (x[0] … x[n−1]); k: the per-run constants of
+        `kernel_coefficients` by name (k.a1, …). In the compiled loop x, F, G are one
+        run's 1-D/2-D views and k one run's record; in the numpy methods they carry
+        trailing batch axes (x (n, ...), F (m, ...), G (m, m, ...)) and k's fields
+        broadcast against them. So: index the leading axes only, use numpy's functions
+        (np.cos, not math.cos), assign every entry of F and G, allocate nothing.
+        """
+
+    def kernel_coefficients(self, p: types.SimpleNamespace) -> dict:
+        """The named per-run constants `drift_and_gain` reads, from the parameters ``p``
+        (floats or (N,) arrays): by default the parameters themselves. A plant computes
+        here what depends on its parameters alone (e.g. the arm's a_1 … a_4), once per run."""
+        return dict(vars(p))
 
     def _drift_and_gain(self, x: np.ndarray, p: types.SimpleNamespace) -> tuple[np.ndarray, np.ndarray]:
-        """(F(x), G(x)) together; override when the two share work (e.g. M⁻¹)."""
-        return self._drift(x, p), self._input_gain(x, p)
+        """(F(x) (..., m), G(x) (..., m, m)) by `drift_and_gain` on the whole batch."""
+        k = types.SimpleNamespace(**self.kernel_coefficients(p))
+        batch = np.broadcast_shapes(x.shape[:-1], *(np.shape(v) for v in vars(k).values()))
+        F, G = np.empty((self.m,) + batch), np.empty((self.m, self.m) + batch)
+        self.drift_and_gain(np.moveaxis(x, -1, 0), k, F, G)
+        return np.moveaxis(F, 0, -1), np.moveaxis(G, (0, 1), (-2, -1))
+
+    def _drift(self, x: np.ndarray, p: types.SimpleNamespace) -> np.ndarray:
+        return self._drift_and_gain(x, p)[0]
+
+    def _input_gain(self, x: np.ndarray, p: types.SimpleNamespace) -> np.ndarray:
+        return self._drift_and_gain(x, p)[1]
 
     def drift(self, x) -> np.ndarray:
         """F(x), shape (..., m): the f_i of (1)."""

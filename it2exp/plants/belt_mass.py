@@ -19,9 +19,7 @@ dE/dt = u_1 v + u_2 (ṗ − v) − b_b v² − b_c (v − ṗ)². Everything is
 
 from __future__ import annotations
 
-import numpy as np
-
-from .base import Plant, stack_matrix, stack_vector
+from .base import Plant
 
 
 class BeltMass(Plant):
@@ -38,11 +36,10 @@ class BeltMass(Plant):
     DEFAULTS = {"m_b": 2.0, "b_b": 0.5, "b_c": 0.8, "m_s": 1.0, "k": 4.0, "k3": 1.0}
     POSITIVE = frozenset({"m_b", "m_s"})
 
-    def _drift(self, x, p) -> np.ndarray:
-        v, pos, vel = x[..., 0], x[..., 1], x[..., 2]
-        coupling = p.b_c * (v - vel)
-        return stack_vector([(-p.b_b * v - coupling) / p.m_b, (-p.k * pos - p.k3 * pos**3 + coupling) / p.m_s])
-
-    def _input_gain(self, x, p) -> np.ndarray:
-        one = np.ones(x.shape[:-1])  # G is constant; this gives it the batch axes of x
-        return stack_matrix([[one / p.m_b, -one / p.m_b], [0.0, one / p.m_s]])
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        v, position, velocity = x[0], x[1], x[2]
+        coupling = k.b_c * (v - velocity)
+        F[0] = (-k.b_b * v - coupling) / k.m_b
+        F[1] = (-k.k * position - k.k3 * position * position * position + coupling) / k.m_s
+        G[0, 0], G[0, 1], G[1, 0], G[1, 1] = 1.0 / k.m_b, -1.0 / k.m_b, 0.0, 1.0 / k.m_s

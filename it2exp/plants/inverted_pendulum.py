@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Plant, stack_matrix, stack_vector
+from .base import Plant
 
 
 class InvertedPendulum(Plant):
@@ -36,14 +36,12 @@ class InvertedPendulum(Plant):
     DEFAULTS = {"g": 9.8, "mc": 1.0, "m": 0.1, "l": 0.5}
     POSITIVE = frozenset({"mc", "m", "l"})
 
+    def kernel_coefficients(self, p) -> dict:
+        return dict(g=p.g, m=p.m, l=p.l, total_mass=p.mc + p.m, ml=p.m * p.l)
+
     @staticmethod
-    def _denominator(x, p) -> np.ndarray:
-        return p.l * (4.0 / 3.0 - p.m * np.cos(x[..., 0]) ** 2 / (p.mc + p.m))
-
-    def _drift(self, x, p) -> np.ndarray:
-        theta, omega = x[..., 0], x[..., 1]
-        num = p.g * np.sin(theta) - p.m * p.l * omega**2 * np.cos(theta) * np.sin(theta) / (p.mc + p.m)
-        return stack_vector([num / self._denominator(x, p)])
-
-    def _input_gain(self, x, p) -> np.ndarray:
-        return stack_matrix([[np.cos(x[..., 0]) / (p.mc + p.m) / self._denominator(x, p)]])
+    def drift_and_gain(x, k, F, G):
+        c0, s0, omega = np.cos(x[0]), np.sin(x[0]), x[1]
+        denominator = k.l * (4.0 / 3.0 - k.m * c0 * c0 / k.total_mass)
+        F[0] = (k.g * s0 - k.ml * omega * omega * c0 * s0 / k.total_mass) / denominator
+        G[0, 0] = c0 / k.total_mass / denominator

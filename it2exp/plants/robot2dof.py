@@ -27,7 +27,55 @@ import types
 import numpy as np
 
 from ..options import DriftSign
-from .base import Plant, inverse_2x2, matvec, stack_matrix, stack_vector
+from ..plugin import jitable
+from .base import Plant, stack_matrix, stack_vector
+
+
+@jitable
+def arm_mass(c2, s2, k):
+    """M_11, M_12 = M_21 of (64) at cos q_2, sin q_2 (M_22 = a_2)."""
+    return k.a1 + 2.0 * k.a3 * c2 + 2.0 * k.a4 * s2, k.a2 + k.a3 * c2 + k.a4 * s2
+
+
+@jitable
+def arm_h(c2, s2, k):
+    """h = a_3 sin q_2 − a_4 cos q_2 of (64)."""
+    return k.a3 * s2 - k.a4 * c2
+
+
+@jitable
+def arm_forces(x, k, load1, load2, F, G):
+    """F = sign·M⁻¹ (C q̇ + load) and G = M⁻¹ (64)–(65) of the arm with a generalised load
+    torque (load1, load2) added to C(q, q̇) q̇ (gravity on the vertical arm)."""
+    dq1, q2, dq2 = x[1], x[2], x[3]
+    c2, s2 = np.cos(q2), np.sin(q2)
+    m11, m12 = arm_mass(c2, s2, k)  # (64): M(q)
+    det = m11 * k.a2 - m12 * m12
+    g11, g12, g22 = k.a2 / det, -m12 / det, m11 / det  # (65): G = M⁻¹
+    h = arm_h(c2, s2, k)
+    force0 = -h * dq2 * dq1 - h * (dq1 + dq2) * dq2 + load1  # C(q, q̇) q̇ of (64)
+    force1 = h * dq1 * dq1 + load2
+    F[0] = k.sign * (g11 * force0 + g12 * force1)  # (64): F = −M⁻¹ (C q̇ + g)
+    F[1] = k.sign * (g12 * force0 + g22 * force1)
+    G[0, 0] = g11
+    G[0, 1] = g12
+    G[1, 0] = g12
+    G[1, 1] = g22
+
+
+@jitable
+def arm_regressor(x, vr1, vr2, ar1, ar2, Y):
+    """Y(q, q̇, q̇_r, q̈_r) with Y a = M(q) q̈_r + C(q, q̇) q̇_r, linear in a = (a_1 … a_4)
+    of (64) (Slotine & Li 1991, Example 9.2): Y (2, 4) of the first four columns."""
+    dq1, q2, dq2 = x[1], x[2], x[3]
+    cos2, sin2 = np.cos(q2), np.sin(q2)
+    w = dq2 * vr1 + (dq1 + dq2) * vr2  # −(C q̇_r)₁ / h
+    Y[0, 0], Y[0, 1] = ar1, ar2
+    Y[0, 2] = 2.0 * cos2 * ar1 + cos2 * ar2 - sin2 * w
+    Y[0, 3] = 2.0 * sin2 * ar1 + sin2 * ar2 + cos2 * w
+    Y[1, 0], Y[1, 1] = 0.0, ar1 + ar2
+    Y[1, 2] = cos2 * ar1 + sin2 * dq1 * vr1
+    Y[1, 3] = sin2 * ar1 - cos2 * dq1 * vr1
 
 
 class Robot2Dof(Plant):
@@ -51,7 +99,7 @@ class Robot2Dof(Plant):
     POSITIVE = frozenset({"m1", "me", "l1", "lc1", "lce", "I1", "Ie"})
     DRIFT_SIGNS = {DriftSign.eq64: -1.0, DriftSign.eq65: +1.0}  # the sign of F for each reading
     # M q̈_r + C q̇_r (+ g) = Y(q, q̇, q̇_r, q̈_r) a is linear in a = (a_1 … a_4) (Slotine & Li
-    # 1991, Example 9.2), the regressor the slotine_li law writes out (loop.slotine_li_law).
+    # 1991, Example 9.2), the regressor the slotine_li law reads (`regressor`).
     REGRESSOR_PARAMETERS = 4
 
     def __init__(self, drift_sign: DriftSign = DriftSign.eq64, **params):
@@ -60,48 +108,40 @@ class Robot2Dof(Plant):
         self.drift_sign = drift_sign
         super().__init__(**params)
 
-    # ----- model terms -----------------------------------------------------------
+    # ----- the definition (it2exp.plugin) ------------------------------------------
     @staticmethod
     def coefficients(p: types.SimpleNamespace):
         """a_1 … a_4 of Sect. 5.1 from the parameters ``p`` (floats or (N,) arrays, as
-        `Plant.params` holds them); also what the engine's kernel is given for the arm."""
+        `Plant.params` holds them)."""
         a1 = p.I1 + p.m1 * p.lc1**2 + p.Ie + p.me * p.lce**2 + p.me * p.l1**2
         a2 = p.Ie + p.me * p.lce**2
         a3 = p.me * p.l1 * p.lce * np.cos(p.delta_e)
         a4 = p.me * p.l1 * p.lce * np.sin(p.delta_e)
         return a1, a2, a3, a4
 
-    def _mass(self, x, p) -> np.ndarray:
+    def kernel_coefficients(self, p) -> dict:
         a1, a2, a3, a4 = self.coefficients(p)
-        cos2, sin2 = np.cos(x[..., 2]), np.sin(x[..., 2])
-        m11 = a1 + 2 * a3 * cos2 + 2 * a4 * sin2  # (64): M_11
-        m12 = a2 + a3 * cos2 + a4 * sin2  # M_12 = M_21
-        return stack_matrix([[m11, m12], [m12, a2]])
+        return dict(a1=a1, a2=a2, a3=a3, a4=a4, sign=self.DRIFT_SIGNS[self.drift_sign])
 
-    def _h(self, x, p) -> np.ndarray:
-        _, _, a3, a4 = self.coefficients(p)
-        return a3 * np.sin(x[..., 2]) - a4 * np.cos(x[..., 2])
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        arm_forces(x, k, 0.0, 0.0, F, G)
 
-    def _coriolis(self, x, p) -> np.ndarray:
-        h, dq1, dq2 = self._h(x, p), x[..., 1], x[..., 3]
-        return stack_matrix([[-h * dq2, -h * (dq1 + dq2)], [h * dq1, 0.0]])  # (64)
-
-    def _drift_force(self, x, p) -> np.ndarray:
-        """The velocity-dependent generalised force C(q, q̇) q̇ that F pushes through −M⁻¹."""
-        return matvec(self._coriolis(x, p), stack_vector([x[..., 1], x[..., 3]]))
-
-    def _drift_and_gain(self, x, p) -> tuple[np.ndarray, np.ndarray]:
-        gain = inverse_2x2(self._mass(x, p))  # (65): G = M⁻¹
-        # (64): F = −M⁻¹ C q̇ ; (65) as printed: F = +M⁻¹ C q̇
-        return self.DRIFT_SIGNS[self.drift_sign] * matvec(gain, self._drift_force(x, p)), gain
-
-    def _drift(self, x, p) -> np.ndarray:
-        return self._drift_and_gain(x, p)[0]
-
-    def _input_gain(self, x, p) -> np.ndarray:
-        return inverse_2x2(self._mass(x, p))
+    @staticmethod
+    def regressor(x, k, vr1, vr2, ar1, ar2, Y):
+        arm_regressor(x, vr1, vr2, ar1, ar2, Y)
 
     # ----- public views ----------------------------------------------------------
+    def _mass(self, x, p) -> np.ndarray:
+        k = types.SimpleNamespace(**self.kernel_coefficients(p))
+        m11, m12 = arm_mass(np.cos(x[..., 2]), np.sin(x[..., 2]), k)
+        return stack_matrix([[m11, m12], [m12, k.a2]])
+
+    def _coriolis(self, x, p) -> np.ndarray:
+        k = types.SimpleNamespace(**self.kernel_coefficients(p))
+        h, dq1, dq2 = arm_h(np.cos(x[..., 2]), np.sin(x[..., 2]), k), x[..., 1], x[..., 3]
+        return stack_matrix([[-h * dq2, -h * (dq1 + dq2)], [h * dq1, 0.0]])  # (64)
+
     def mass_matrix(self, x) -> np.ndarray:
         """M(q), shape (..., 2, 2), of (64)."""
         return self._mass(*self._prepare(x))
@@ -114,7 +154,7 @@ class Robot2Dof(Plant):
         """½ q̇ᵀ M(q) q̇, shape (...)."""
         x, p = self._prepare(x)
         dq = stack_vector([x[..., 1], x[..., 3]])
-        return 0.5 * np.einsum("...i,...i->...", dq, matvec(self._mass(x, p), dq))
+        return 0.5 * np.einsum("...i,...i->...", dq, np.einsum("...ij,...j->...i", self._mass(x, p), dq))
 
 
 class Robot2DofVertical(Robot2Dof):
@@ -137,16 +177,36 @@ class Robot2DofVertical(Robot2Dof):
     REGRESSOR_PARAMETERS = 7  # a_1 … a_4 and g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e
     DRIFT_SIGNS = {DriftSign.eq64: -1.0}
 
-    def _gravity(self, x, p) -> np.ndarray:
-        load = p.g * p.me * p.lce * np.cos(x[..., 0] + x[..., 2] - p.delta_e)
-        return stack_vector([p.g * (p.m1 * p.lc1 + p.me * p.l1) * np.cos(x[..., 0]) + load, load])
+    def kernel_coefficients(self, p) -> dict:
+        # g (m_1 l_c1 + m_e l_1), g m_e l_ce and δ_e of g(q)
+        return {**super().kernel_coefficients(p), "g1": p.g * (p.m1 * p.lc1 + p.me * p.l1),
+                "g2": p.g * p.me * p.lce, "delta_e": p.delta_e}
 
-    def _drift_force(self, x, p) -> np.ndarray:
-        return super()._drift_force(x, p) + self._gravity(x, p)
+    @staticmethod
+    def gravity(x, k):
+        """g(q) = ∂P/∂q (see the class docstring)."""
+        load = k.g2 * np.cos(x[0] + x[2] - k.delta_e)
+        return k.g1 * np.cos(x[0]) + load, load
+
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        load = k.g2 * np.cos(x[0] + x[2] - k.delta_e)
+        arm_forces(x, k, k.g1 * np.cos(x[0]) + load, load, F, G)
+
+    @staticmethod
+    def regressor(x, k, vr1, vr2, ar1, ar2, Y):
+        """The first four columns of the horizontal arm, then g(q) = (a_5 cos q_1 + a_6 cos q_12
+        + a_7 sin q_12, a_6 cos q_12 + a_7 sin q_12) linear in (a_5, a_6, a_7)."""
+        arm_regressor(x, vr1, vr2, ar1, ar2, Y)
+        cos12, sin12 = np.cos(x[0] + x[2]), np.sin(x[0] + x[2])
+        Y[0, 4], Y[0, 5], Y[0, 6] = np.cos(x[0]), cos12, sin12
+        Y[1, 4], Y[1, 5], Y[1, 6] = 0.0, cos12, sin12
 
     def gravity_vector(self, x) -> np.ndarray:
         """g(q) = ∂P/∂q, shape (..., 2)."""
-        return self._gravity(*self._prepare(x))
+        x, p = self._prepare(x)
+        k = types.SimpleNamespace(**self.kernel_coefficients(p))
+        return stack_vector(list(self.gravity(np.moveaxis(x, -1, 0), k)))
 
     def potential_energy(self, x) -> np.ndarray:
         """P(q) (see the class docstring), shape (...)."""

@@ -1,0 +1,19 @@
+"""What a plug-in (a plant or a controller of the user's, or a built-in one) is written with.
+
+A plant is a subclass of `it2exp.plants.Plant` whose static method ``drift_and_gain``
+states F and G of (10) once; a controller is a subclass of
+`it2exp.control.plugins.ControllerPlugin` whose static method ``law`` states its law
+once. Both are plain Python that numba compiles into the closed loop
+(it2exp.compiled.kernel) and that the numpy building blocks call as it is. A helper such
+a function calls is marked `jitable`: plain Python when called from Python, compiled
+inline when called from the loop. See docs/extending.md.
+"""
+from __future__ import annotations
+
+from numba.extending import register_jitable
+
+# IEEE division (inf/NaN, not ZeroDivisionError), as everywhere in the loop: a diverging
+# run must not stop its block.
+jitable = register_jitable(error_model="numpy")
+
+__all__ = ["jitable"]
