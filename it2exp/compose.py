@@ -1,7 +1,9 @@
 """Compose a config from `conf/` without the command line (tests, notebooks, scripts).
 
 `compose(["experiment=case3", "approximator=type1"])` returns the same resolved config
-`it2exp-run experiment=case3 approximator=type1` would run.
+`it2exp-run experiment=case3 approximator=type1` would run; `config_dirs=["my_study"]`
+adds directories of the user's to conf/ (as `it2exp-run --config-dir my_study` does):
+their group files (my_study/plant/duffing.yaml, ...) join conf/'s, never replace it.
 """
 from __future__ import annotations
 
@@ -31,10 +33,17 @@ def register_schema() -> None:
     ConfigStore.instance().store(name=SCHEMA_NAME, node=AppConfig)
 
 
-def compose(overrides: Sequence[str] = (), config_dir: Path | str | None = None) -> DictConfig:
+def searchpath_override(config_dirs: Sequence[Path | str]) -> list[str]:
+    """The override that adds `config_dirs` to Hydra's search path after conf/ (none for none)."""
+    if not config_dirs:
+        return []
+    return ["hydra.searchpath=[" + ",".join(f"file://{Path(d).resolve()}" for d in config_dirs) + "]"]
+
+
+def compose(overrides: Sequence[str] = (), config_dirs: Sequence[Path | str] = ()) -> DictConfig:
+    """The composed config of `overrides` over conf/ plus the user's `config_dirs`."""
     register_schema()
-    config_dir = conf_dir() if config_dir is None else config_dir
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=list(overrides))
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=[*searchpath_override(config_dirs), *overrides])

@@ -19,11 +19,10 @@ from .control.design import (check_hurwitz, controller_gain_from_poles, lyapunov
                              spr_residual)
 from .control.iait2f import Controller
 from .delay import ConstantDelay, NoDelay, SinusoidalDelay
-from .fuzzy.approximator import IT2Approximator, Type1Approximator
-from .fuzzy.sets import RuleBase, sigma_from
 from .metrics import tracking_metrics
 from hydra.utils import get_class
 
+from .control.parts import get as _get, matrix as _matrix
 from .control.plugins import CONTROLLERS, ControllerPlugin
 from .options import (AdaptSign, ApproximatorKind, DelayKind, DisturbanceKind, DriftSign, Feedback, KcReading,
                       Method, Nominal, Regularization)
@@ -49,26 +48,6 @@ class Design:
     backlash: Backlash | None
     settings: Settings
     report: dict  # design facts for the traces file (eigenvalues, residuals)
-
-
-def _get(node, key, default=None):
-    try:
-        value = node[key]
-    except (KeyError, TypeError, AttributeError):
-        value = getattr(node, key, default)
-    return default if value is None else value
-
-
-def _matrix(key: str, value, shape) -> np.ndarray:
-    try:
-        M = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"must be a numeric matrix of shape {shape}") from None
-    if M.shape != shape:
-        raise ConfigError(key, f"must have shape {shape} (n states x m outputs), got {M.shape}")
-    if not np.all(np.isfinite(M)):
-        raise ConfigError(key, "must be finite")
-    return M
 
 
 def _target(node, key: str, registry: dict, base: type, what: str):
@@ -111,8 +90,9 @@ def _plant(cfg):
         raise ConfigError("errata.drift_sign", f"plant {cfg.plant.name} has no printed (65) reading; use eq64")
     try:
         return cls(**options, **dict(cfg.plant.params))
-    except ValueError as exc:
-        raise ConfigError("plant.params", str(exc)) from None
+    except ValueError as exc:  # a parameter, or the definition itself (Plant.validate)
+        key = "plant.params" if "drift_and_gain" not in str(exc) else "plant._target_" if _get(cfg.plant, "_target_") else "plant.name"
+        raise ConfigError(key, str(exc)) from None
 
 
 def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
@@ -133,56 +113,6 @@ def _gain(cfg, key: str, poles_key: str, from_poles, plant) -> np.ndarray:
         except ValueError as exc:
             raise ConfigError(f"plant.gains.{poles_key}", f"plant {plant.name}: {exc}") from None
     raise ConfigError(f"plant.gains.{key}", f"plant {plant.name} gives neither {key} nor {poles_key}")
-
-
-# Beyond sqrt(-2 ln(smallest normal float)) standard deviations a Gaussian underflows to 0.
-_UNDERFLOW_SIGMAS = math.sqrt(-2.0 * math.log(np.finfo(float).tiny))
-
-
-def _approximator(cfg, n: int):
-    a = cfg.approximator
-    try:
-        sigma = sigma_from(a.sigma, a.sigma_is)
-    except ValueError as exc:
-        raise ConfigError("approximator", str(exc)) from None
-    limit = _UNDERFLOW_SIGMAS * float(np.min(sigma))
-    if a.kind == ApproximatorKind.it2 and a.delta >= limit:
-        raise ConfigError("approximator.delta", f"must be below {_UNDERFLOW_SIGMAS:.4g} standard deviations "
-                          f"({limit:.4g}), where every lower membership is 0 in floating "
-                          f"point; got {a.delta}")
-    try:
-        rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta)
-        if a.kind == ApproximatorKind.it2:
-            return IT2Approximator(rules, reducer=a.reducer, half=a.half)
-        return Type1Approximator(rules)
-    except ValueError as exc:
-        raise ConfigError("approximator", str(exc)) from None
-
-
-def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
-    """(K, M) consequents: θ_{f_i} then θ_{g_ij} row-major (Sec. 5.1 values for the arm)."""
-    m = plant.m
-    theta = cfg.plant.theta0
-    if cfg.controller.nominal == Nominal.exact:  # the fuzzy systems approximate ΔF = ΔG = 0
-        return np.zeros((m + m * m, M))
-    f = np.ones((m, M)) if _get(theta, "f") is None else _matrix("plant.theta0.f", _get(theta, "f"), (m, M))
-    if _get(theta, "g") is None:
-        g = np.broadcast_to(np.eye(m)[:, :, None], (m, m, M))
-    else:
-        try:
-            g = np.asarray(_get(theta, "g"), dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError("plant.theta0.g", f"must be numeric of shape ({m}, {m}, {M})") from None
-        if g.shape != (m, m, M) or not np.all(np.isfinite(g)):
-            raise ConfigError("plant.theta0.g", f"must be finite with shape ({m}, {m}, {M}) (m, m, rules), got {g.shape}")
-    return np.concatenate([f, g.reshape(m * m, M)], axis=0)
-
-
-def fuzzy_state(cfg, plant) -> tuple:
-    """The fuzzy law's approximator and initial consequents Θ(0) (K, p) from the config."""
-    approximator = _approximator(cfg, plant.n)
-    consequents = _initial_consequents(cfg, plant, approximator.rules.centres.shape[0])
-    return approximator, approximator.initial_theta(consequents, lr_offset=cfg.plant.theta0.lr_offset)
 
 
 def _law_parts(cfg, plant, plugin: ControllerPlugin) -> tuple:
@@ -222,6 +152,10 @@ def design(cfg) -> Design:
             raise ConfigError(f"plant.{key}", f"plant {plant.name} needs {n} initial states, got {value.shape[0]}")
         if not np.all(np.isfinite(value)):
             raise ConfigError(f"plant.{key}", f"must be finite, got {value.tolist()}")
+    try:  # F, G finite, assigned and G invertible where the run starts (Assumption 1)
+        plant.check_state(np.asarray(list(cfg.plant.x0), dtype=float)[None], "x(0) (plant.x0)")
+    except ValueError as exc:
+        raise ConfigError("plant.x0", str(exc)) from None
     K_C = _gain(cfg, "K_C", "controller_poles", controller_gain_from_poles, plant)
     K_O = _gain(cfg, "K_O", "observer_poles", observer_gain_from_poles, plant)
     c = cfg.controller
@@ -296,11 +230,13 @@ def check(cfg) -> None:
     """Every check of `design`, of a one-seed scenario and of the engine's constants (an
     unsupported plant, approximator, delay, ... is refused here), without simulating."""
     from .compiled import UnsupportedError, build
+    from .compiled.engine import check_compiles
 
     d = design(cfg)
-    plant, controller, scenario, settings, _, _, Theta0 = batch_inputs(cfg, d, [0])
+    plant, controller, scenario, settings, x0, x_hat0, Theta0 = batch_inputs(cfg, d, [0])
     try:
         build(plant, controller, scenario, settings, 1, *Theta0.shape[1:])
+        check_compiles(plant, controller, scenario, settings, x0, x_hat0, Theta0)
     except UnsupportedError as exc:
         raise ConfigError(exc.key, str(exc)) from None
 

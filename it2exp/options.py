@@ -4,11 +4,12 @@ Each set is an `Option` enum whose member names are the strings a config writes
 (``approximator.kind: type1``), and whose values are those names too. The schema (it2exp.config) types its fields with them, so
 OmegaConf refuses any other string at composition, naming the key and the allowed
 values; the core modules key their tables on the same members (``REDUCERS``,
-``DRIFT_SIGNS``), and the engine maps them onto the loop's kernel ids
-(it2exp.compiled.engine). A member compares and hashes equal to its string
+``DRIFT_SIGNS``), and the engine maps them onto the loop's kinds
+(it2exp.compiled.engine). Plants and controllers are not option sets but plug-ins
+(it2exp.plants.PLANTS, it2exp.control.plugins.CONTROLLERS, or a ``_target_`` of yours). A member compares and hashes equal to its string
 (``Reducer.km == "km"``), so code and tests that pass plain strings keep working.
 
-Adding an option is one line here (``pd = auto()`` in `ControllerKind`) plus its
+Adding an option is one line here (``nie_tan = auto()`` in `Reducer`) plus its
 implementation; a place that has no implementation for it yet refuses it by name.
 This module imports nothing of the package: the schema and the core both depend on it.
 """
@@ -78,17 +79,6 @@ class Reducer(Option):
     eiasc = auto()
     exhaustive = auto()
     nie_tan = auto()
-
-
-class ControllerKind(Option):
-    """controller.kind: the control law."""
-
-    iait2f = auto()  # (40)–(47)
-    baseline = auto()  # our reading of [24] (errata 9): (40)–(47) without u_a, u_s, θ̂₀
-    pd = auto()  # decentralised PD with the K_C gains, no model
-    computed_torque = auto()  # exact feedback linearisation with the nominal plant
-    slotine_li = auto()  # Slotine & Li's adaptive manipulator controller, regressor of (64)
-    sliding_mode = auto()  # boundary-layer sliding mode, no model
 
 
 class Feedback(Option):

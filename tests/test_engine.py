@@ -188,8 +188,15 @@ def test_a_batch_gives_every_run_the_bits_it_gets_alone():
 
 
 # ----------------------------------------------------------------------------- unsupported parts
-class CustomArm(Robot2Dof):
-    """A plant class the loop has no F, G for (a subclass may change the model)."""
+class StifferArm(Robot2Dof):
+    """A plant of the user's: the arm with G doubled, its own definition (a plug-in)."""
+
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        Robot2Dof.drift_and_gain(x, k, F, G)
+        for i in range(2):
+            for j in range(2):
+                G[i, j] = 2.0 * G[i, j]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,18 +204,25 @@ class CustomDelay(NoDelay):
     pass
 
 
+def test_a_plant_subclass_runs_its_own_definition():
+    """A subclass that redefines drift_and_gain gets a kernel of its own: its run follows
+    its F, G (checked through the closed loop's one-step response against the reference
+    loop of the numpy blocks), not the parent's."""
+    plant, controller, scenario, settings, x0, x_hat0, Theta0 = prepared(["experiment=case1", "sim.horizon=0.2"])
+    ours = simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
+    parent = simulate(plant, controller, scenario, settings, x0, x_hat0, Theta0)
+    oracle = reference_simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
+    np.testing.assert_allclose(ours.x, oracle.x, rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(ours.x - parent.x)) > 1e-3
+
+
 def test_parts_the_loop_does_not_implement_are_refused_naming_them():
     plant, controller, scenario, settings, x0, x_hat0, Theta0 = prepared(["experiment=case2"])
     rest = (settings, x0, x_hat0, Theta0)
-    with pytest.raises(UnsupportedError, match="CustomArm") as info:
-        simulate(CustomArm(), controller, scenario, *rest)
-    assert info.value.key == "plant"
     with pytest.raises(UnsupportedError, match="CustomDelay"):
         simulate(plant, controller, dataclasses.replace(scenario, delay=CustomDelay()), *rest)
     with pytest.raises(UnsupportedError, match="approximator"):
         simulate(plant, dataclasses.replace(controller, approximator=object()), scenario, *rest)
-    with pytest.raises(UnsupportedError, match="nominal model"):
-        simulate(plant, dataclasses.replace(controller, nominal_drift=lambda x: 0 * x[:, :2]), scenario, *rest)
 
 
 def test_arrays_that_do_not_fit_the_plant_raise_value_error():
@@ -284,14 +298,18 @@ def test_the_exact_switch_point_search_finds_the_enumerated_optimum():
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_the_loops_plants_are_the_plants_drift_and_gain(name):
-    from it2exp.compiled.plants import pack_parameters, plant_kernel
+    """The compiled lanes of a plant's definition (records of its coefficients, views of
+    each lane) give what its numpy evaluation gives; the definition itself is checked
+    against independent oracles in tests/test_plants.py."""
+    from it2exp.compiled.engine import coefficient_records
+    from it2exp.compiled.kernel import _COPY, _rebind
 
     plant = PLANTS[name]()
+    lanes = _rebind(loop.plant_lanes, {"plant_definition": _COPY(type(plant).drift_and_gain)}, {})
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.5, (300, plant.n))
     F, G = np.empty((plant.m, len(x))), np.empty((plant.m, plant.m, len(x)))
-    loop.drift_and_gain(plant_kernel(plant), np.ascontiguousarray(pack_parameters(plant, len(x)).T),
-                        np.ascontiguousarray(x.T), 0, F, G)
+    lanes(coefficient_records(plant, len(x)), np.ascontiguousarray(x.T), 0, F, G)
     np.testing.assert_allclose(F.T, plant.drift(x), rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(G.transpose(2, 0, 1), plant.input_gain(x), rtol=1e-13, atol=1e-13)
 

@@ -9,16 +9,18 @@ one-line shape; every table keyed by an option set covers exactly that set.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from omegaconf import OmegaConf
 from hydra.errors import ConfigCompositionException
 
 from it2exp import options
 from it2exp.compiled import engine
+from it2exp.control.plugins import CONTROLLERS
 from it2exp.compose import compose
 from it2exp.config import (AT_LEAST_ONE, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
                            option_fields, validate)
-from it2exp.control.iait2f import Controller
 from it2exp.experiment import check
 from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS
 from it2exp.plants import Robot2Dof
@@ -50,8 +52,8 @@ def test_every_option_composes_and_is_built(key, member):
     extra = {"delay.kind": [], "approximator.layout": ["plant=inverted_pendulum", "plant.theta0.f=null",
                                                       "plant.theta0.g=null"]}.get(key, ["experiment=case2"])
     # a comparator takes no fuzzy system (and only a comparator feeds the state back)
-    fuzzy = (key, member) not in COMPARATOR_OPTIONS and not (key == "controller.kind" and member not in Controller.FUZZY)
-    extra = extra + ([] if fuzzy else ["approximator=none"] if key == "controller.kind" else ["controller=pd"])
+    fuzzy = (key, member) not in COMPARATOR_OPTIONS
+    extra = extra + ([] if fuzzy else ["controller=pd"])
     cfg = compose([*extra, f"{key}={member}", "sim.horizon=0.1"])
     assert OmegaConf.select(cfg, key) is member
     check(cfg)  # design + the engine's constants: raises for an option without an implementation
@@ -98,8 +100,20 @@ def test_the_default_config_meets_every_declared_constraint():
 def test_tables_keyed_by_an_option_set_cover_it():
     assert set(REDUCERS) == set(options.Reducer)
     assert set(EXACT_METHODS) == set(options.Reducer) - {options.Reducer.nie_tan}
-    assert set(engine.LAWS) == set(options.ControllerKind)
     assert set(engine.SINUSOIDAL_KERNELS) == set(options.NegativeDelay)
     assert set(engine.LOOP_METHODS) == set(options.Method)
     assert set(Robot2Dof.DRIFT_SIGNS) == set(options.DriftSign)
 
+
+
+def test_every_controller_file_names_a_built_in_plug_in():
+    """conf/controller/*.yaml and the plug-in table agree: each file's kind is a plug-in,
+    each plug-in has a file (a plug-in without one could not be chosen by name)."""
+    files = {compose([f"controller={path.stem}"]).controller.kind
+             for path in (Path(__file__).parents[1] / "conf" / "controller").glob("*.yaml")}
+    assert files == set(CONTROLLERS)
+
+
+def test_an_unknown_controller_kind_names_the_choices():
+    with pytest.raises(ConfigError, match="controller.kind: must be one of iait2f, baseline.*_target_"):
+        check(compose(["controller.kind=foo", "approximator=none"]))

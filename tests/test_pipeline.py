@@ -29,7 +29,7 @@ COMPANIONS = {("reference", "pendulum"): ["plant=inverted_pendulum"], ("approxim
 
 
 def _compose(overrides=()):
-    return compose(overrides, config_dir=CONF)
+    return compose(overrides)
 
 
 def test_groups_are_the_designed_ones():

@@ -399,11 +399,32 @@ class _BrokenPlant(Plant):
     input_units = ("N",)
     DEFAULTS = {"k": 1.0}
 
-    def _drift(self, x, p):
-        return np.zeros(x.shape[:-1] + (1,))
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        F[0] = 0.0 * x[0]
+        G[0, 0] = k.k
 
-    def _input_gain(self, x, p):
-        return np.full(x.shape[:-1] + (1, 1), p.k)
+
+def _writes(F=None, G=None):
+    """A drift_and_gain of the broken plant that sets F[0] and G[0, 0] by the given rules."""
+    def drift_and_gain(x, k, F_out, G_out):
+        F_out[0] = 0.0 * x[0] if F is None else F(x)
+        G_out[0, 0] = k.k if G is None else G(x)
+    return staticmethod(drift_and_gain)
+
+
+def _second_output(x, k, F, G):
+    F[0], F[1] = 0.0, 0.0  # m = 1: F has one entry
+    G[0, 0] = 1.0
+
+
+def _third_state(x, k, F, G):
+    F[0] = x[2]  # n = 2: no x[2]
+    G[0, 0] = 1.0
+
+
+def _unassigned_gain(x, k, F, G):
+    F[0] = 0.0
 
 
 @pytest.mark.parametrize(
@@ -412,9 +433,11 @@ class _BrokenPlant(Plant):
         ({"state_names": ("a",)}, "state_names"),
         ({"input_units": ()}, "input_units"),
         ({"relative_degrees": (0, 2)}, "relative_degrees"),
-        ({"_input_gain": lambda self, x, p: np.ones(x.shape[:-1] + (1, 2))}, "input_gain"),
-        ({"_input_gain": lambda self, x, p: np.full(x.shape[:-1] + (1, 1), np.inf)}, "input_gain"),
-        ({"_drift": lambda self, x, p: np.zeros(x.shape[:-1] + (2,))}, "drift"),
+        ({"drift_and_gain": staticmethod(_second_output)}, "drift_and_gain fails .*IndexError"),
+        ({"drift_and_gain": staticmethod(_third_state)}, "drift_and_gain fails .*IndexError"),
+        ({"drift_and_gain": staticmethod(_unassigned_gain)}, r"drift_and_gain leaves G\[0, 0\]"),
+        ({"drift_and_gain": _writes(G=lambda x: np.inf)}, r"drift_and_gain leaves G\[0, 0\] non-finite"),
+        ({"drift_and_gain": _writes(F=lambda x: np.nan * x[0])}, r"drift_and_gain leaves F\[0\] non-finite"),
     ],
 )
 def test_validate_catches_inconsistent_plants(attrs, field):
@@ -424,5 +447,5 @@ def test_validate_catches_inconsistent_plants(attrs, field):
 
 
 def test_validate_catches_singular_gain():
-    with pytest.raises(ValueError, match="broken.*input_gain.*invertible"):
+    with pytest.raises(ValueError, match="broken.*drift_and_gain.*singular G"):
         _BrokenPlant(k=0.0)

@@ -14,7 +14,6 @@ import fcntl
 import os
 import sys
 import threading
-import time
 import types
 from collections import namedtuple
 
@@ -24,7 +23,6 @@ from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
 from ..fuzzy.approximator import IT2Approximator, Type1Approximator
 from ..fuzzy.typereduce import EXACT_METHODS
 from ..options import Method, NegativeDelay
-from ..plants import Plant
 from ..sim import Result
 from . import kernel, loop
 
@@ -281,6 +279,39 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     y_ref = md.reference[3 * k][:, list(plant.output_indices)]  # Reference.output(t_k): y_i,m in x_d
     return Result(t=k * md.dt, y_ref=y_ref, diverged=diverged, diverged_time=diverged_time,
                   Theta_final=Theta_final, **out)
+
+
+def _is_user(obj) -> bool:
+    return not obj.__module__.startswith("it2exp.")
+
+
+def _numba_reason(exc: Exception) -> str:
+    """numba's first informative line of a failed compile (past its pipeline header)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    useful = [line for line in lines if not line.startswith(("Failed in", "\x1b"))]
+    return (useful or lines or [type(exc).__name__])[0][:300]
+
+
+def check_compiles(plant, controller, scenario, settings, x0, x_hat0, Theta0) -> None:
+    """Compile the kernel of a plant or a law of the user's (built-in ones are tested) by one
+    stage at x(0); UnsupportedError naming the function numba could not compile."""
+    from numba.core.errors import NumbaError
+
+    if not (_is_user(type(plant)) or _is_user(controller.law)):
+        return
+    definition = type(plant).drift_and_gain
+    try:
+        k = coefficient_records(plant, 1)
+        F, G = np.zeros((plant.m, 1)), np.zeros((plant.m, plant.m, 1))
+        kernel._COPY(definition)(np.ascontiguousarray(x0[:1].T)[:, 0], k[0], F[:, 0], G[:, :, 0])
+    except NumbaError as exc:
+        raise UnsupportedError("plant._target_", f"{definition.__qualname__} (numba cannot compile it: "
+                               f"{_numba_reason(exc)})") from None
+    try:
+        simulate(plant, controller, scenario, dataclasses.replace(settings, n_steps=0), x0, x_hat0, Theta0)
+    except NumbaError as exc:
+        raise UnsupportedError("controller._target_", f"{controller.law.__qualname__} (numba cannot compile "
+                               f"it into the loop: {_numba_reason(exc)})") from None
 
 
 def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:

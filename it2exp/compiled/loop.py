@@ -26,6 +26,8 @@ import math
 
 from numba import njit
 
+from ..plugin import kernel_function
+
 # cached on disk (compiled once per machine and code version; see engine.warm_up), IEEE
 # division (inf/NaN, not ZeroDivisionError: a diverging run must not stop its block), and
 # the GIL released, so the runner's threads run blocks in parallel.
@@ -170,13 +172,6 @@ def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, 
 
 
 # ===================================================================== the plug-ins
-
-
-def kernel_function(fn):
-    """Mark `fn` (plain Python) as part of a kernel: kernel.assemble compiles a copy of it
-    per plant and controller, with the plug-ins bound to the hook names it uses."""
-    fn.kernel_function = True
-    return fn
 
 
 def hook(fn):

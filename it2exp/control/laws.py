@@ -206,7 +206,7 @@ def slotine_li_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
     (g(m_1 l_c1 + m_e l_1), g m_e l_ce cos δ_e, g m_e l_ce sin δ_e)).
     q, q̇ from x̂ (the observer (29) a linear differentiator, applied = 0) or, with
     controller.feedback=state, from x. c.gains = [Λ₁, Λ₂, K_D,1, K_D,2, Γ₁ … Γ_P]."""
-    n, m = c.n, c.m
+    n = c.n
     L = X.shape[1]
     row, a_row = feedback_row(c), 2 * n + 1
     P = c.K * c.p  # the adapted parameters â

@@ -29,16 +29,9 @@ from typing import ClassVar, Optional
 import numpy as np
 
 from ..config import ConfigError
-from ..options import ApproximatorKind, Feedback, Nominal
+from ..options import DriftSign
 from . import laws
-
-
-def _get(node, key, default=None):
-    try:
-        value = node[key]
-    except (KeyError, TypeError, AttributeError):
-        value = getattr(node, key, default)
-    return default if value is None else value
+from .parts import fuzzy_state, get as _get, matrix
 
 
 class ControllerPlugin:
@@ -108,8 +101,6 @@ class FuzzyController(ControllerPlugin):
     output_feedback = True
 
     def initial_state(self, cfg, plant) -> tuple:
-        from ..experiment import fuzzy_state  # the config's rule base and consequents
-
         return fuzzy_state(cfg, plant)
 
     def check(self, cfg, plant) -> None:
@@ -160,8 +151,6 @@ class SlotineLi(ControllerPlugin):
     gains_key = "slotine_li"
 
     def check(self, cfg, plant) -> None:
-        from ..options import DriftSign
-
         if plant.REGRESSOR_PARAMETERS is None or type(plant).regressor is None or plant.m != 2 \
                 or cfg.errata.drift_sign != DriftSign.eq64:
             raise ConfigError("controller.kind", f"slotine_li needs a plant with a regressor of two joints "
@@ -169,11 +158,9 @@ class SlotineLi(ControllerPlugin):
                               f"errata.drift_sign=eq64; got plant {plant.name}, drift_sign {cfg.errata.drift_sign}")
 
     def initial_state(self, cfg, plant) -> tuple:
-        from ..experiment import _matrix
-
         P = plant.REGRESSOR_PARAMETERS
         a_hat0 = _get(cfg.controller.slotine_li, "a_hat0")
-        a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
+        a_hat0 = np.zeros(P) if a_hat0 is None else matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
         return None, a_hat0[None, :]
 
 

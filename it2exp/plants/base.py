@@ -188,16 +188,25 @@ class Plant(abc.ABC):
             got = len(getattr(self, field))
             if got != expected:
                 raise self._error(field, f"must have {expected} entries (n = Σ r_i = {self.n}, m = {self.m}), got {got}")
-        probe, p = self._prepare(np.zeros((self._batch_length() or 1, self.n)), "probe state")
-        gain, drift = self._input_gain(probe, p), self._drift(probe, p)
-        if gain.shape[-2:] != (self.m, self.m):
-            raise self._error("input_gain", f"must return (..., {self.m}, {self.m}), got {gain.shape}")
-        if drift.shape[-1:] != (self.m,):
-            raise self._error("drift", f"must return (..., {self.m}), got {drift.shape}")
-        if not (np.all(np.isfinite(gain)) and np.all(np.isfinite(drift))):
-            raise self._error("input_gain/drift", "must be finite at the probe state x = 0")
+        self.check_state(np.zeros((self._batch_length() or 1, self.n)), "the probe state x = 0")
+
+    def check_state(self, x, where: str) -> None:
+        """ValueError unless F, G of `drift_and_gain` at the states x (N, n) are finite, every
+        entry is assigned and G is invertible (Assumption 1); `where` names the states."""
+        probe, p = self._prepare(x, where)
+        try:
+            drift, gain = self._drift_and_gain(probe, p)
+        except (IndexError, ValueError, TypeError, AttributeError, ArithmeticError) as exc:
+            raise self._error("drift_and_gain", f"fails at {where} (n = {self.n}, m = {self.m}: x[0 … {self.n - 1}], "
+                              f"F[0 … {self.m - 1}], G[0 … {self.m - 1}, 0 … {self.m - 1}]): "
+                              f"{type(exc).__name__}: {exc}") from None
+        for field, value in (("F", drift), ("G", gain)):
+            if not np.all(np.isfinite(value)):
+                bad = np.argwhere(~np.isfinite(value.reshape(-1, *value.shape[probe.ndim - 1:])))[0][1:]
+                raise self._error("drift_and_gain", f"leaves {field}[{', '.join(map(str, bad))}] non-finite or unassigned "
+                                  f"at {where}")
         if np.any(np.linalg.det(gain) == 0):
-            raise self._error("input_gain", "must be invertible at the probe state x = 0 (Assumption 1)")
+            raise self._error("drift_and_gain", f"gives a singular G at {where} (Assumption 1: G invertible)")
 
     def _batch_length(self) -> int | None:
         for value in self._params.values():
@@ -253,7 +262,7 @@ class Plant(abc.ABC):
         """(F(x) (..., m), G(x) (..., m, m)) by `drift_and_gain` on the whole batch."""
         k = types.SimpleNamespace(**self.kernel_coefficients(p))
         batch = np.broadcast_shapes(x.shape[:-1], *(np.shape(v) for v in vars(k).values()))
-        F, G = np.empty((self.m,) + batch), np.empty((self.m, self.m) + batch)
+        F, G = np.full((self.m,) + batch, np.nan), np.full((self.m, self.m) + batch, np.nan)
         self.drift_and_gain(np.moveaxis(x, -1, 0), k, F, G)
         return np.moveaxis(F, 0, -1), np.moveaxis(G, (0, 1), (-2, -1))
 

@@ -1,0 +1,12 @@
+# The Duffing oscillator of duffing.py (its module on PYTHONPATH, e.g. PYTHONPATH=my_study).
+defaults:
+  - override /reference@_global_.reference: duffing
+
+name: duffing
+_target_: duffing.Duffing
+params: {delta: 0.2, alpha: 1.0, beta: 0.5, b: 1.0}
+x0: [0.5, 0.0]
+xhat0: [0.5, 0.0]
+gains:
+  controller_poles: [[-4.0, -5.0]]
+  observer_poles: [[-20.0, -25.0]]
