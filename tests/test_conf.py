@@ -12,6 +12,7 @@ from omegaconf import OmegaConf
 
 from conftest import CONF
 from it2exp import config
+from it2exp.compose import compose
 from it2exp.config import flatten
 
 SCHEMAS = {"approximator": config.ApproximatorConf, "controller": config.ControllerConf, "delay": config.DelayConf,
@@ -35,6 +36,22 @@ def test_the_primary_config_sets_no_key_of_the_schema():
     assert set(own) == {"defaults", "hydra"}
 
 
-def test_baseline_is_iait2f_but_its_kind():
-    own = yaml.safe_load((CONF / "controller" / "baseline.yaml").read_text())
-    assert own == {"defaults": ["iait2f"], "kind": "baseline"}
+def composed(overrides: list[str]) -> dict:
+    return flatten(OmegaConf.to_container(compose(overrides), resolve=True, enum_to_str=True))
+
+
+# (option, the option it reads as, the keys in which they may differ): errata 9 and 9b
+VARIANTS = [("baseline", "iait2f", {"controller.kind"}),
+            ("baseline_projected", "baseline", {"controller.g_min", "controller.regularization"})]
+
+
+@pytest.mark.parametrize("base", [["experiment=case1"], ["experiment=case3"], ["plant=inverted_pendulum"]],
+                         ids=lambda base: base[0])
+@pytest.mark.parametrize("option,reads_as,keys", VARIANTS, ids=[v[0] for v in VARIANTS])
+def test_a_controller_variant_composes_as_the_option_it_reads_as_but_its_own_keys(option, reads_as, keys, base):
+    """What the comparison of Table 1 rests on: the baseline runs IAIT2F's gains, design and
+    scenario (every other key of the composed config equal), so a gain stated in one file and
+    not the other, a broken defaults list or an experiment overriding one of them shows here."""
+    mine, other = composed([*base, f"controller={option}"]), composed([*base, f"controller={reads_as}"])
+    differ = {k for k in mine.keys() | other.keys() if mine.get(k, object()) != other.get(k, object())}
+    assert differ == keys
