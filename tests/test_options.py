@@ -9,14 +9,16 @@ one-line shape; every table keyed by an option set covers exactly that set.
 """
 from __future__ import annotations
 
+import h5py
 import pytest
+import yaml
 from omegaconf import OmegaConf
 from hydra.errors import ConfigCompositionException
 
-from it2exp import options
+from it2exp import options, traces
 from it2exp.compiled import engine
 from it2exp.compose import compose
-from it2exp.config import (AT_LEAST_ONE, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
+from it2exp.config import (AT_LEAST_ONE, AppConfig, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
                            option_fields, validate)
 from it2exp.control.iait2f import Controller
 from it2exp.experiment import check
@@ -32,11 +34,22 @@ def test_every_option_set_is_a_field_of_the_schema():
     assert sorted(kind.__name__ for kind in set(option_fields().values())) == sorted(k.__name__ for k in OPTION_SETS)
 
 
-@pytest.mark.parametrize("kind", OPTION_SETS, ids=lambda kind: kind.__name__)
-def test_an_option_is_its_name_and_its_string(kind):
-    for member in kind:
-        assert member.value == member.name == str(member) == f"{member}"
-        assert kind(member.name) is member and hash(member) == hash(member.name)
+@pytest.mark.parametrize("key,member", EVERY_OPTION, ids=[f"{k}={m}" for k, m in EVERY_OPTION])
+def test_an_option_reads_back_the_same_from_every_place_a_run_stores_it(key, member, tmp_path):
+    """A run stores its config as YAML (OmegaConf writes an enum by its name) in traces.h5 and
+    .hydra/, and hashes the resolved container (json sees the str value) to resume; the report
+    labels cells with str(). All four must give the string the config was written with: an
+    option whose value or str() is not its name would make a resumed run's stored config hash
+    differently from the one it is compared with, and would fail to compose again."""
+    cfg = compose([f"{key}={member}"])
+    with h5py.File(tmp_path / "t.h5", "w") as h5:
+        h5.attrs["config"] = OmegaConf.to_yaml(cfg, resolve=True)
+    with h5py.File(tmp_path / "t.h5", "r") as h5:
+        stored = yaml.safe_load(h5.attrs["config"])
+    assert OmegaConf.select(OmegaConf.create(stored), key) == member.name == f"{member}"
+    assert traces.config_hash(OmegaConf.to_container(cfg, resolve=True)) == traces.config_hash(stored)
+    again = OmegaConf.merge(OmegaConf.structured(AppConfig), stored)  # the stored config composes again
+    assert OmegaConf.select(again, key) is member
 
 
 # Options that only a comparator takes.
