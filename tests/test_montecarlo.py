@@ -10,6 +10,7 @@ import sys
 
 import h5py
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -19,7 +20,7 @@ from it2exp.report import ReportError
 from it2exp.report import cli as report_cli
 from it2exp.report import montecarlo as mc
 
-from conftest import REPO
+from conftest import CLI, REPO
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 import measure  # noqa: E402  (benchmarks/measure.py, not a package)
@@ -172,14 +173,39 @@ def test_measure_logs_wall_time_and_memory(tmp_path):
 
 
 # --------------------------------------------------------------------------- make / launchers
-def test_make_montecarlo_runs_the_12_cells_then_the_page():
-    proc = subprocess.run(["make", "-n", "-o", ".venv/.installed", "montecarlo", "MC_DIR=/tmp/x", "MC_SEEDS=7"],
-                          cwd=REPO, capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    text = proc.stdout
-    assert "experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]" in text
-    assert "approximator=it2,type1 controller=iait2f,baseline seeds=7 hydra.sweep.dir=/tmp/x" in text
-    assert "benchmarks/measure.py --log /tmp/x/resources.json" in text and "it2exp-report montecarlo /tmp/x" in text
+CELLS = [(case, approximator, controller) for case in ("case1", "case2", "case3")
+         for approximator in ("it2", "type1") for controller in ("iait2f", "baseline")]
+
+
+@pytest.mark.slow
+def test_make_montecarlo_runs_the_12_cells_then_the_page(tmp_path):
+    """`make montecarlo` at 2 seeds of 0.2 s: each of the 12 cells lands in its own directory
+    with the config of `experiment=[<case>,montecarlo]` for its pair (every random source on,
+    the case kept), the measured resources count the 24 runs, and the page covers the 12 cells.
+    Catches a cell missing from the sweep, a cell in the wrong directory, the montecarlo
+    group not applied (or applied over the case), and the page not drawn from MC_DIR."""
+    runs, page = tmp_path / "runs", tmp_path / "page"
+    proc = subprocess.run(["make", "-o", ".venv/.installed", "montecarlo", f"PY={sys.executable}", f"RUN={CLI}",
+                           f"REPORT={CLI.with_name('it2exp-report')}", f"MC_DIR={runs}", f"MC_OUT={page}",
+                           "MC_SEEDS=2", "MC_ARGS=sim.horizon=0.2 n_jobs=1"],
+                          cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(p.parent.relative_to(runs).as_posix() for p in runs.rglob("traces.h5")) == sorted(
+        f"{case}/{approximator}-{controller}" for case, approximator, controller in CELLS)
+    for case, approximator, controller in CELLS:
+        path = runs / case / f"{approximator}-{controller}" / "traces.h5"
+        with h5py.File(path, "r") as h5:
+            stored = yaml.safe_load(h5.attrs["config"])
+        assert traces.completed_seeds(path) == [0, 1]
+        expected = compose([f"experiment=[{case},montecarlo]", f"approximator={approximator}",
+                            f"controller={controller}", "sim.horizon=0.2"])
+        assert stored["name"] == case and traces.config_hash(stored) == traces.config_hash(expected)
+        assert stored["disturbance"]["kind"] == "bandlimited" and stored["plant"]["uncertainty"]
+    resources = yaml.safe_load((runs / "resources.json").read_text())[-1]
+    assert (resources["returncode"], resources["runs_before"], resources["runs_after"]) == (0, 0, 24)
+    summary = pd.read_csv(page / "summary.csv")
+    assert sorted(set(summary[["case", "approximator", "controller"]].itertuples(index=False, name=None))) == sorted(CELLS)
+    assert (summary["runs"] == 2).all()
 
 
 @pytest.mark.slow
