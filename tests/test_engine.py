@@ -385,9 +385,14 @@ def test_evaluate_validates_as_the_approximators_evaluate_does():
 
 
 def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
-    """NUMBA_DISABLE_JIT=1 (for a debugger) runs loop.py's functions as the Python they are
-    written in: the same numbers to 1e-12 (interpreted arithmetic is not the compiled path,
-    so no bit-equality is asserted), three steps of case 3 with delay and backlash."""
+    """Guards the debugging path, not the loop's correctness: NUMBA_DISABLE_JIT=1 (documented
+    in it2exp/compiled/__init__.py, for pdb and coverage) must run loop.py's functions as the
+    Python they are written in, and give the compiled numbers. It compares loop.py with itself,
+    so it is no oracle (that is tests/reference_loop.py, above); it fails when loop.py uses a
+    construct that numba compiles but plain Python rejects or computes otherwise (numba-only
+    intrinsics or typed containers, array semantics numba changes), which would leave the
+    debugger nothing to step through. Three steps of case 3 (delay and backlash), to 1e-12:
+    interpreted arithmetic is not the compiled path, so no bit-equality is asserted."""
     import os
     import subprocess
     import sys
