@@ -28,6 +28,7 @@ from it2exp.plants import Robot2Dof
 OPTION_SETS = [value for value in vars(options).values()
                if isinstance(value, type) and issubclass(value, options.Option) and value is not options.Option]
 EVERY_OPTION = [(key, member) for key, kind in option_fields().items() for member in kind]
+DEFAULT = compose()
 
 
 def test_every_option_set_is_a_field_of_the_schema():
@@ -41,7 +42,8 @@ def test_an_option_reads_back_the_same_from_every_place_a_run_stores_it(key, mem
     labels cells with str(). All four must give the string the config was written with: an
     option whose value or str() is not its name would make a resumed run's stored config hash
     differently from the one it is compared with, and would fail to compose again."""
-    cfg = compose([f"{key}={member}"])
+    cfg = DEFAULT.copy()
+    OmegaConf.update(cfg, key, member.name, merge=False)  # as an override sets it (composition: below)
     with h5py.File(tmp_path / "t.h5", "w") as h5:
         h5.attrs["config"] = OmegaConf.to_yaml(cfg, resolve=True)
     with h5py.File(tmp_path / "t.h5", "r") as h5:
