@@ -34,6 +34,12 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# `make test-fast`: the edit-test loop, everything but the tests marked slow (CLI runs in
+# subprocesses, kills, sweeps); `make test` (CI) runs those too.
+.PHONY: test-fast
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
 # Before anything runs (Hydra would report a bad `seeds` only once the jobs start).
 check-replicas:
 	@case '$(REPRO_REPLICAS)' in ''|*[!0-9]*) bad=1;; *) [ '$(REPRO_REPLICAS)' -ge 1 ] || bad=1;; esac; \

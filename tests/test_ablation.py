@@ -44,6 +44,7 @@ def test_every_ablation_has_its_sweep_file_and_make_target():
         assert cfg["defaults"][0] == spec.case and cfg["hydra"]["sweep"]["dir"] == f"experiments/ablations/{name}"
 
 
+@pytest.mark.slow
 def test_every_swept_setting_composes_and_passes_the_checks():
     """Each sweep file composes (with the first cell of its sweep), and each swept value, set into
     that config as Hydra parses it, passes every check that needs no simulation; the paper's
@@ -154,6 +155,7 @@ def test_one_ablation_end_to_end(tmp_path):
 
 
 # --------------------------------------------------------------------------- calibration
+@pytest.mark.slow
 def test_calibration_a_shorter_horizon_is_the_start_of_a_longer_run():
     """Why the calibration simulates once: the metrics of a T-second run equal those of the
     first T seconds of a longer one (deterministic runs), recomputed from the traces."""

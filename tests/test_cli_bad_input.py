@@ -14,6 +14,9 @@ import pytest
 
 from conftest import TINY, run_cli
 
+
+pytestmark = pytest.mark.slow  # about 20 CLI runs in one module fixture
+
 # (overrides, key, a fragment of the constraint)
 OURS = [
     (["sim.dt=0"], "sim.dt", "> 0"),

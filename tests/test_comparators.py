@@ -104,6 +104,7 @@ def _slotine_li_balance(dt, T=60.0):
     return V0, V0 - VT - dissipated, res, d, a, x_d
 
 
+@pytest.mark.slow
 def test_slotine_li_energy_falls_by_exactly_its_damping():
     """V̇ = −sᵀ K_D s, Slotine–Li's defining Lyapunov identity: V(0) − V(T) = ∫ sᵀ K_D s dt
     up to the integration error, which falls as dt² (RK4 and the trapezoid of the check)."""
@@ -114,6 +115,7 @@ def test_slotine_li_energy_falls_by_exactly_its_damping():
     assert abs(finer) < 1e-3 * V0
 
 
+@pytest.mark.slow
 def test_slotine_li_estimates_stay_bounded_and_the_error_vanishes_under_excitation():
     """‖ã‖² ≤ 2 Γ_max V(0) at all times (V is non-increasing), so ‖â‖ ≤ ‖a‖ + √(2 Γ_max V(0));
     with a persistently exciting reference the tracking error → 0 and â → a of (64)."""

@@ -68,6 +68,7 @@ def test_the_page_regenerates_byte_for_byte(synthetic, tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 
 
+@pytest.mark.slow
 def test_every_controller_runs_and_reaches_the_page(tmp_path):
     """it2exp-run of the reference and of each comparator into the layout of `make
     comparators`, then `it2exp-report comparators` over them (and the paper's report, which
@@ -85,6 +86,7 @@ def test_every_controller_runs_and_reaches_the_page(tmp_path):
     assert (table.runs == 3).all() and table[table.controller != "iait2f"].dIAE.notna().all()
 
 
+@pytest.mark.slow
 def test_a_comparator_runs_through_an_ablation_sweep_and_its_page(tmp_path):
     """The ablation stage takes a comparator as it takes the fuzzy cells: the dt sweep of
     conf/experiment/ablation_dt.yaml with controller=pd (approximator=none replaces the

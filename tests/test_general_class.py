@@ -35,6 +35,7 @@ def test_exact_model_tracking_converges_for_every_plant(name):
     assert err[late].max() < 1e-2 * max(err[early].max(), 1e-3), (err[early].max(), err[late].max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_fuzzy_loops_run_to_the_end_and_the_report_draws_them(name, tmp_path):
     common = [f"plant={name}", "sim.horizon=2", "delay=paper", delay_channel(name),

@@ -47,6 +47,7 @@ def test_submitit_local_launcher(cli, tmp_path):
     _check_jobs(sweep)
 
 
+@pytest.mark.slow
 def test_basic_launcher_with_fixed_cell_dirs(cli, tmp_path):
     """The layout `make reproduce` relies on: a fixed directory per cell, resumable."""
     sweep = tmp_path / "reproduce"

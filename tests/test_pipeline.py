@@ -135,6 +135,7 @@ def test_bit_identical_across_invocations_n_jobs_and_batch_size(cli, tmp_path):
     assert "on 2 threads" in proc.stdout  # "c": two worker threads
 
 
+@pytest.mark.slow
 def test_rerun_resumes_extends_and_recomputes_runs_of_other_code(cli, tmp_path):
     out = tmp_path / "run"
     args = ["experiment=case3", "approximator=it2", *TINY, f"hydra.run.dir={out}"]

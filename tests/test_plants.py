@@ -127,6 +127,7 @@ def test_arm_satisfies_lagrange_equation(name):
     np.testing.assert_allclose(np.einsum("nij,njk->nik", arm.input_gain(x), arm.mass_matrix(x)), np.broadcast_to(np.eye(2), (25, 2, 2)), atol=1e-13)
 
 
+@pytest.mark.slow
 def test_kinetic_energy_conserved_by_rk4_horizontal_arm():
     """u = 0, 10 s at dt = 1e-3 with RK4: measured relative drift ≈ 1.5e-11 (bound 1e-6)."""
     arm = make_plant("robot2dof")
@@ -139,6 +140,7 @@ def test_kinetic_energy_conserved_by_rk4_horizontal_arm():
     assert np.abs(x1 - x0).max() > 0.5  # the arm actually moved
 
 
+@pytest.mark.slow
 def test_total_energy_conserved_by_rk4_vertical_arm():
     """u = 0, 10 s at dt = 1e-3: drift of KE + P relative to the energy scale KE(0) + |P(0)| + 1 J measured ≈ 2.1e-8 (bound 1e-6)."""
     arm = make_plant("robot2dof_vertical")

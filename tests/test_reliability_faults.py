@@ -19,6 +19,8 @@ import pytest
 
 from conftest import CLI, run_cli
 
+pytestmark = pytest.mark.slow  # each test starts, kills or fills up a CLI run
+
 # A run of 300 s of the default loop takes about a second alone; one of 2,000 s several:
 # long enough to interrupt a job between two flushed runs. Every 100th step is recorded,
 # so their traces are as large as those of 3 s and 20 s runs at every step.

@@ -14,6 +14,9 @@ import pytest
 
 from conftest import run_cli
 
+
+pytestmark = pytest.mark.slow  # CLI runs in one module fixture
+
 FAST = ["sim.horizon=1", "seeds=2", "n_jobs=1"]
 ZERO_G = "plant.theta0.g=[" + ",".join(["[" + ",".join(["[" + ",".join(["0"] * 7) + "]"] * 2) + "]"] * 2) + "]"
 

@@ -44,6 +44,7 @@ def test_without_out_a_foreign_reports_directory_is_not_overwritten(tmp_path, ru
     assert (tmp_path / "reports" / "notes.md").read_text() == "mine\n"
 
 
+@pytest.mark.slow
 def test_a_report_directory_is_rewritten_and_lists_what_it_wrote(tmp_path, run_dir):
     assert _report(run_dir, "--no-figures", cwd=tmp_path).returncode == 0  # a new directory
     written = (tmp_path / "reports" / ".it2exp-report").read_text().split()
