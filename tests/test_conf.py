@@ -2,7 +2,8 @@
 
 Oracle: the schema's defaults (it2exp.config), read through OmegaConf.structured. A group
 option may also state the key that names the option (``kind``, ``enabled``), so that it
-means the same whatever the schema's default is.
+means the same whatever the schema's default is. A controller variant (baseline, errata 9;
+baseline_projected, 9b) is checked through composition against the option it reads as.
 """
 from __future__ import annotations
 

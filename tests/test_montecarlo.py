@@ -1,6 +1,6 @@
 """Monte Carlo study: the randomness groups, per-seed pairing across cells, the report page
-(from synthetic traces with known answers), `make montecarlo`'s command, and the same sweep
-split into seed batches on the submitit_local launcher."""
+(from synthetic traces with known answers), `make montecarlo` run at 2 seeds of 0.2 s, and
+the same sweep split into seed batches on the submitit_local launcher."""
 from __future__ import annotations
 
 import csv
