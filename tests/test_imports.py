@@ -6,6 +6,8 @@ imports are resolved against the importing module's package. `from pkg import na
 edge to the submodule pkg.name when there is one, else to pkg (its __init__). Importing
 pkg.sub runs pkg/__init__ first, but that implied edge is not drawn: it would make every
 package that re-exports a submodule a "cycle" with each sibling that submodule imports.
+Dynamic imports (importlib.import_module, __import__) cannot be walked: the package must have
+none, and the test says so. One shortest cycle is named per knot of mutually importing modules.
 
 Oracle for the walker: small synthetic packages in tmp_path whose import graphs and cycles
 are known by construction (a cycle at module level, one closed by a function-level import,
@@ -127,7 +129,21 @@ def describe(graph: dict[str, dict[str, int]], cycle: list[str]) -> str:
     return " -> ".join(f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:])) + f" -> {cycle[-1]}"
 
 
+def dynamic_imports(root: Path) -> list[str]:
+    """Calls of importlib.import_module or __import__, which the walk cannot follow."""
+    calls = []
+    for name, path in modules(root).items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call):
+                func = node.func
+                called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+                if called in {"import_module", "__import__"}:
+                    calls.append(f"{name}:{node.lineno}")
+    return calls
+
+
 def test_the_package_has_no_import_cycle():
+    assert dynamic_imports(REPO / "it2exp") == []  # so the walk below sees every import
     graph = import_graph(REPO / "it2exp")
     assert len(graph) > 40 and sum(map(len, graph.values())) > 80  # the walker did see the package
     found = [describe(graph, c) for c in cycles(graph)]
@@ -187,6 +203,13 @@ def test_two_separate_cycles_are_both_named(tmp_path):
     files = {"p/__init__.py": "", "p/a.py": "from . import b\n", "p/b.py": "from .a import f\n",
              "p/c.py": "def g():\n    import p.d\n", "p/d.py": "from p import c\n"}
     assert cycles(import_graph(write_package(tmp_path, files))) == [["p.a", "p.b", "p.a"], ["p.c", "p.d", "p.c"]]
+
+
+def test_a_dynamic_import_is_found(tmp_path):
+    root = write_package(tmp_path, {"p/__init__.py": "import importlib\n",
+                                    "p/a.py": "def f(n):\n    return importlib.import_module(n)\n",
+                                    "p/b.py": "x = __import__('json')\n"})
+    assert dynamic_imports(root) == ["p.a:2", "p.b:1"]
 
 
 def test_a_relative_import_beyond_the_package_is_an_error(tmp_path):
