@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize
 
-from it2exp.compiled import loop, simulate
+from it2exp.compiled import simulate
+from it2exp.control.laws import floor_symmetric_part
 from it2exp.compose import compose
 from it2exp.config import ConfigError
 from it2exp.experiment import batch_inputs, check, design
@@ -160,7 +161,7 @@ def test_sliding_mode_holds_s_in_its_boundary_layer_and_the_error_within_phi_ove
 
 @pytest.mark.parametrize("seed", range(3))
 def test_the_g_hat_projection_is_the_nearest_matrix_with_its_symmetric_part_floored(seed):
-    """loop.floor_symmetric_part against numpy: eigen-decompose ½(G + Gᵀ), raise the
+    """floor_symmetric_part against numpy: eigen-decompose ½(G + Gᵀ), raise the
     eigenvalues below g_min, keep the skew part; also the Frobenius-nearest such matrix
     (no random matrix of the set is closer)."""
     rng = np.random.default_rng(seed)
@@ -169,7 +170,7 @@ def test_the_g_hat_projection_is_the_nearest_matrix_with_its_symmetric_part_floo
     G[:, :, 0] = [[0.05, 0.0], [0.0, 0.05]]  # S = low·I
     G[:, :, 1] = [[1.0, 0.2], [-0.2, 2.0]]  # already in the set: unchanged
     out = G.copy()
-    loop.floor_symmetric_part(out, g_min)
+    floor_symmetric_part(out, g_min)
     for l in range(G.shape[2]):
         g = G[:, :, l]
         S, W = 0.5 * (g + g.T), 0.5 * (g - g.T)
@@ -180,7 +181,7 @@ def test_the_g_hat_projection_is_the_nearest_matrix_with_its_symmetric_part_floo
     np.testing.assert_array_equal(out[:, :, 1], G[:, :, 1])
     one = rng.normal(size=(1, 1, 50))
     scalar = one.copy()
-    loop.floor_symmetric_part(scalar, g_min)
+    floor_symmetric_part(scalar, g_min)
     np.testing.assert_array_equal(scalar, np.maximum(one, g_min))
 
 

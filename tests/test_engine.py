@@ -33,6 +33,7 @@ from it2exp.experiment import draw_scenario, batch_results, design
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
 from it2exp.hysteresis import step_unchecked
 from it2exp.plants import PLANTS, Robot2Dof
+from it2exp.plants.robot2dof import arm_forces
 from it2exp.sim import Result
 from reference_loop import simulate as reference_simulate
 
@@ -193,7 +194,7 @@ class StifferArm(Robot2Dof):
 
     @staticmethod
     def drift_and_gain(x, k, F, G):
-        Robot2Dof.drift_and_gain(x, k, F, G)
+        arm_forces(x, k, 0.0, 0.0, F, G)  # the parent's jitable helper (a class is no numba value)
         for i in range(2):
             for j in range(2):
                 G[i, j] = 2.0 * G[i, j]
@@ -424,19 +425,6 @@ def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
     subprocess.run([sys.executable, "-c", script, str(out)], env=env, check=True, timeout=300)
     compiled = simulate(*prepared(["experiment=case3"], seeds=(0, 1), horizon=0.03)).y
     np.testing.assert_allclose(np.load(out), compiled, rtol=1e-12, atol=1e-12)
-
-
-def test_preflight_refuses_a_plant_the_loop_has_no_code_for(monkeypatch, tmp_path):
-    """A plant registered without F, G in the loop (here the arm's name mapped to a subclass)
-    is refused by experiment.check, before anything is simulated, naming `plant`; the CLI
-    turns that ConfigError into one line and exit code 2 (tests/test_cli_bad_input.py)."""
-    from it2exp import experiment
-    from it2exp.config import ConfigError
-
-    monkeypatch.setitem(PLANTS, "robot2dof", CustomArm)
-    with pytest.raises(ConfigError, match="CustomArm.*not supported by the engine") as info:
-        experiment.check(compose(["experiment=case1"]))
-    assert info.value.key == "plant"
 
 
 def test_progress_comes_in_fractions_of_a_batch_and_chunks_change_no_bit(monkeypatch):

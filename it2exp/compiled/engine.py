@@ -93,7 +93,7 @@ def coefficient_records(plant, N: int) -> np.ndarray:
     """The plant's kernel coefficients (`Plant.kernel_coefficients`) as N records, one per
     run (a float is repeated N times), the `k` its definition reads by name."""
     columns = plant.kernel_coefficients(types.SimpleNamespace(**plant.params))
-    records = np.zeros(N, dtype=[(name, float) for name in columns])
+    records = np.zeros(N, dtype=[(name, float) for name in columns]).view(np.recarray)  # k.a1 in Python too
     for name, value in columns.items():
         records[name] = np.broadcast_to(np.asarray(value, dtype=float), (N,))
     return records
@@ -103,7 +103,7 @@ def _params_record(params) -> np.ndarray:
     """A controller plug-in's Params as one record (c.params[0].<name>); a dummy field for none."""
     fields = {} if params is None else {f.name: float(getattr(params, f.name)) for f in dataclasses.fields(params)}
     fields = fields or {"none": 0.0}
-    record = np.zeros(1, dtype=[(name, float) for name in fields])
+    record = np.zeros(1, dtype=[(name, float) for name in fields]).view(np.recarray)
     for name, value in fields.items():
         record[name] = value
     return record

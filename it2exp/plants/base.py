@@ -195,7 +195,8 @@ class Plant(abc.ABC):
         entry is assigned and G is invertible (Assumption 1); `where` names the states."""
         probe, p = self._prepare(x, where)
         try:
-            drift, gain = self._drift_and_gain(probe, p)
+            with np.errstate(all="ignore"):  # a non-finite F or G is reported below, by entry
+                drift, gain = self._drift_and_gain(probe, p)
         except (IndexError, ValueError, TypeError, AttributeError, ArithmeticError) as exc:
             raise self._error("drift_and_gain", f"fails at {where} (n = {self.n}, m = {self.m}: x[0 … {self.n - 1}], "
                               f"F[0 … {self.m - 1}], G[0 … {self.m - 1}, 0 … {self.m - 1}]): "
