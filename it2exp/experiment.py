@@ -65,7 +65,8 @@ def _target(node, key: str, registry: dict, base: type, what: str):
     except Exception as exc:  # Hydra wraps the import error; its first line names the cause
         cause = exc.__cause__ or exc
         raise ConfigError(f"{what}._target_", f"cannot import {target!r}: {type(cause).__name__}: "
-                          f"{str(cause).splitlines()[0] if str(cause) else ''}") from None
+                          f"{str(cause).splitlines()[0] if str(cause) else ''} (is its module's directory "
+                          "on PYTHONPATH?)") from None
     if not (isinstance(cls, type) and issubclass(cls, base)):
         raise ConfigError(f"{what}._target_", f"{target!r} must be a subclass of {base.__module__}.{base.__qualname__}")
     return cls

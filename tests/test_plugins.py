@@ -41,14 +41,14 @@ def study(tmp_path_factory):
         class InfiniteAtStart(Duffing):
             @staticmethod
             def drift_and_gain(x, k, F, G):
-                F[0] = 1.0 / (x[0] - 0.5)  # x(0) = [0.5, 0]: finite at 0, infinite at x(0)
+                F[0] = 1.0 / (x[0] - 0.2)  # x(0) = [0.2, 0]: finite at 0, infinite at x(0)
                 G[0, 0] = k.b
 
         class SingularAtStart(Duffing):
             @staticmethod
             def drift_and_gain(x, k, F, G):
                 F[0] = 0.0 * x[0]
-                G[0, 0] = k.b * (x[0] - 0.5)  # zero at x(0)
+                G[0, 0] = k.b * (x[0] - 0.2)  # zero at x(0)
 
         def helper(p):  # plain Python: numba cannot call it
             return -p
@@ -75,7 +75,7 @@ def test_the_examples_run_from_outside_the_repository_for_the_full_horizon(study
     assert proc.returncode == 0, proc.stderr
     metrics = pd.read_csv(out / "metrics.csv")
     assert list(metrics.status) == ["ok"]
-    assert math.isfinite(metrics.IAE_1[0]) and metrics.IAE_1[0] < 2.0  # |y_m| = 0.5 over 20 s: tracking
+    assert math.isfinite(metrics.IAE_1[0]) and metrics.IAE_1[0] < 0.5  # |y_m| ≤ 0.105 over 20 s: tracking
     print(f"{controller}: IAE_1 {metrics.IAE_1[0]:.4f}, IAU_1 {metrics.IAU_1[0]:.4f}")
 
 
