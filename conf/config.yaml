@@ -36,8 +36,11 @@ hydra:
     dir: experiments/sweeps/${name}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
   job:
-    name: it2exp-run
+    name: it2exp-run  # its log: <output dir>/it2exp-run.log (it2exp.runner.LOG)
     chdir: false
+  # it2exp-run writes .hydra/ itself, once traces.h5 is complete (it2exp.runner.write_provenance):
+  # Hydra would write it before the job is checked, over the provenance of the runs there.
+  output_subdir: null
   callbacks:
     # Validates the config and the output directory before Hydra creates it
     # (one-line `error: <key>: <constraint>`, exit code 2).

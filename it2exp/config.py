@@ -281,6 +281,8 @@ def seed_list(seeds) -> List[int]:
         return list(range(seed_count(seeds)))
     if isinstance(seeds, (bool, str, bytes)) or seeds is None:
         raise _seed_error(seeds)
+    if _is_mapping(seeds):  # iterating a mapping would give its keys: `seeds={a:1}` is not ['a']
+        raise _seed_error(dict(seeds))
     try:
         values = list(seeds)
     except TypeError:
@@ -351,6 +353,30 @@ def _check_constraint(key: str, value, constraint: Constraint) -> None:
         raise ConfigError(key, f"must be {constraint.text}, got {elements if sequence else value}")
 
 
+def _leaves(value):
+    """The numbers of a (nested) list, or of a scalar."""
+    if hasattr(value, "__len__") and not isinstance(value, (str, bytes)) and not _is_mapping(value):
+        for element in value:
+            yield from _leaves(element)
+    elif value is not None:
+        yield value
+
+
+def _check_start_inside_bound(cfg) -> None:
+    """The initial states inside sim.divergence_bound: the loop checks every entry of its
+    state (x, x_hat, the consequents Theta) against it after each step, so one that starts
+    beyond it marks every run diverged at t = dt."""
+    bound = cfg.sim.divergence_bound
+    for key in ("plant.x0", "plant.xhat0", "plant.theta0.f", "plant.theta0.g"):
+        try:
+            largest = max((abs(float(v)) for v in _leaves(_get(cfg, key))), default=0.0)
+        except (TypeError, ValueError):
+            continue  # not numbers: it2exp.experiment names the key and the shape
+        if not largest < bound:
+            raise ConfigError(key, f"must lie inside sim.divergence_bound={bound} (a state that starts "
+                              f"beyond it diverges at t = dt), got max |{key.rsplit('.', 1)[-1]}| = {largest}")
+
+
 def validate(cfg) -> None:
     """Check every constraint of the schema that types cannot express; raise ConfigError.
 
@@ -368,6 +394,7 @@ def validate(cfg) -> None:
             raise ConfigError(key, f"must be one of {', '.join(options)}; got {value!r}")
     for key, constraint in constrained_fields().items():
         _check_constraint(key, _get(cfg, key), constraint)
+    _check_start_inside_bound(cfg)
     if cfg.plant.x0_noise_std >= cfg.sim.divergence_bound:
         raise ConfigError("plant.x0_noise_std", f"must be below sim.divergence_bound={cfg.sim.divergence_bound} "
                           f"(a larger draw starts the run diverged), got {cfg.plant.x0_noise_std}")

@@ -69,9 +69,18 @@ TRACES = "traces.h5"
 TMP = "traces.h5.tmp"
 RECOVER = "traces.h5.tmp.new"  # a fresh temporary file being filled from leftovers
 METRICS = "metrics.csv"
+SET_ASIDE = "traces.set-aside.h5"  # complete runs of other code, or damaged, kept out of traces.h5
 LOCK = ".it2exp-run.lock"  # flock'ed by the job writing the directory; holds its pid
-EXIT_CONFIG_ERROR = 2
-EXIT_FAULT = 1  # a full disk
+HYDRA_DIR = ".hydra"  # the job's provenance, written by `write_provenance` once traces.h5 is
+HYDRA_FILES = ("config.yaml", "hydra.yaml", "overrides.yaml")
+LOG = "it2exp-run.log"  # Hydra's job log (hydra.job.name in conf/config.yaml)
+# Names it2exp-run writes into a run directory; anything else there is not ours (`check_dir`).
+OWN_FILES = (TRACES, TMP, RECOVER, METRICS, METRICS + ".part", SET_ASIDE, LOCK, HYDRA_DIR, LOG)
+SWEEP_FILES = ("multirun.yaml", ".submitit", LOCK)  # and the jobs' directories
+# Exit codes: the one table is in conf/hydra/help/it2exp.yaml (`--help`) and the README;
+# tests/test_reliability_exit_codes.py checks every row. 128+N: ended by signal N.
+EXIT_FAULT = 1  # a full disk, a failed multirun job, an unexpected error in a job
+EXIT_CONFIG_ERROR = 2  # bad input or a refused directory, before any work (one line)
 # A steady progress line when stderr is not a terminal (CI, SLURM), in seconds.
 PROGRESS_INTERVAL = 15.0
 SIM_THREADS = "it2exp-sim"  # the name prefix of the threads that run the engine
@@ -101,25 +110,55 @@ def report_error(exc: ConfigError) -> None:
     print(f"error: {exc.key}: {_one_line(exc.constraint)}", file=sys.stderr, flush=True)
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return _one_line(text.splitlines()[0]) if text else type(exc).__name__
+
+
+def as_config_error(exc: Exception, key: str = "config") -> ConfigError:
+    """The ConfigError an exception raised while checking a config stands for: OmegaConf's
+    errors name their key (an interpolation that cannot resolve, `${oc.env:UNSET}`; a value
+    that is missing, `~plant`); any other is a value that passed the checks and failed in
+    them (a MemoryError, an overflow), named under `key`."""
+    from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
+
+    if isinstance(exc, ConfigError):
+        return exc
+    if isinstance(exc, MissingMandatoryValue):
+        return ConfigError(exc.full_key or key, "must be set: it has no default (was its group removed, as by ~plant?)")
+    if isinstance(exc, OmegaConfBaseException):
+        return ConfigError(getattr(exc, "full_key", None) or key, _first_line(exc))
+    return ConfigError(key, f"checking the config failed ({type(exc).__name__}: {_first_line(exc)[:200]}); "
+                            "a value in it is out of the range this code handles")
+
+
 @contextlib.contextmanager
-def _exit_on_config_error():
+def _exit_on_config_error(key: str = "config"):
+    """One line and exit code 2 for any exception raised before any work: Hydra turns an
+    exception of a callback into a warning and runs the job anyway, so none may escape."""
     try:
         yield
-    except ConfigError as exc:
-        report_error(exc)
+    except Exception as exc:  # noqa: BLE001 - see above
+        report_error(as_config_error(exc, key))
         sys.exit(EXIT_CONFIG_ERROR)
 
 
 # ----- preflight ------------------------------------------------------------------------
 def ensure_writable(path: Path, key: str) -> None:
-    """Create `path` if needed and prove that a file can be written in it (works for root)."""
+    """Prove that `path`, or the nearest of its parents that exists when it does not yet,
+    takes a file (works for root, where access(2) says yes to everything); nothing is left
+    behind, so a job refused later leaves no directory."""
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-probe-", dir=path)
+        where = _existing_ancestor(path)
+    except OSError as exc:  # a name too long for the file system
+        raise ConfigError(key, f"must be a usable directory name; {exc.strerror or exc}") from None
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-probe-", dir=where)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ConfigError(key, f"must be a writable directory; {path}: {exc.strerror or exc}") from None
+        raise ConfigError(key, f"must be a writable directory; {path} cannot be created: "
+                               f"no file can be written in {where} ({exc.strerror or exc})") from None
 
 
 def _differing_keys(stored_yaml: str, container: dict, limit: int = 6) -> str:
@@ -155,6 +194,59 @@ def check_existing(out_dir: Path, container: dict, key: str) -> None:
             raise ConfigError(key, f"{path} holds runs of a different config{diff}; {how}")
 
 
+def _stored_config_hash(path: Path) -> str | None:
+    """config_hash of a saved config YAML (.hydra/config.yaml), None when it is not one."""
+    try:
+        stored = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    except Exception:  # unparsable, or an interpolation only its own job could resolve
+        return None
+    return traces.config_hash(stored) if isinstance(stored, dict) else None
+
+
+def check_dir(out_dir: Path, container: dict, key: str, overwrite: bool) -> None:
+    """Refuse a run directory that holds files it2exp-run does not write (someone else's
+    metrics.csv, a sweep's multirun.yaml, notes), a `.hydra/` that is not a job's
+    provenance, or, unless `overwrite`, the provenance of another config or a metrics.csv
+    without its traces.h5 (of no job this one could resume)."""
+    if not out_dir.is_dir():
+        return
+    how = f"choose another {key}"
+    names = set(os.listdir(out_dir))
+    foreign = sorted(names - set(OWN_FILES) - {n for n in names if n.startswith(".write-probe-")})
+    hydra_dir = out_dir / HYDRA_DIR
+    if hydra_dir.exists():
+        inside = set(os.listdir(hydra_dir)) if hydra_dir.is_dir() else {"?"}
+        foreign += [f"{HYDRA_DIR}/{n}" for n in sorted(inside - set(HYDRA_FILES))]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f", ... ({len(foreign)})" if len(foreign) > 5 else "")
+        raise ConfigError(key, f"{out_dir} holds files it2exp-run did not write ({shown}); {how}")
+    if overwrite:
+        return
+    how = f"pass overwrite=true to replace them, or {how}"
+    provenance = hydra_dir / "config.yaml"
+    if provenance.exists() and _stored_config_hash(provenance) != traces.config_hash(container):
+        raise ConfigError(key, f"{provenance} is the provenance of a different config; {how}")
+    if (out_dir / METRICS).exists() and not (out_dir / TRACES).exists():
+        raise ConfigError(key, f"{out_dir / METRICS} has no {TRACES} beside it (not this job's); {how}")
+
+
+def write_provenance(out_dir: Path, files: dict[str, str]) -> None:
+    """Write the job's .hydra/ files (Hydra's own names and contents; conf/config.yaml sets
+    hydra.output_subdir=null, so Hydra writes none) beside a finished traces.h5: the
+    provenance always describes the traces in the directory, never a job refused or failed."""
+    target = out_dir / HYDRA_DIR
+    target.mkdir(exist_ok=True)
+    for name, text in files.items():
+        _replace_text(target / name, lambda p, text=text: p.write_text(text))
+
+
+def provenance_files(cfg: DictConfig, hc) -> dict[str, str]:
+    """The three files Hydra's run_job would write into .hydra/ for this job."""
+    return {"config.yaml": OmegaConf.to_yaml(cfg),
+            "hydra.yaml": OmegaConf.to_yaml(OmegaConf.create({"hydra": OmegaConf.to_container(hc)})),
+            "overrides.yaml": OmegaConf.to_yaml(OmegaConf.create(list(hc.overrides.task)))}
+
+
 # ----- the job's size -------------------------------------------------------------------
 # Per-run arrays the simulator returns and the traces file stores, in floats per recorded
 # step: t, theta0_hat, theta1_norm, theta2_norm; y, y_ref, u, u_applied (m each); x, x_hat (n each).
@@ -169,11 +261,25 @@ def run_bytes(cfg, n: int, m: int) -> int:
     return 8 * recorded * (4 + 4 * m + 2 * n) + _RUN_OVERHEAD
 
 
+def _delay_key(cfg) -> str | None:
+    """The key holding the largest delay tau_0 of (2), None without a delay."""
+    return {"constant": "delay.tau", "sinusoidal": "delay.amplitude"}.get(str(cfg.delay.kind))
+
+
+def history_bytes(cfg, n: int) -> int:
+    """Bytes of one run's state history kept for the delay (tau_0 / dt steps of x)."""
+    key = _delay_key(cfg)
+    if key is None:
+        return 0
+    tau0 = abs(float(OmegaConf.select(cfg, key)))
+    return int(8 * n * (tau0 / float(cfg.sim.dt) + 3))
+
+
 def job_size(cfg, n_runs: int) -> tuple[int, int]:
     """(disk, memory) bytes a job of `n_runs` runs needs: every run's traces on disk; in
     memory the batches in flight (2 per worker, each held three times: the engine's block
     of traces, its per-run traces and the per-run results), plus the measurement noise
-    drawn for every simulation step of a batch."""
+    drawn for every simulation step of a batch and the delay's state history."""
     from .experiment import describe
 
     d = describe(cfg)
@@ -184,7 +290,7 @@ def job_size(cfg, n_runs: int) -> tuple[int, int]:
     batch = min(int(cfg.batch_size), n_runs)
     workers = min(int(cfg.n_jobs), -(-n_runs // batch))
     in_flight = min(2 * workers, -(-n_runs // batch))
-    return n_runs * per_run, in_flight * batch * (3 * per_run + noise)
+    return n_runs * per_run, in_flight * batch * (3 * per_run + noise + history_bytes(cfg, n))
 
 
 def available_memory() -> int:
@@ -214,6 +320,17 @@ def check_size(cfg, n_runs: int, out_dir: Path, key: str) -> None:
     the memory available, naming the figures and the knob to turn."""
     disk, memory = job_size(cfg, n_runs)
     free_memory = available_memory()
+    dist = cfg.disturbance
+    if str(dist.kind) == "sinusoids" and dist.amplitude > 0:
+        bank = 3 * 8 * len(cfg.reference.amplitude) * int(dist.n_components)  # a run's frequencies, phases, weights
+        if bank > free_memory:
+            raise ConfigError("disturbance.n_components", f"{dist.n_components} sinusoids per output need "
+                              f"~{_size(bank)} of memory per run, {_size(free_memory)} is available")
+    delay = _delay_key(cfg)
+    if delay is not None and history_bytes(cfg, 1) > free_memory:  # even for a single state
+        raise ConfigError(delay, f"a delay of {OmegaConf.select(cfg, delay)} s keeps that much state history "
+                          f"at sim.dt={cfg.sim.dt}: ~{_size(history_bytes(cfg, 1))} of memory per run, "
+                          f"{_size(free_memory)} is available")
     if memory > free_memory:
         one_run_memory = job_size(OmegaConf.merge(cfg, {"batch_size": 1, "n_jobs": 1}), 1)[1]
         if one_run_memory > free_memory:
@@ -271,23 +388,26 @@ def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> lis
 
     validate(cfg)
     seeds = cfg.seeds
-    seeds = OmegaConf.to_container(seeds) if isinstance(seeds, ListConfig) else seeds
+    seeds = OmegaConf.to_container(seeds) if isinstance(seeds, (ListConfig, DictConfig)) else seeds
+    ensure_writable(out_dir, key)  # before the free space of a directory that cannot take a file is measured
     check_size(cfg, seed_count(seeds), out_dir, key)  # before any array (or seed list) is allocated
     check(cfg)
     seeds = seed_list(seeds)
     check_draws(cfg, seeds)
-    ensure_writable(out_dir, key)
     probe_lock(out_dir, key)
+    container = OmegaConf.to_container(cfg, resolve=True)
     if not cfg.overwrite:
-        check_existing(out_dir, OmegaConf.to_container(cfg, resolve=True), key)
+        check_existing(out_dir, container, key)
+    check_dir(out_dir, container, key, bool(cfg.overwrite))
     return seeds
 
 
-def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
-    """(overrides, output directory) of every job of a basic-sweeper multirun, composed as
-    the launcher will compose them (hydra.job.num = the job's index). Hydra 1.3 has no public
-    way to list a sweep's jobs before launching them: this repeats what BasicSweeper.sweep
-    and its launchers do."""
+def _sweep_jobs(config: DictConfig) -> Iterator[tuple[list[str], Path, DictConfig]]:
+    """(overrides, output directory, task config) of every job of a basic-sweeper multirun,
+    composed as the launcher will compose them (hydra.job.num = the job's index), each
+    yielded while HydraConfig holds that job's config (`${hydra:runtime.choices.…}`
+    resolves). Hydra 1.3 has no public way to list a sweep's jobs before launching them:
+    this repeats what BasicSweeper.sweep and its launchers do."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -297,7 +417,6 @@ def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
     arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
     overrides = OverridesParser.create(config_loader=loader).parse_overrides(arguments)
     jobs = [list(job) for batch in BasicSweeper.split_arguments(overrides, None) for job in batch]
-    dirs = []
     hydra_config = HydraConfig.instance()
     launcher_config = hydra_config.cfg
     try:
@@ -306,32 +425,76 @@ def sweep_job_dirs(config: DictConfig) -> list[tuple[list[str], Path]]:
             with open_dict(job_cfg):
                 job_cfg.hydra.job.id = num
                 job_cfg.hydra.job.num = num
-            hydra_config.set_config(job_cfg)  # as the launcher does: `${hydra:runtime.choices.…}` resolves
-            dirs.append((job, Path(str(job_cfg.hydra.sweep.dir), str(job_cfg.hydra.sweep.subdir)).absolute()))
+            hydra_config.set_config(job_cfg)
+            path = Path(str(job_cfg.hydra.sweep.dir), str(job_cfg.hydra.sweep.subdir)).absolute()
+            yield job, path, _task_config(job_cfg)
     finally:
         hydra_config.cfg = launcher_config
-    return dirs
 
 
-def check_distinct_dirs(config: DictConfig) -> None:
-    """Refuse a sweep two of whose jobs would write one directory (only one could hold its
-    lock; the other's runs would be lost or mixed)."""
+def _sweep_overrides(config: DictConfig) -> list[str]:
+    """The sweep's task overrides and sweeper params, less those of keys that change no result."""
+    params = config.hydra.sweeper.get("params") or {}
+    arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
+    ignored = set(traces.HASH_IGNORED_KEYS)
+    return sorted(a for a in arguments if a.split("=", 1)[0].lstrip("+~") not in ignored)
+
+
+def check_sweep(config: DictConfig, sweep_dir: Path) -> None:
+    """Every check of every job of a basic-sweeper multirun (`preflight`), and of the sweep
+    directory, before Hydra writes anything into it: two jobs resolving to one directory, a
+    job refused (named by its number and overrides), a file the sweep does not write, or a
+    multirun.yaml of other overrides (unless overwrite=true) are refused, so that a second
+    sweep into a directory never rewrites the provenance of the first."""
+    key = "hydra.sweep.dir"
     if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
-        return  # another sweeper makes its jobs as it goes: each job's writer lock guards them
+        return  # another sweeper makes its jobs as it goes: each job's own preflight guards them
     seen: dict[Path, list[str]] = {}
-    for job, path in sweep_job_dirs(config):
+    overwrite = False
+    for num, (job, path, task) in enumerate(_sweep_jobs(config)):
         if path in seen:
             raise ConfigError("hydra.sweep.subdir", f"the jobs {' '.join(seen[path])!r} and {' '.join(job)!r} "
                               f"both resolve to {path}; make hydra.sweep.subdir tell them apart "
                               "(e.g. add ${hydra.job.num})")
         seen[path] = job
+        try:
+            preflight(task, path, key)
+        except ConfigError as exc:
+            raise ConfigError(exc.key, f"{exc.constraint} (job #{num} [{' '.join(job)}])") from None
+        overwrite = overwrite or bool(task.overwrite)
+    if not sweep_dir.is_dir():
+        return
+    tops = {p.relative_to(sweep_dir).parts[0] for p in seen if p != sweep_dir and sweep_dir in p.parents}
+    foreign = sorted(set(os.listdir(sweep_dir)) - tops - set(SWEEP_FILES))
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f", ... ({len(foreign)})" if len(foreign) > 5 else "")
+        raise ConfigError(key, f"{sweep_dir} holds files this sweep does not write ({shown}); choose another {key}")
+    stored = sweep_dir / "multirun.yaml"
+    if stored.exists() and not overwrite:
+        try:
+            before = _sweep_overrides(OmegaConf.load(stored))
+        except Exception:  # not a multirun.yaml Hydra wrote
+            before = None
+        if before != _sweep_overrides(config):
+            raise ConfigError(key, f"{stored} records a sweep of other overrides ({' '.join(before or ['?'])}); "
+                              f"pass overwrite=true to replace it, or choose another {key}")
+
+
+@contextlib.contextmanager
+def _sweep_held(sweep_dir: Path) -> Iterator[None]:
+    with writer_lock(sweep_dir, "hydra.sweep.dir"):
+        yield
 
 
 class Preflight(Callback):
-    """Hydra callback: check the config and the run directory before Hydra creates it.
+    """Hydra callback: check the config and the run directory before Hydra writes anything.
 
-    Registered in conf/config.yaml (hydra.callbacks.preflight). Multirun jobs are checked
-    in the task function (their configs only exist there).
+    Registered in conf/config.yaml (hydra.callbacks.preflight). A single run is checked in
+    `on_run_start`; a multirun's jobs all in `on_multirun_start` (`check_sweep`), which then
+    holds the sweep directory's writer lock until the sweep ends: a second sweep into it is
+    refused. Every job checks again in the task function, under its own lock. Nothing may
+    escape a callback (Hydra would print it as a warning and run the job): every exception
+    becomes the one line and exit code 2.
     """
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
@@ -343,13 +506,25 @@ class Preflight(Callback):
             preflight(_task_config(config), out_dir, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        try:
+        with _exit_on_config_error("hydra.sweep.dir"):
             sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
-        except Exception:
-            return
-        with _exit_on_config_error():
-            check_distinct_dirs(config)
             ensure_writable(sweep_dir, "hydra.sweep.dir")
+            check_sweep(config, sweep_dir)
+            sweep_dir.mkdir(parents=True, exist_ok=True)
+            self._held = contextlib.ExitStack()
+            self._held.enter_context(_sweep_held(sweep_dir))
+        if threading.current_thread() is threading.main_thread():
+            # SIGTERM unwinds the sweep like Ctrl-C (`main` prints its one line); the
+            # launcher's workers end with this process (`_end_with_parent`)
+            signal.signal(signal.SIGTERM, _raise_interrupted)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        held = getattr(self, "_held", None)
+        if held is not None:
+            held.close()
+
+    def __getstate__(self):  # launchers pickle the callbacks into their workers: not the lock
+        return {}
 
 
 # ----- simulation -----------------------------------------------------------------------
@@ -429,19 +604,49 @@ def _checked(batch: list[int], results: list[dict]) -> list[dict]:
 
 
 # ----- the job ----------------------------------------------------------------------------
+# The sources that compute a run's numbers, relative to the package (a directory: every .py
+# below it): the one list of what `code_fingerprint` covers; a plug-in's sources are added
+# here. An edit anywhere else (the runner, traces.py, the config checks, the report) cannot
+# change a result, so it keeps the runs; config defaults change the config, so its hash.
+COMPUTING_SOURCES = ("batched.py", "compiled", "control", "delay.py", "experiment.py", "fuzzy",
+                     "hysteresis.py", "metrics.py", "plants", "sim.py")
+
+
+def computing_sources(root: Path | None = None) -> list[Path]:
+    """The files of COMPUTING_SOURCES that exist, sorted."""
+    root = Path(__file__).resolve().parent if root is None else root
+    files = []
+    for name in COMPUTING_SOURCES:
+        path = root / name
+        files += sorted(path.rglob("*.py")) if path.is_dir() else [path] if path.is_file() else []
+    return sorted(files)
+
+
+def _code_of(source: str) -> str:
+    """A module's code without its comments, docstrings and layout (its syntax tree)."""
+    import ast
+
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, annotate_fields=False)
+
+
 def code_fingerprint() -> str:
-    """sha256 (16 hex digits) of the package's Python sources except it2exp/report/.
+    """sha256 (16 hex digits) of the code of COMPUTING_SOURCES (comments, docstrings and
+    layout left out).
 
     Stored with every run: a resumed job reuses only runs computed by the same code, so a
-    traces file never mixes results of two versions of the simulator.
+    traces file never mixes results of two versions of the simulator; runs of other code
+    are set aside (`recover`), not deleted.
     """
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        rel = path.relative_to(root)
-        if rel.parts[0] == "report":
-            continue
-        digest.update(rel.as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    for path in computing_sources(root):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + _code_of(path.read_text()).encode() + b"\0")
     return digest.hexdigest()[:16]
 
 
@@ -538,10 +743,30 @@ def _unlink(*paths: Path) -> None:
             path.unlink()
 
 
-def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
-    """Rebuild `traces.h5.tmp` from the complete, intact runs of a leftover temporary file and
-    of an existing `traces.h5` of the same config and code; returns their seeds (empty:
-    nothing). A run failing its checksums is left out, to be simulated again."""
+def _set_aside(h5, group, why: str, name: str) -> bool:
+    """Copy a run group into the set-aside file as `name` with its reason; False when a run
+    of that name is kept there already."""
+    runs = h5.require_group(traces.RUNS)
+    if name in runs:
+        return False
+    group.file.copy(group, runs, name=name)  # chunks as they are: a damaged run stays as it was
+    runs[name].attrs["set_aside_because"] = why
+    return True
+
+
+def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True) -> set[int]:
+    """Rebuild `traces.h5.tmp` from the complete runs of a leftover temporary file and of an
+    existing `traces.h5` of the same config (not with `use_final` False: overwrite=true), and
+    return their seeds (empty: nothing).
+
+    A run is taken when it was computed by this code and verifies (`traces.run_problems`:
+    checksums, digest, its seed, status and metrics). Any other complete run, asked for
+    or not, is set aside in traces.set-aside.h5 (as ``seed_000007.<fingerprint>``, or
+    ``seed_000007.damaged``), never deleted: traces.h5 then holds one code version's
+    runs only, and the log says which runs went where."""
+    import h5py
+    import numpy as np
+
     final, tmp, fresh = out_dir / TRACES, out_dir / TMP, out_dir / RECOVER
     _unlink(fresh)  # a recovery that was itself interrupted; its sources are intact
     sources = []
@@ -550,41 +775,56 @@ def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
             sources.append(tmp)
         else:
             log.warning("discarding the unreadable leftover %s", tmp)
-    if final.exists():
+    if final.exists() and use_final:
         sources.append(final)
     recovered: set[int] = set()
+    aside: dict[str, list[int]] = {}  # why -> seeds
     if sources:
-        import h5py
-
         need = sum(p.stat().st_size for p in sources)
         if need > free_bytes(out_dir):
             raise DiskFull(out_dir, f"no space left to recover the {_size(need)} of complete runs "
                                     f"({_size(free_bytes(out_dir))} free); free some space and rerun to resume")
-        same_code = {"code_fingerprint": fingerprint}
         try:
-            with h5py.File(fresh, "w", libver=traces.LIBVER) as dst:
+            with h5py.File(fresh, "w", libver=traces.LIBVER) as dst, contextlib.ExitStack() as stack:
+                kept = None
                 for src in sources:
-                    damaged: dict[str, str] = {}
                     try:
-                        stale = set(traces.completed_seeds(src)) - set(traces.completed_seeds(src, same_code)) - recovered
-                        recovered |= set(traces.copy_complete_runs(src, dst, skip=recovered, match=same_code,
-                                                                   damaged=damaged))
+                        with h5py.File(src, "r") as h5:
+                            version, dt = h5.attrs.get("schema_version", 1), float(h5.attrs.get("dt", np.nan))
+                            for rid, group in (h5[traces.RUNS].items() if traces.RUNS in h5 else ()):
+                                if not group.attrs.get("complete", False):
+                                    continue  # a half-written run: it never was a result
+                                seed = int(group.attrs.get("seed", -1))
+                                code = group.attrs.get("code_fingerprint")
+                                found = traces.run_problems(group, dt, digested=version >= 2)
+                                if not found and code == fingerprint:
+                                    if seed not in recovered:
+                                        h5.copy(group, dst.require_group(traces.RUNS), name=rid)
+                                        recovered.add(seed)
+                                    continue
+                                if kept is None:
+                                    kept = stack.enter_context(h5py.File(out_dir / SET_ASIDE, "a", libver=traces.LIBVER))
+                                    for k, v in h5.attrs.items():
+                                        if k not in kept.attrs and k != "seeds":
+                                            kept.attrs[k] = v
+                                why = "; ".join(found) if found else f"computed by other code ({code})"
+                                name = f"{rid}.damaged" if found else f"{rid}.{code}"
+                                if _set_aside(kept, group, why, name):
+                                    aside.setdefault("damaged" if found else f"other code ({code})", []).append(seed)
                     except OSError as exc:
                         if _is_disk_full(exc):
                             raise
                         log.warning("could not recover runs from %s (%s)", src, exc)
-                        continue
-                    for why in damaged.values():
-                        log.warning("recomputing a damaged run: %s", why)
-                    if stale - recovered:
-                        log.warning("%d runs in %s were computed by other code (not %s); recomputing them",
-                                    len(stale - recovered), src, fingerprint)
+                dst.flush()
         except BaseException as exc:
             _unlink(fresh)  # never leave a partial copy behind (full disk, SIGTERM); the sources are untouched
             if isinstance(exc, (OSError, RuntimeError)) and _is_disk_full(exc):
                 raise DiskFull(out_dir, "no space left on device while recovering the complete runs; "
                                         "free some space and rerun to resume") from None
             raise
+        for why, seeds in aside.items():
+            log.warning("set aside %d complete runs (%s; seeds %s) in %s; the requested ones among them are "
+                        "simulated again", len(seeds), why, _seed_span(seeds), out_dir / SET_ASIDE)
         if recovered:
             log.info("resuming: %d complete runs recovered from %s", len(recovered), ", ".join(p.name for p in sources))
     if recovered:
@@ -592,6 +832,11 @@ def recover(out_dir: Path, digest: str, fingerprint: str) -> set[int]:
     else:
         _unlink(fresh, tmp)
     return recovered
+
+
+def _seed_span(seeds) -> str:
+    seeds = sorted(seeds)
+    return ", ".join(map(str, seeds[:10])) + (f", ... ({len(seeds)})" if len(seeds) > 10 else "")
 
 
 def _replace_text(path: Path, write) -> None:
@@ -673,17 +918,53 @@ class Progress:
         self.bar.close()
 
 
-def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir") -> Path:
-    """Run one job into `out_dir`: check, resume, simulate, write traces.h5 and metrics.csv.
+def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir", provenance: dict | None = None) -> Path:
+    """Run one job into `out_dir`: check, resume, simulate, write traces.h5 and metrics.csv,
+    then `provenance` (.hydra/'s files, `provenance_files`) when given.
 
     Raises ConfigError (bad input, a directory another job writes), DiskFull, or
     Interrupted (SIGTERM, Ctrl-C) after closing the traces file: its complete runs resume."""
     out_dir = Path(out_dir).absolute()
-    seeds = preflight(cfg, out_dir, key)
+    try:
+        seeds = preflight(cfg, out_dir, key)
+    except Exception as exc:  # noqa: BLE001 - every failure of a check is bad input (`as_config_error`)
+        raise as_config_error(exc) from None
+    out_dir.mkdir(parents=True, exist_ok=True)
     with writer_lock(out_dir, key), _interruptible():
+        container = OmegaConf.to_container(cfg, resolve=True)
         if not cfg.overwrite:  # again under the lock: a job that ended meanwhile may have left traces
-            check_existing(out_dir, OmegaConf.to_container(cfg, resolve=True), key)
-        return _execute_locked(cfg, out_dir, seeds)
+            check_existing(out_dir, container, key)
+        check_dir(out_dir, container, key, bool(cfg.overwrite))
+        warn_identical_runs(cfg, len(seeds))
+        final = _execute_locked(cfg, out_dir, seeds)
+        if provenance is not None:
+            write_provenance(out_dir, provenance)
+        return final
+
+
+def random_sources(cfg) -> list[str]:
+    """The keys through which a run's seed changes its result, as
+    `it2exp.experiment.draw_scenario` draws them (none: every seed gives the same run)."""
+    dist = cfg.disturbance
+    found = []
+    if any(float(v) > 0 for v in dict(cfg.plant.uncertainty).values()):
+        found.append("plant.uncertainty")
+    if cfg.plant.x0_noise_std > 0:
+        found.append("plant.x0_noise_std")
+    if str(dist.kind) != "none" and dist.amplitude > 0:
+        found.append("disturbance")
+    if dist.noise_std > 0:
+        found.append("disturbance.noise_std")
+    return found
+
+
+def warn_identical_runs(cfg, n_runs: int) -> None:
+    """Say so when the seeds of a job cannot differ (the README's seeds=8 once did this)."""
+    if n_runs > 1 and not random_sources(cfg):
+        log.warning("seeds: %d runs with no random source give %d identical runs; turn one on: "
+                    "perturbation=small (x(0), or perturbation=replicas), uncertainty=param10 (the plant's "
+                    "parameters), noise=small (measurement noise), disturbance=sinusoids or bandlimited "
+                    "(d(t), with disturbance.amplitude > 0)", n_runs, n_runs)
 
 
 def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
@@ -697,19 +978,19 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
     final, tmp = out_dir / TRACES, out_dir / TMP
     fingerprint = code_fingerprint()
 
-    if cfg.overwrite:
-        for path in (final, tmp, out_dir / RECOVER):
-            if path.exists():
-                log.info("overwrite=true: removing %s", path)
-                path.unlink()
+    if cfg.overwrite and tmp.exists() and traces.is_readable(tmp) \
+            and traces.read_traces(tmp, datasets=False)[0].get("config_hash") != digest:
+        log.info("overwrite=true: discarding %s (an unfinished job of another config)", tmp)
+        tmp.unlink()
+    # overwrite=true: the old traces.h5 stays until the new one replaces it, at the end
 
-    if (final.exists() and not tmp.exists()
+    if (not cfg.overwrite and final.exists() and not tmp.exists()
             and set(seeds) <= set(traces.completed_seeds(final, {"code_fingerprint": fingerprint}))
-            and not traces.damaged_runs(final)):
+            and not traces.problems(final)):
         log.info("all %d requested runs are already complete in %s", len(seeds), final)
         done, todo = set(seeds), []
     else:
-        done = recover(out_dir, digest, fingerprint)
+        done = recover(out_dir, digest, fingerprint, use_final=not cfg.overwrite)
         todo = [s for s in seeds if s not in done]
         meta = describe(cfg)
         # the next run must fit with room to spare: HDF5 cannot recover from a failed write
@@ -790,15 +1071,107 @@ def _version() -> str:
 compose.register_schema()
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _end_with_parent() -> None:
+    """In a worker process of a launcher (joblib's loky), have the kernel send SIGTERM when
+    the sweep process ends, however it ends (kill -9 too): the job then stops as on a
+    SIGTERM, its complete runs kept, instead of simulating on as an orphan."""
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    if parent is None or sys.platform != "linux":
+        return  # the sweep's own process (basic launcher), or a job a scheduler started
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        log.warning("could not ask to end with the sweep (prctl: %s)", os.strerror(ctypes.get_errno()))
+    if parent.pid is not None and os.getppid() != parent.pid:  # it ended before the call
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _in_a_job(exc: BaseException) -> bool:
+    """Whether `exc` was raised by a job (Hydra's run_job ran it, or a launcher sent it back)
+    rather than while Hydra composed the config."""
+    if isinstance(exc, JobFailed):
+        return True
+    tb = exc.__traceback__
+    while tb is not None:
+        code = tb.tb_frame
+        if code.f_globals.get("__name__") == "hydra.core.utils" and code.f_code.co_name in ("run_job", "return_value"):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
+    """The one-line error of a config Hydra could not compose: the option, key or file named."""
+    from hydra.errors import MissingConfigException
+    from omegaconf.errors import OmegaConfBaseException
+
+    cause = exc.__cause__ if isinstance(exc.__cause__, OmegaConfBaseException) else exc
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file and "/" in exc.missing_cfg_file:
+        group, _, name = exc.missing_cfg_file.rpartition("/")
+        options = f"; the options are {', '.join(exc.options)}" if exc.options else ""
+        return ConfigError(group, f"no option {name!r} in conf/{group}/{options}")
+    if isinstance(cause, OmegaConfBaseException):
+        return as_config_error(cause)
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    if mark is not None:  # a YAML syntax error (a tab, an unclosed bracket)
+        return ConfigError(str(mark.name), f"is not valid YAML: {_first_line(exc)} (line {mark.line + 1}, "
+                                           f"column {mark.column + 1})")
+    groups = {p.name for p in Path(conf_dir()).iterdir() if p.is_dir()}
+    for arg in argv:
+        key, sep, value = arg.lstrip("+~").partition("=")
+        if sep and key in groups and value in ("null", "None", ""):
+            return ConfigError(key, f"must name an option of conf/{key}/, got {value or 'nothing'!r}")
+    return ConfigError("overrides", _one_line(str(exc)))
+
+
+def _run_and_report(original, func):
+    """Hydra's run_and_report, but a config that cannot be composed (an unknown option, a
+    wrong type, an unresolvable interpolation, YAML with a tab, `sim=null`) is one line
+    and exit code 2, as our own checks are; a job's failure keeps Hydra's report."""
+    try:
+        return func()
+    except Exception as exc:  # noqa: BLE001 - classified below
+        if _in_a_job(exc) or os.environ.get("HYDRA_FULL_ERROR") == "1":
+            return original(functools.partial(_reraise, exc))
+        report_error(composition_error(exc, sys.argv[1:]))
+        sys.exit(EXIT_CONFIG_ERROR)
+
+
+def _reraise(exc: BaseException):
+    raise exc
+
+
+def main() -> None:
+    """`it2exp-run [overrides]`: see `it2exp-run --help` (its exit codes too)."""
+    import hydra._internal.utils as hydra_utils
+
+    original = hydra_utils.run_and_report
+    hydra_utils.run_and_report = functools.partial(_run_and_report, original)
+    try:
+        _task()
+    except KeyboardInterrupt as exc:  # SIGTERM or Ctrl-C of a sweep (a job prints its own line)
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"interrupted ({signal.Signals(signum).name}): each job's complete runs are kept in its "
+              f"{TMP}; rerun the same command to resume", file=sys.stderr, flush=True)
+        sys.exit(128 + signum)
+    finally:
+        hydra_utils.run_and_report = original
+
+
 @hydra.main(version_base="1.3", config_path=conf_dir(), config_name="config")
-def main(cfg: DictConfig) -> None:
-    """`it2exp-run [overrides]`: see `it2exp-run --help`."""
+def _task(cfg: DictConfig) -> None:
+    """One job: `execute` into Hydra's output directory, each outcome one line and its exit code."""
+    _end_with_parent()
     hc = HydraConfig.get()
     single = hc.mode == RunMode.RUN
     key = "hydra.run.dir" if single else "hydra.sweep.dir"
     out_dir = Path(hc.runtime.output_dir).absolute()
     try:
-        execute(cfg, out_dir, key)
+        execute(cfg, out_dir, key, provenance_files(cfg, hc))
     except ConfigError as exc:
         if single:
             report_error(exc)

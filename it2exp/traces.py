@@ -11,7 +11,8 @@ Layout (a contract, docs/design.md "The traces.h5 contract")::
                             lists of str (from it2exp.experiment.describe)
         dt, horizon         float
         seeds               int array: the seeds of the complete runs in the file
-        code_fingerprint    hash of the package sources of the last writer (it2exp.runner)
+        code_fingerprint    hash of the sources that compute the numbers, of the last writer
+                            (it2exp.runner.code_fingerprint); every run in the file has it
         created_by          "it2exp-run <version>"
     /runs/<run_id>          one group per run, run_id = run_id(seed) = "seed_000007"
         datasets            t (T,), y (T,m), y_ref (T,m), u (T,m) commanded,
@@ -21,13 +22,21 @@ Layout (a contract, docs/design.md "The traces.h5 contract")::
         attributes          seed (int), status ("ok" | "diverged"), diverged_time (float,
                             nan when ok), one attribute per metric (IAE (m,), IAU (m,), ...),
                             metric_names (list of str), code_fingerprint (str, the sources
-                            that computed it), and complete=True, written last: a group
-                            without it is a half-written run and is ignored.
+                            that computed it), run_digest (sha256 of the seed, status,
+                            diverged_time, metrics and datasets: `run_digest`), and
+                            complete=True, written last: a group without it is a
+                            half-written run and is ignored.
 
 Functions: `write_meta`, `write_run` (used by the runner, the one writer), `read_traces`,
 `completed_seeds`, `metrics_frame` (used by the runner and the report), `copy_complete_runs`
 (used by the runner to recover a leftover file), `damaged_runs`, `config_hash`, `run_id`.
 A dataset whose bytes changed on disk raises `CorruptRun` naming the file, run and dataset.
+
+`verify(path)` (the runner's resume and the report call it) checks a file against itself:
+the config attribute against config_hash, every complete run's seed, status, digest and
+metrics (recomputed from its traces where they were recorded at every step) and the root
+`seeds` against the runs; it raises `TracesInvalid` listing what does not hold.
+`problems(path)` returns that list, `run_problems(group, dt)` one run's part of it.
 """
 from __future__ import annotations
 
@@ -39,7 +48,8 @@ from typing import Iterable, Mapping
 import h5py
 import numpy as np
 
-SCHEMA_VERSION = 1
+# 2: every run carries a run_digest (files of version 1 are verified without it).
+SCHEMA_VERSION = 2
 RUNS = "runs"
 # The file format the writer opens with: HDF5 1.8's. 1.10's would keep a checksummed
 # dataset (chunked, one chunk) 4 % smaller, but its superblock marks the file open for
@@ -51,12 +61,22 @@ _ONE_CHUNK_MAX = 2**30  # HDF5 chunks are limited to 4 GiB; larger traces get h5
 # with more seeds, other parallelism or another study name resumes in the same directory.
 HASH_IGNORED_KEYS = ("seeds", "n_jobs", "batch_size", "overwrite", "name")
 # Run-group attributes that are not metrics.
-RESERVED_ATTRS = ("seed", "status", "diverged_time", "complete", "metric_names", "code_fingerprint")
+RESERVED_ATTRS = ("seed", "status", "diverged_time", "complete", "metric_names", "code_fingerprint", "run_digest")
+STATUSES = ("ok", "diverged")
 META_LIST_KEYS = ("output_names", "output_units", "input_names", "input_units", "state_names", "state_units")
 
 
 class CorruptRun(OSError):
     """A run's dataset fails its checksum (or cannot be decoded): the file was damaged."""
+
+
+class TracesInvalid(ValueError):
+    """A traces file that does not agree with itself (`verify`); `problems` lists why."""
+
+    def __init__(self, path, problems: list[str]):
+        shown = "; ".join(problems[:3]) + (f"; ... ({len(problems)} problems)" if len(problems) > 3 else "")
+        super().__init__(f"{path}: {shown}")
+        self.path, self.problems = str(path), list(problems)
 
 
 def run_id(seed: int) -> str:
@@ -130,6 +150,8 @@ def write_run(h5: h5py.File, result: Mapping, attrs: Mapping | None = None) -> s
     same id (a half-written run of an interrupted writer) is replaced. Returns the run id.
     """
     rid = run_id(result["seed"])
+    digest = run_digest(result["seed"], result["status"], result.get("diverged_time", np.nan),
+                        result.get("metrics", {}), result["datasets"])
     runs = h5.require_group(RUNS)
     if rid in runs:
         del runs[rid]
@@ -153,9 +175,120 @@ def write_run(h5: h5py.File, result: Mapping, attrs: Mapping | None = None) -> s
     group.attrs.create("metric_names", names, dtype=h5py.string_dtype())
     for name, value in dict(attrs or {}).items():
         group.attrs[name] = value
+    group.attrs["run_digest"] = digest
     group.attrs["complete"] = True
     h5.flush()
     return rid
+
+
+def run_digest(seed, status, diverged_time, metrics: Mapping, datasets: Mapping) -> str:
+    """sha256 (hex) of what a run says: its seed, status, diverged_time, metrics and datasets
+    (names, dtypes, shapes and bytes). HDF5's fletcher32 checksum catches damaged bytes but
+    not an edit made through h5py, which rewrites the checksum; this digest catches both."""
+    h = hashlib.sha256(json.dumps([int(seed), str(status), repr(float(diverged_time))]).encode())
+    for kind, arrays in (("metric", metrics), ("dataset", datasets)):
+        for name in sorted(arrays):
+            a = np.ascontiguousarray(arrays[name], dtype=float if kind == "metric" else None)
+            h.update(f"\0{kind}\0{name}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+    return h.hexdigest()
+
+
+def _recomputed_metrics(datasets: Mapping, diverged: bool) -> dict[str, np.ndarray]:
+    """The metrics of `it2exp.metrics.tracking_metrics` from a run's stored traces (all nan
+    for a diverged run, as the runner stores them)."""
+    from .metrics import tracking_metrics
+
+    values = tracking_metrics(datasets["t"], datasets["y"], datasets["y_ref"], datasets["u"])
+    return {k: np.full_like(v, np.nan) if diverged else v for k, v in values.items()}
+
+
+def run_problems(group: h5py.Group, dt: float | None = None, digested: bool = True) -> list[str]:
+    """Why a complete run group cannot be believed ([] when it can): its name, seed and
+    status disagree, a dataset fails its checksum, its run_digest does not match (with
+    `digested`: files of SCHEMA_VERSION >= 2), or a metric differs from the one recomputed
+    from its traces (when they were recorded at every step of `dt`: a metric of a coarser
+    record is integrated by the loop, and only the digest vouches for it)."""
+    rid = group.name.rsplit("/", 1)[-1]
+    attrs = {k: _attr(v) for k, v in group.attrs.items()}
+    try:
+        seed, status, diverged_time = int(attrs["seed"]), str(attrs["status"]), float(attrs["diverged_time"])
+        names = attrs.get("metric_names", [])
+        names = [names] if isinstance(names, str) else list(names)
+        metrics = {name: np.asarray(attrs[name], dtype=float) for name in names}
+    except (KeyError, TypeError, ValueError) as exc:
+        return [f"run {rid}: a missing or malformed attribute ({type(exc).__name__}: {exc})"]
+    found = []
+    if rid != run_id(seed):
+        found.append(f"run {rid}: its seed attribute is {seed}")
+    if status not in STATUSES:
+        found.append(f"run {rid}: status {status!r} is not one of {', '.join(STATUSES)}")
+    elif (status == "ok") != bool(np.isnan(diverged_time)):
+        found.append(f"run {rid}: status {status!r} with diverged_time {diverged_time}")
+    try:
+        datasets = {name: _read_dataset(group, name) for name in group}
+    except CorruptRun as exc:
+        return found + [str(exc)]
+    if digested and attrs.get("run_digest") != run_digest(seed, status, diverged_time, metrics, datasets):
+        found.append(f"run {rid}: its attributes or datasets were changed after it was written "
+                     "(run_digest does not match)")
+    t = datasets.get("t")
+    fine = dt is not None and t is not None and t.size > 1 and np.allclose(np.diff(t), dt, rtol=1e-9, atol=0)
+    if fine and {"y", "y_ref", "u"} <= set(datasets):
+        for name, value in _recomputed_metrics(datasets, status == "diverged").items():
+            if name in metrics and not np.allclose(metrics[name], value, rtol=1e-12, atol=0, equal_nan=True):
+                found.append(f"run {rid}: {name} is {metrics[name].tolist()}, its traces give {value.tolist()}")
+    return found
+
+
+def problems(path) -> list[str]:
+    """What in the traces file `path` does not agree with itself ([] for a sound file): the
+    config attribute against config_hash, the schema version, each complete run
+    (`run_problems`), each run's code_fingerprint against the root one, and the root
+    `seeds` against the complete runs (a deleted run group, a run never listed)."""
+    from omegaconf import OmegaConf
+
+    found = []
+    with h5py.File(path, "r") as h5:
+        meta = read_meta(h5)
+        version = meta.get("schema_version")
+        if version not in range(1, SCHEMA_VERSION + 1):
+            return [f"schema_version {version!r} is not one this code reads (1..{SCHEMA_VERSION})"]
+        try:
+            config = OmegaConf.to_container(OmegaConf.create(meta["config"]), resolve=True)
+            if not isinstance(config, dict) or config_hash(config) != meta.get("config_hash"):
+                found.append("the config attribute does not match config_hash (edited after the run)")
+        except Exception as exc:  # a missing, unparsable or unresolvable config attribute
+            found.append(f"the config attribute is not a readable config ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())[:120]})")
+        runs = [g for g in (h5[RUNS].values() if RUNS in h5 else ()) if _is_complete(g)]
+        dt = meta.get("dt")
+        for group in runs:
+            found += run_problems(group, None if dt is None else float(dt), digested=version >= 2)
+            fingerprint = _attr(group.attrs.get("code_fingerprint"))
+            if fingerprint != meta.get("code_fingerprint"):
+                found.append(f"run {group.name.rsplit('/', 1)[-1]}: computed by code {fingerprint}, "
+                             f"the file by {meta.get('code_fingerprint')}")
+        listed = sorted(int(s) for s in np.atleast_1d(meta.get("seeds", [])))
+        present = sorted(int(g.attrs["seed"]) for g in runs if "seed" in g.attrs)
+        if listed != present:
+            missing, extra = sorted(set(listed) - set(present)), sorted(set(present) - set(listed))
+            if missing:
+                found.append(f"the root seeds list {_seeds_text(missing)} with no complete run (deleted?)")
+            if extra:
+                found.append(f"runs of seeds {_seeds_text(extra)} are not in the root seeds")
+    return found
+
+
+def _seeds_text(seeds: list[int], limit: int = 8) -> str:
+    return ", ".join(map(str, seeds[:limit])) + (f", ... ({len(seeds)})" if len(seeds) > limit else "")
+
+
+def verify(path) -> None:
+    """Raise `TracesInvalid` naming what in the traces file `path` does not hold (`problems`);
+    the file's metrics, statuses and seeds can be believed when it returns."""
+    found = problems(path)
+    if found:
+        raise TracesInvalid(path, found)
 
 
 def _is_complete(group, match: Mapping | None = None) -> bool:
@@ -314,5 +447,5 @@ def is_readable(path) -> bool:
 __all__ = [
     "SCHEMA_VERSION", "HASH_IGNORED_KEYS", "run_id", "config_hash", "write_meta", "write_run",
     "read_meta", "read_traces", "completed_seeds", "copy_complete_runs", "metrics_frame", "is_readable",
-    "damaged_runs", "CorruptRun",
+    "damaged_runs", "CorruptRun", "TracesInvalid", "run_digest", "run_problems", "problems", "verify",
 ]

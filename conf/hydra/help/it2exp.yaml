@@ -13,11 +13,19 @@ header: |
     it2exp-run --cfg job experiment=case2       (print the composed config)
 footer: |
   Keys that do not change results: seeds, n_jobs, batch_size, overwrite, name.
-  Rerunning a command into the same directory resumes (completed runs are kept);
-  a traces.h5 from a different config is refused unless overwrite=true. One job writes
-  a directory at a time; after kill -9, SIGTERM, Ctrl-C or a full disk the same command
-  resumes. Exit codes: 0 done, 2 bad input (one line: error: <key>: <constraint>),
-  1 a full disk or a failed multirun job, 128+signal when interrupted.
+  Rerunning a command into the same directory resumes (completed runs are kept; runs of
+  other code or damaged are set aside in traces.set-aside.h5); a traces.h5 from a different
+  config, or files it2exp-run did not write, are refused (overwrite=true replaces the
+  traces, once the new ones are complete). One job writes a directory at a time; after
+  kill -9, SIGTERM, Ctrl-C or a full disk the same command resumes.
+
+  Exit codes:
+    0      done
+    1      a fault in a job: a full disk, a failed multirun job, an unexpected error
+    2      bad input, before any work and leaving nothing on disk: a config that does
+           not compose or fails a check, or a refused directory (one line:
+           error: <key>: <constraint>)
+    128+N  interrupted by signal N (130 Ctrl-C, 143 SIGTERM): complete runs kept
   Use --hydra-help for Hydra's own flags (launchers: hydra/launcher=joblib,
   submitit_local, submitit_slurm).
 template: |
