@@ -369,10 +369,13 @@ def _check_start_inside_bound(cfg) -> None:
     bound = cfg.sim.divergence_bound
     for key in ("plant.x0", "plant.xhat0", "plant.theta0.f", "plant.theta0.g"):
         try:
-            largest = max((abs(float(v)) for v in _leaves(_get(cfg, key))), default=0.0)
+            values = [abs(float(v)) for v in _leaves(_get(cfg, key))]
         except (TypeError, ValueError):
             continue  # not numbers: it2exp.experiment names the key and the shape
-        if not largest < bound:
+        if not all(map(math.isfinite, values)):
+            continue  # it2exp.experiment refuses them as not finite
+        largest = max(values, default=0.0)
+        if largest >= bound:
             raise ConfigError(key, f"must lie inside sim.divergence_bound={bound} (a state that starts "
                               f"beyond it diverges at t = dt), got max |{key.rsplit('.', 1)[-1]}| = {largest}")
 

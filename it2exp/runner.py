@@ -513,6 +513,9 @@ class Preflight(Callback):
             sweep_dir.mkdir(parents=True, exist_ok=True)
             self._held = contextlib.ExitStack()
             self._held.enter_context(_sweep_held(sweep_dir))
+        # the resource tracker of multiprocessing (which joblib starts, with this process's -W
+        # options) would add a "leaked semaphore" warning to the one line of a SIGTERM
+        sys.warnoptions.append("ignore:resource_tracker:UserWarning")
         if threading.current_thread() is threading.main_thread():
             # SIGTERM unwinds the sweep like Ctrl-C (`main` prints its one line); the
             # launcher's workers end with this process (`_end_with_parent`)
@@ -1090,6 +1093,14 @@ def _end_with_parent() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
 
 
+def _orphaned() -> bool:
+    """A launcher's worker whose sweep process has ended."""
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    return parent is not None and parent.pid is not None and os.getppid() != parent.pid
+
+
 def _in_a_job(exc: BaseException) -> bool:
     """Whether `exc` was raised by a job (Hydra's run_job ran it, or a launcher sent it back)
     rather than while Hydra composed the config."""
@@ -1190,8 +1201,10 @@ def _task(cfg: DictConfig) -> None:
         where = f"the complete runs are kept in {kept}; rerun the same command to resume" if kept.exists() else \
             "no run was kept"
         line = f"interrupted ({signal.Signals(signum).name}): {where}"
-        if any(t.is_alive() and t.name.startswith(SIM_THREADS) for t in threading.enumerate()):
-            _fatal(line, 128 + signum)  # the interpreter's exit would wait for the threads still simulating
+        if _orphaned() or any(t.is_alive() and t.name.startswith(SIM_THREADS) for t in threading.enumerate()):
+            # the interpreter's exit would wait for the threads still simulating; an orphaned
+            # worker would wait for its dead sweep to take the job's result
+            _fatal(line, 128 + signum)
         print(line, file=sys.stderr, flush=True)
         sys.exit(128 + signum)
 

@@ -148,9 +148,12 @@ def test_unreadable_traces_file_is_refused(outcomes):
     assert (case / "run" / "traces.h5").read_bytes() == b"not an HDF5 file"
 
 
-def test_multirun_job_config_error_fails_the_sweep(outcomes):
+def test_multirun_job_config_error_refuses_the_sweep(outcomes):
+    """`-m approximator.sigma=0,1`: job #0 is bad, so no job runs (each job is checked
+    before Hydra writes anything): exit 2, one line naming the job, no sweep directory."""
     case, proc = outcomes[0]["multirun_job"]
-    assert proc.returncode != 0
-    assert "error: approximator.sigma: must be finite and > 0" in proc.stderr
-    assert not (case / "sw" / "0" / "traces.h5").exists()
-    assert (case / "sw" / "1" / "traces.h5").exists()  # the valid job still ran
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "error: approximator.sigma: must be finite and > 0, got 0.0 "
+        f"(job #0 [approximator.sigma=0 {' '.join(TINY)}])"]
+    assert not (case / "sw").exists()

@@ -2,11 +2,19 @@
 with the config of its own overrides."""
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
 import pytest
 import yaml
 from omegaconf import OmegaConf
 
 from it2exp import traces
+
+from conftest import CLI
 
 SWEEP = ["approximator=type1,it2", "sim.horizon=0.5", "seeds=2", "n_jobs=1"]
 
@@ -63,3 +71,67 @@ def test_basic_launcher_with_fixed_cell_dirs(cli, tmp_path):
     again = cli(*args)
     assert again.returncode == 0, again.stderr
     assert again.stdout.count("already complete") == 2
+
+
+def _descendants(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        for child in (task / "children").read_text().split():
+            found += [int(child), *_descendants(int(child))]
+    return found
+
+
+def _wait(condition, bound: float = 600.0) -> None:
+    """Until `condition()` holds; `bound` only ends a test whose event never comes (the
+    assertion after it fails), it is not a duration the test expects."""
+    deadline = time.monotonic() + bound
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "TERM"])
+def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
+    """`it2exp-run -m hydra/launcher=joblib hydra.launcher.n_jobs=2 approximator=it2,type1
+    sim.horizon=2000 ...`, then kill -9 (or TERM) of the sweep process once both jobs
+    simulate: every process it started (the loky workers, joblib's resource trackers) ends,
+    none keeps simulating as an orphan of PID 1. TERM: exit 143 and the one line; kill -9:
+    each worker's own line (it is sent SIGTERM when its parent dies, PR_SET_PDEATHSIG).
+    On disk: each job's traces.h5.tmp, for the same command to resume."""
+    sweep = tmp_path / "sw"
+    args = ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "approximator=it2,type1",
+            "sim.horizon=2000", "sim.record_every=100", "seeds=4", "batch_size=1", "n_jobs=1",
+            f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen([str(CLI), *args], env=cli_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        logs = [sweep / "0" / "it2exp-run.log", sweep / "1" / "it2exp-run.log"]
+        _wait(lambda: all(p.exists() and "simulating" in p.read_text() for p in logs)  # both jobs in their loop
+              or proc.poll() is not None)
+        assert proc.poll() is None, proc.stderr.read()
+        workers = _descendants(proc.pid)
+        assert workers, "the joblib launcher started no process"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    _wait(lambda: not any(_alive(pid) for pid in workers))  # the kernel's signal, then each job's unwinding
+    assert [pid for pid in workers if _alive(pid)] == []
+    lines = err.strip().splitlines()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143
+        assert lines == ["interrupted (SIGTERM): each job's complete runs are kept in its traces.h5.tmp; "
+                         "rerun the same command to resume"]
+    else:
+        assert proc.returncode == -signal.SIGKILL
+        assert lines and all(line.startswith("interrupted (SIGTERM): the complete runs are kept in ")
+                             or line.startswith("interrupted (SIGTERM): no run was kept") for line in lines), err
+    assert not list(sweep.rglob("traces.h5"))  # no job finished: they ended with the sweep

@@ -88,13 +88,16 @@ def test_memory_and_disk_refusals_give_the_figures_and_the_knob(outcomes):
     assert "1000000000 runs need" in disk and "free" in disk and "lower seeds" in disk
 
 
-def test_a_multirun_job_error_has_no_traceback(tmp_path):
-    proc = run_cli("-m", *FAST, "approximator.sigma=0,1", f"hydra.sweep.dir={tmp_path / 'sw'}")
-    assert proc.returncode != 0
-    assert "error: approximator.sigma: must be finite and > 0" in proc.stderr
-    assert "Traceback" not in proc.stderr, proc.stderr
-    assert not (tmp_path / "sw" / "0" / "traces.h5").exists()
-    assert (tmp_path / "sw" / "1" / "traces.h5").exists()  # the valid job still ran
+def test_a_multirun_job_error_refuses_the_sweep_before_any_job(tmp_path):
+    """`it2exp-run -m ... 'reference.omega=[1,1],[1e308,1]'`: job #1's reference overflows
+    while its config is checked (not a ConfigError: Hydra used to print it as a warning of
+    the callback and run the jobs). Exit 2, one line naming the job, no sweep directory."""
+    proc = run_cli("-m", *FAST, "reference.omega=[1,1],[1e308,1]", f"hydra.sweep.dir={tmp_path / 'sw'}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: config: checking the config failed (OverflowError: "), line
+    assert line.endswith(f"(job #1 [{' '.join(FAST)} reference.omega=[1e308,1]])"), line
+    assert not (tmp_path / "sw").exists()
 
 
 def test_two_sweep_jobs_in_one_directory_are_refused_before_either_starts(tmp_path):
