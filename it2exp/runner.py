@@ -84,6 +84,7 @@ EXIT_CONFIG_ERROR = 2  # bad input or a refused directory, before any work (one 
 # A steady progress line when stderr is not a terminal (CI, SLURM), in seconds.
 PROGRESS_INTERVAL = 15.0
 SIM_THREADS = "it2exp-sim"  # the name prefix of the threads that run the engine
+FLUSH_HOOK = "IT2EXP_FLUSH_FIFO"  # tests: a FIFO told of every flushed batch (`_tell_flushed`)
 
 
 def conf_dir() -> str:
@@ -1011,6 +1012,7 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
                     log.info("simulating %d runs in %d batches on %s into %s", len(todo), len(work),
                              f"{workers} threads" if workers > 1 else "this process", out_dir)
                 progress = Progress(len(todo), str(cfg.name))
+                flush_hook = os.environ.get(FLUSH_HOOK)
                 try:
                     with contextlib.closing(simulate_batches(cfg, work, int(cfg.n_jobs), progress.advance)) as results_of:
                         for batch, results in results_of:
@@ -1019,6 +1021,8 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
                                 traces.write_run(h5, result, {"code_fingerprint": fingerprint})
                                 written += 1
                             log.info("flushed %d/%d runs (seeds %s)", written, len(todo), _span(batch))
+                            if flush_hook:
+                                _tell_flushed(flush_hook, written, len(todo))
                 finally:
                     progress.close()
                 all_seeds = sorted(int(g.attrs["seed"]) for g in h5[traces.RUNS].values()
@@ -1049,6 +1053,15 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
     log.info("%s: %d runs (%d diverged; %d simulated now, %d resumed); %s",
              final, len(frame), diverged, len(todo), len(set(seeds) & done), out_dir / METRICS)
     return final
+
+
+def _tell_flushed(fifo: str, written: int, total: int) -> None:
+    """The test hook (FLUSH_HOOK): write "<written> <total>" into the named FIFO after each
+    flushed batch. Opening a FIFO blocks until a reader opens it, so a test that reads one
+    line and stops reading holds the job right after that flush, mid-run, for a kill or a
+    signal, whatever the machine's load."""
+    with open(fifo, "w") as f:
+        f.write(f"{written} {total}\n")
 
 
 def _fatal(line: str, code: int = EXIT_FAULT) -> None:

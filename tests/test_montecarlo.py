@@ -162,13 +162,44 @@ def test_report_refuses_one_cell_with_two_configs(synthetic, tmp_path):
         mc.load([tmp_path])
 
 
-def test_measure_logs_wall_time_and_memory(tmp_path):
+# Two processes of 30 MiB each (a child holding 30 MiB and its own child holding 30 MiB),
+# both waiting for the file named by argv[1] before they exit.
+TWO_HOLDERS = """
+import os, subprocess, sys, time
+held = bytearray(30 * 2**20)
+if len(sys.argv) < 3:
+    child = subprocess.Popen([sys.executable, "-c", __doc__, sys.argv[1], "child"])
+while not os.path.exists(sys.argv[1]):
+    time.sleep(0.01)
+if len(sys.argv) < 3:
+    child.wait()
+"""
+
+
+def test_measure_logs_wall_time_and_memory(tmp_path, monkeypatch):
+    """`benchmarks/measure.py --log res.json -- python -c TWO_HOLDERS release`: the sampler
+    sums the tree, 60 MiB over two processes of 30 MiB. The processes hold their memory
+    until the sampler has seen both (the test releases them from the sampler itself, so
+    the release file exists only if a sample summed them), whatever the load. (getrusage's
+    maximum, the other figure of the record, covers every child this test process ever
+    had, so it cannot tell the tree from one process here.)"""
+    release = tmp_path / "release"
+    sample = measure._tree_rss
+
+    def sample_then_release(proc):
+        rss = sample(proc)
+        if rss >= 60 * 2**20:
+            release.touch()
+        return rss
+
+    monkeypatch.setattr(measure, "_tree_rss", sample_then_release)
     log = tmp_path / "res.json"
-    rc = measure.main(["--log", str(log), "--interval", "0.05", "--",
-                       "python3", "-c", "import time; x = bytearray(50 * 2**20); time.sleep(0.5)"])
-    assert rc == 0
+    script = f"__doc__ = {TWO_HOLDERS!r}\n" + TWO_HOLDERS
+    rc = measure.main(["--log", str(log), "--interval", "0.05", "--", sys.executable, "-c", script, str(release)])
+    assert rc == 0 and release.exists()
     rec = yaml.safe_load(log.read_text())[-1]
-    assert rec["wall_s"] >= 0.5 and rec["peak_rss_tree_mib"] >= 50 and rec["returncode"] == 0
+    assert rec["returncode"] == 0 and rec["wall_s"] > 0
+    assert rec["peak_rss_tree_mib"] >= 60 and rec["max_rss_single_mib"] >= 30
 
 
 # --------------------------------------------------------------------------- make / launchers

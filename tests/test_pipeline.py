@@ -7,7 +7,6 @@ import re
 import shutil
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import h5py
@@ -20,6 +19,7 @@ from it2exp import runner, traces
 from it2exp.experiment import check
 
 from conftest import CLI, CONF, TINY
+from flush_hook import FlushHook
 
 GROUPS = sorted(p.name for p in CONF.iterdir() if p.is_dir() and p.name != "hydra")
 OPTIONS = [(g, f.stem) for g in GROUPS for f in sorted((CONF / g).glob("*.yaml"))]
@@ -172,36 +172,33 @@ def test_overwrite_replaces_a_different_config(cli, small_run, tmp_path):
 
 @pytest.mark.slow
 def test_resume_after_kill_9(cli, cli_env, tmp_path):
-    # 6 batches of one run over 2 workers: the first flush comes a few batches before the end.
-    # Full 20 s runs (tens of ms each, alone): at 2 s the last five flushed within the 20 ms
-    # the log poll takes, and the kill came after every run was written.
-    args = ["experiment=case3", "seeds=6", "sim.horizon=20.0", "batch_size=1", "n_jobs=2"]
+    """kill -9 of `it2exp-run experiment=case3 seeds=6 batch_size=1 n_jobs=2` held right
+    after its second flushed batch (the runner's FIFO hook, tests/flush_hook.py: the kill
+    lands mid-run at any load): traces.h5.tmp holds those 2 runs, no traces.h5; the same
+    command resumes them and the 6 runs equal, bit for bit, an uninterrupted job's."""
+    args = ["experiment=case3", "seeds=6", "sim.horizon=2.0", "batch_size=1", "n_jobs=2"]
     ref = tmp_path / "ref"  # uninterrupted, in two batches of 3 (a run does not depend on its batch)
     proc = cli(*args, "batch_size=3", f"hydra.run.dir={ref}")
     assert proc.returncode == 0, proc.stderr
 
     out = tmp_path / "killed"
-    log = out / "it2exp-run.log"
-    victim = subprocess.Popen([str(CLI), *args, f"hydra.run.dir={out}"], env=cli_env, start_new_session=True,
+    hook = FlushHook(tmp_path, cli_env)
+    victim = subprocess.Popen([str(CLI), *args, f"hydra.run.dir={out}"], env=hook.env, start_new_session=True,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and victim.poll() is None:
-            if log.exists() and "flushed" in log.read_text():
-                break
-            time.sleep(0.02)
-        assert victim.poll() is None, "the run finished before it could be killed; make it longer"
-        os.killpg(victim.pid, signal.SIGKILL)  # the runner and its worker processes
-        victim.wait(timeout=30)
+        assert hook.wait(2, victim) == (2, 6)
+        os.killpg(victim.pid, signal.SIGKILL)
+        victim.wait(timeout=600)
     finally:
         if victim.poll() is None:
             os.killpg(victim.pid, signal.SIGKILL)
     assert victim.returncode == -signal.SIGKILL
     assert not (out / "traces.h5").exists() and (out / "traces.h5.tmp").exists()
+    kept = traces.completed_seeds(out / "traces.h5.tmp")
+    assert len(kept) == 2 and set(kept) <= set(range(6))  # the two batches flushed first (threads: any two)
 
     proc = cli(*args, f"hydra.run.dir={out}")
     assert proc.returncode == 0, proc.stderr
-    resumed = int(re.search(r"(\d+) resumed", proc.stdout).group(1))
-    assert 1 <= resumed < 6
+    assert "(0 diverged; 4 simulated now, 2 resumed)" in proc.stdout
     assert sorted(p.name for p in out.iterdir() if "traces" in p.name) == ["traces.h5"]  # no leftovers
     _assert_identical(_datasets(ref / "traces.h5"), _datasets(out / "traces.h5"))

@@ -18,6 +18,8 @@ import numpy as np
 import pytest
 
 from conftest import CLI, run_cli
+from flush_hook import FlushHook
+from it2exp.traces import completed_seeds as traces_completed
 
 # A run of 300 s of the default loop takes about a second alone; one of 2,000 s several:
 # long enough to interrupt a job between two flushed runs. Every 100th step is recorded,
@@ -143,20 +145,26 @@ def test_kill_9_leaves_no_worker_behind(tmp_path, cli_env, reference):
 
 
 def test_sigterm_ends_the_job_in_one_line_and_it_resumes_bit_exact(tmp_path, cli_env, reference):
-    """On two worker threads; the job ends without waiting for the batches in flight."""
+    """SIGTERM of a job on two worker threads, held by the runner's FIFO hook right after
+    its second flushed batch (tests/flush_hook.py) while the threads simulate the next
+    ones: exit 143, the one line, exactly the 2 flushed runs in traces.h5.tmp, no
+    traces.h5; the same command resumes them bit-exact. (communicate's bound only catches
+    a job that hangs.)"""
     out = tmp_path / "run"
-    job = _start(cli_env, *JOB, "n_jobs=2", f"hydra.run.dir={out}")
-    assert "on 2 threads" in "".join(_wait_for(job, "flushed 2/6"))
+    hook = FlushHook(tmp_path, cli_env)
+    job = _start(hook.env, *JOB, "n_jobs=2", f"hydra.run.dir={out}")
+    assert hook.wait(2, job) == (2, 6)
     workers = _children(job.pid)
     job.send_signal(signal.SIGTERM)
-    _, err = job.communicate(timeout=20)  # a batch takes ~1 s: the job does not wait for one
+    out_log, err = job.communicate(timeout=600)  # a bound for a hung job, not an expected duration
+    assert "on 2 threads" in out_log
     assert job.returncode == 128 + signal.SIGTERM
     assert err.strip() == (f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; "
                            "rerun the same command to resume")
     assert _wait_dead(workers) == []
-    assert (out / "traces.h5.tmp").is_file() and not (out / "traces.h5").exists()
+    assert len(traces_completed(out / "traces.h5.tmp")) == 2 and not (out / "traces.h5").exists()
     assert _leftovers(out) == []
-    _assert_resumes(out, reference, "complete runs recovered", n_jobs=2)
+    _assert_resumes(out, reference, "resuming: 2 complete runs recovered", n_jobs=2)
 
 
 def test_ctrl_c_to_the_process_group_is_one_line(tmp_path, cli_env, reference):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import subprocess
-import time
+import threading
 
 import pytest
 
@@ -83,12 +83,30 @@ def test_the_disk_estimate_bounds_a_real_traces_file(run_dir):
     assert memory >= 2 * 101 * 20 * 8
 
 
-def test_progress_is_logged_at_a_steady_interval_off_a_terminal(caplog):
-    caplog.set_level(logging.INFO, logger="it2exp.runner")
-    progress = runner.Progress(total=8, desc="test", interval=0.05)
-    progress.advance(2)
-    time.sleep(0.3)
-    progress.close()
-    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("progress:")]
+def test_progress_is_logged_at_a_steady_interval_off_a_terminal():
+    """Off a terminal, Progress logs a line from its timer thread at every interval while
+    no run finishes: the test waits for the second such line (a logging handler's event,
+    whatever the machine's load), then checks both say 2/8 runs and an ETA."""
+    lines, two = [], threading.Event()
+
+    class Collect(logging.Handler):
+        def emit(self, record):
+            if record.getMessage().startswith("progress:"):
+                lines.append(record.getMessage())
+                if len(lines) >= 2:
+                    two.set()
+
+    logger = logging.getLogger("it2exp.runner")
+    handler, level = Collect(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        progress = runner.Progress(total=8, desc="test", interval=0.05)
+        progress.advance(2)
+        assert two.wait(600), "fewer than two progress lines"  # a bound for a dead timer, not a duration
+        progress.close()
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
     assert len(lines) >= 2  # several beats while nothing finished
     assert all(line.startswith("progress: 2/8 runs, ") and "ETA" in line for line in lines)
