@@ -56,13 +56,14 @@ def _get(node, key, default=None):
     return default if value is None else value
 
 
-def _matrix(key: str, value, shape) -> np.ndarray:
+def _matrix(key: str, value, shape, meaning: str = "n states x m outputs") -> np.ndarray:
+    # (issue 27.15, the runner's helper) `meaning` names the dimensions: not every matrix is a gain
     try:
         M = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigError(key, f"must be a numeric matrix of shape {shape}") from None
     if M.shape != shape:
-        raise ConfigError(key, f"must have shape {shape} (n states x m outputs), got {M.shape}")
+        raise ConfigError(key, f"must have shape {shape} ({meaning}), got {M.shape}")
     if not np.all(np.isfinite(M)):
         raise ConfigError(key, "must be finite")
     return M
@@ -133,7 +134,8 @@ def _initial_consequents(cfg, plant, M: int) -> np.ndarray:
     theta = cfg.plant.theta0
     if cfg.controller.nominal == Nominal.exact:  # the fuzzy systems approximate ΔF = ΔG = 0
         return np.zeros((m + m * m, M))
-    f = np.ones((m, M)) if _get(theta, "f") is None else _matrix("plant.theta0.f", _get(theta, "f"), (m, M))
+    f = np.ones((m, M)) if _get(theta, "f") is None else _matrix("plant.theta0.f", _get(theta, "f"), (m, M),
+                                                                     "m outputs x M rules")
     if _get(theta, "g") is None:
         g = np.broadcast_to(np.eye(m)[:, :, None], (m, m, M))
     else:
@@ -178,7 +180,8 @@ def _law_parts(cfg, plant) -> tuple:
                           f"{with_regressor} with errata.drift_sign=eq64; got plant {plant.name}, "
                           f"drift_sign {cfg.errata.drift_sign}")
     a_hat0 = _get(c.slotine_li, "a_hat0")
-    a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
+    a_hat0 = np.zeros(P) if a_hat0 is None else _matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P),
+                                                        f"one list of the {P} regressor parameters")[0]
     return None, a_hat0[None, :], _law_gains(cfg, plant, kind, P)
 
 

@@ -499,12 +499,8 @@ class Preflight(Callback):
     """
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        try:
-            out_dir = Path(str(config.hydra.run.dir)).absolute()
-        except Exception:  # an interpolation only the job can resolve: checked in the job
-            return
-        with _exit_on_config_error():
-            preflight(_task_config(config), out_dir, "hydra.run.dir")
+        with _exit_on_config_error("hydra.run.dir"):
+            preflight(_task_config(config), Path(str(config.hydra.run.dir)).absolute(), "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         with _exit_on_config_error("hydra.sweep.dir"):
