@@ -499,13 +499,14 @@ class Preflight(Callback):
     """
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        with _exit_on_config_error("hydra.run.dir"):
+        with _exit_on_config_error():
             preflight(_task_config(config), Path(str(config.hydra.run.dir)).absolute(), "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        with _exit_on_config_error("hydra.sweep.dir"):
+        with _exit_on_config_error():
             sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
             ensure_writable(sweep_dir, "hydra.sweep.dir")
+            probe_lock(sweep_dir, "hydra.sweep.dir")  # another sweep writing it: say that first
             check_sweep(config, sweep_dir)
             sweep_dir.mkdir(parents=True, exist_ok=True)
             self._held = contextlib.ExitStack()
@@ -995,8 +996,8 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
         meta = describe(cfg)
         # the next run must fit with room to spare: HDF5 cannot recover from a failed write
         room = 2 * run_bytes(cfg, len(meta["state_names"]), len(meta["output_names"]))
-        with h5py.File(tmp, "a", libver=traces.LIBVER) as h5:
-            written = 0
+        written = 0
+        with _dropped_if_empty(tmp, lambda: written or done), h5py.File(tmp, "a", libver=traces.LIBVER) as h5:
             try:
                 traces.write_meta(h5, config=OmegaConf.to_yaml(cfg, resolve=True), config_hash=digest,
                                   meta=meta, created_by=f"it2exp-run {_version()}",
@@ -1051,13 +1052,28 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
     return final
 
 
+@contextlib.contextmanager
+def _dropped_if_empty(tmp: Path, kept) -> Iterator[None]:
+    """Remove `tmp` when the job fails holding no run (`kept()` false): a job that failed
+    before its first run leaves nothing that a rerun of another config would be refused by."""
+    try:
+        yield
+    except BaseException:
+        if not kept():
+            _unlink(tmp)
+        raise
+
+
 def _tell_flushed(fifo: str, written: int, total: int) -> None:
-    """The test hook (FLUSH_HOOK): write "<written> <total>" into the named FIFO after each
-    flushed batch. Opening a FIFO blocks until a reader opens it, so a test that reads one
-    line and stops reading holds the job right after that flush, mid-run, for a kill or a
-    signal, whatever the machine's load."""
+    """The test hook (FLUSH_HOOK): after each flushed batch, write "<written> <total>" into
+    the named FIFO, then wait for the test to open and close the FIFO `<fifo>.ack`.
+    Opening a FIFO blocks until the other end is opened too, so the job stays exactly
+    there, mid-run, until the test lets it go on: for a kill, a signal or a second job,
+    whatever the machine's load (tests/flush_hook.py)."""
     with open(fifo, "w") as f:
         f.write(f"{written} {total}\n")
+    with open(fifo + ".ack") as ack:
+        ack.read()
 
 
 def _fatal(line: str, code: int = EXIT_FAULT) -> None:
