@@ -21,13 +21,14 @@ def get(node, key, default=None):
     return default if value is None else value
 
 
-def matrix(key: str, value, shape) -> np.ndarray:
+def matrix(key: str, value, shape, meaning: str = "n states x m outputs") -> np.ndarray:
+    """`value` as a finite float matrix of `shape`, whose dimensions `meaning` names."""
     try:
         M = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigError(key, f"must be a numeric matrix of shape {shape}") from None
     if M.shape != shape:
-        raise ConfigError(key, f"must have shape {shape} (n states x m outputs), got {M.shape}")
+        raise ConfigError(key, f"must have shape {shape} ({meaning}), got {M.shape}")
     if not np.all(np.isfinite(M)):
         raise ConfigError(key, "must be finite")
     return M
@@ -63,7 +64,7 @@ def initial_consequents(cfg, plant, M: int) -> np.ndarray:
     theta = cfg.plant.theta0
     if cfg.controller.nominal == Nominal.exact:  # the fuzzy systems approximate ΔF = ΔG = 0
         return np.zeros((m + m * m, M))
-    f = np.ones((m, M)) if get(theta, "f") is None else matrix("plant.theta0.f", get(theta, "f"), (m, M))
+    f = np.ones((m, M)) if get(theta, "f") is None else matrix("plant.theta0.f", get(theta, "f"), (m, M), "m outputs x M rules")
     if get(theta, "g") is None:
         g = np.broadcast_to(np.eye(m)[:, :, None], (m, m, M))
     else:

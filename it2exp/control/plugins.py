@@ -160,7 +160,8 @@ class SlotineLi(ControllerPlugin):
     def initial_state(self, cfg, plant) -> tuple:
         P = plant.REGRESSOR_PARAMETERS
         a_hat0 = _get(cfg.controller.slotine_li, "a_hat0")
-        a_hat0 = np.zeros(P) if a_hat0 is None else matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P))[0]
+        a_hat0 = np.zeros(P) if a_hat0 is None else matrix("controller.slotine_li.a_hat0", [list(a_hat0)], (1, P),
+                                                       f"one list of the {P} regressor parameters")[0]
         return None, a_hat0[None, :]
 
 
