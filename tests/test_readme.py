@@ -43,3 +43,13 @@ def test_readme_documents_the_commands():
     makefile = (REPO / "Makefile").read_text()
     for target in ("install:", "test:", "reproduce:", "bench:", "sweep:"):
         assert re.search(rf"^{target}", makefile, re.M), target
+
+
+def test_readme_api_example_runs(tmp_path):
+    blocks = re.findall(r"^```python readme-api\n(.*?)^```", README, re.S | re.M)
+    assert len(blocks) == 1, "README.md needs exactly one ```python readme-api block"
+    proc = subprocess.run([sys.executable, "-c", blocks[0]], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0].split() == ["seed", "status", "IAE_1", "IAE_2"] and len(lines) >= 3 + 5  # 2 runs, then 3 times
+    assert "q1" in proc.stdout and "q2" in proc.stdout

@@ -1,8 +1,10 @@
-"""The engine: the closed loop written once (loop.py, numba-compiled) and its Python side
-(engine.py: `simulate` for a batch of runs, `build` for preflight, `evaluate` for the fuzzy
-systems alone).
+"""The engine: the closed loop written once (loop.py, numba-compiled), assembled into one
+kernel per plant class and controller law (kernel.py), and its Python side (engine.py:
+`simulate` for a batch of runs, `build` for preflight, `evaluate` for the fuzzy systems
+alone).
 
-Supported: every plant of it2exp.plants (the table in plants.py; any other plant is refused),
+Supported: any plant plug-in (a subclass of it2exp.plants.Plant) and any controller
+plug-in (it2exp.control.plugins.ControllerPlugin), among them
 the IT2 approximator with any reducer (every exact one computes the same exact switch
 points; Nie–Tan its mid-firing basis), with or without the 1/2 of (24), and the type-1 one;
 the iait2f and baseline laws (with or without the Ĝ projection of errata 9b), the
@@ -13,9 +15,9 @@ hysteresis with scalar parameters, any disturbance callable (tabulated at the st
 held measurement noise, rk4 and zoh, projection, divergence freezing and record_every.
 Anything else raises UnsupportedError naming the config key.
 
-The loop is compiled on first use (`warm_up`, once per machine and code version, under a
+A kernel is compiled on first use (once per machine and source of its modules, under a
 file lock so that concurrent workers wait for one compile), and cached on disk by numba
-(it2exp/compiled/__pycache__, or NUMBA_CACHE_DIR). `NUMBA_DISABLE_JIT=1` runs the same
+(kernel.kernel_dir(); the shared parts in it2exp/compiled/__pycache__, or NUMBA_CACHE_DIR). `NUMBA_DISABLE_JIT=1` runs the same
 functions as plain Python, for debugging.
 """
 from .engine import UnsupportedError, build, evaluate, simulate

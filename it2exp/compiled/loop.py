@@ -2,14 +2,16 @@
 delay and the RK4 integrator, for a block of runs advanced together.
 
 Read top-down: `run_block` (the step loop) → `derivative` (one RK4 stage) → `laws` (the
-controller: one law function each, `fuzzy_law` (31), (40)–(47) for IAIT2F and the baseline
-of [24], then the comparators `pd_law`, `computed_torque_law`, `slotine_li_law`,
-`sliding_mode_law`; and the observer (29)) → `approximate` (the fuzzy systems, (17)–(28)) and
-`drift_and_gain` (the plant, (10), (64)–(66)) → the actuator (`backlash`, (5)–(6)) and
+controller's law, the hook `controller_law` (it2exp.control.laws: `fuzzy_law` (31),
+(40)–(47) for IAIT2F and the baseline of [24], and the comparators), then the observer
+(29)) → `approximate` (the fuzzy systems, (17)–(28)) and `plant_lanes` (the plant's
+definition, the hook `plant_definition`, (10)) → the actuator (`backlash`, (5)–(6)) and
 the delay (`history_query`).
 
 Every function is plain Python that numba compiles (`NUMBA_DISABLE_JIT=1` runs it as it is,
-for a debugger). Layout: each per-run quantity is a row of a 2-D array whose last axis is
+for a debugger). The functions marked `kernel_function` call the plug-ins through the
+hooks; it2exp.compiled.kernel compiles a copy of them per plant and law, with the hooks
+bound. The others are compiled once, for every kernel. Layout: each per-run quantity is a row of a 2-D array whose last axis is
 the lane (one run of the block per lane), and every loop over lanes is innermost, so the
 compiler turns it into vector instructions across runs; the lane count L is a run-time
 value (one compiled specialisation for every block size). A run's flat state is
@@ -28,7 +30,7 @@ from numba import njit
 
 from ..plugin import kernel_function
 
-# cached on disk (compiled once per machine and code version; see engine.warm_up), IEEE
+# cached on disk (compiled once per machine and version of this file), IEEE
 # division (inf/NaN, not ZeroDivisionError: a diverging run must not stop its block), and
 # the GIL released, so the runner's threads run blocks in parallel.
 jit = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
