@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -232,8 +233,18 @@ def check(cfg) -> None:
     unsupported plant, approximator, delay, ... is refused here), without simulating."""
     from .compiled import UnsupportedError, build
     from .compiled.engine import check_compiles
+    from .compiled.kernel import KERNEL_DIR_ENV, kernel_dir
 
     d = design(cfg)
+    directory = kernel_dir()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        writable = os.access(directory, os.W_OK | os.X_OK)
+    except OSError:
+        writable = False
+    if not writable:
+        raise ConfigError(KERNEL_DIR_ENV, f"{directory} (the cache of the compiled loop) cannot be written; "
+                          f"set {KERNEL_DIR_ENV} to a writable directory")
     plant, controller, scenario, settings, x0, x_hat0, Theta0 = batch_inputs(cfg, d, [0])
     try:
         build(plant, controller, scenario, settings, 1, *Theta0.shape[1:])

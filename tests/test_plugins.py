@@ -152,3 +152,16 @@ def test_the_python_api_gives_the_numbers_of_the_cli(study, tmp_path, monkeypatc
         assert np.array_equal(runs.metrics[column].to_numpy(), cli[column].to_numpy()), column
     assert set(runs.traces.columns) == {"seed", "t", "quantity", "channel", "unit", "value"}
     assert set(runs.traces.query("quantity == 'y'").unit) == {"m"}
+
+
+def test_a_kernel_cache_that_cannot_be_written_is_one_line(study, tmp_path):
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file, not a directory")
+    env = dict(cli_environment(), PYTHONPATH=str(study), IT2EXP_KERNEL_DIR=str(blocked / "kernels"))
+    out = tmp_path / "run"
+    proc = subprocess.run([str(CLI), "--config-dir", str(study), "plant=duffing", f"hydra.run.dir={out}"], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: IT2EXP_KERNEL_DIR: "), proc.stderr
+    assert not out.exists()
