@@ -165,3 +165,22 @@ def test_a_kernel_cache_that_cannot_be_written_is_one_line(study, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: IT2EXP_KERNEL_DIR: "), proc.stderr
     assert not out.exists()
+
+
+def test_keys_added_for_plug_ins_keep_the_config_hash_at_their_neutral_value():
+    """plant._target_, controller._target_ and controller.params at their defaults hash as a
+    config written before they existed (without them), so old run directories resume; any
+    other value changes the hash."""
+    from omegaconf import OmegaConf
+
+    from it2exp import traces
+    from it2exp.compose import compose
+
+    container = OmegaConf.to_container(compose(["experiment=case3"]), resolve=True)
+    before = {**container, "plant": {k: v for k, v in container["plant"].items() if k != "_target_"},
+              "controller": {k: v for k, v in container["controller"].items() if k not in ("_target_", "params")}}
+    assert traces.config_hash(container) == traces.config_hash(before)
+    moved = {**container, "controller": {**container["controller"], "params": {"sigma": 0.1}}}
+    assert traces.config_hash(moved) != traces.config_hash(container)
+    targeted = {**container, "plant": {**container["plant"], "_target_": "it2exp.plants.Robot2Dof"}}
+    assert traces.config_hash(targeted) != traces.config_hash(container)
