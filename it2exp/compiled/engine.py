@@ -294,10 +294,11 @@ def _numba_reason(exc: Exception) -> str:
 
 def check_compiles(plant, controller, scenario, settings, x0, x_hat0, Theta0) -> None:
     """Compile the kernel of a plant or a law of the user's (built-in ones are tested) by one
-    stage at x(0); UnsupportedError naming the function numba could not compile."""
+    stage at x(0), unless this source of it compiled before (its cache exists);
+    UnsupportedError naming the function numba could not compile."""
     from numba.core.errors import NumbaError
 
-    if not (_is_user(type(plant)) or _is_user(controller.law)):
+    if not (_is_user(type(plant)) or _is_user(controller.law)) or kernel.compiled_before(type(plant), controller.law):
         return
     definition = type(plant).drift_and_gain
     try:

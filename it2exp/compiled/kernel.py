@@ -17,6 +17,7 @@ kernels, in numba's cache beside loop.py.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -121,8 +122,10 @@ def _source_files(plant_class, law_fn) -> list[Path]:
     return sorted(f.resolve() for f in files)
 
 
+@functools.lru_cache(maxsize=None)
 def digest(plant_class, law_fn) -> str:
-    """sha256 (16 hex digits) of what the kernel of `plant_class` and `law_fn` is compiled from."""
+    """sha256 (16 hex digits) of what the kernel of `plant_class` and `law_fn` is compiled from
+    (read once per process)."""
     h = hashlib.sha256(f"numba {numba.__version__}\0{path_of(plant_class)}\0{path_of(law_fn)}\0".encode())
     for path in _source_files(plant_class, law_fn):
         h.update(path.read_bytes() + b"\0")
@@ -130,6 +133,12 @@ def digest(plant_class, law_fn) -> str:
 
 
 _MODULES: dict = {}
+
+
+def compiled_before(plant_class, law_fn) -> bool:
+    """Whether numba holds a compiled entry of this kernel's sources (its index file)."""
+    name = f"kernel_{digest(plant_class, law_fn)}"
+    return any((kernel_dir() / "__pycache__").glob(f"{name}.run_block-*.nbi"))
 
 
 def entry(plant_class, law_fn):

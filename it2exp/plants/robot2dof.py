@@ -64,6 +64,14 @@ def arm_forces(x, k, load1, load2, F, G):
 
 
 @jitable
+def arm_gravity(x, k):
+    """g(q) = ∂P/∂q of the vertical arm (Robot2DofVertical), from g1 = g (m_1 l_c1 + m_e l_1),
+    g2 = g m_e l_ce and δ_e."""
+    load = k.g2 * np.cos(x[0] + x[2] - k.delta_e)
+    return k.g1 * np.cos(x[0]) + load, load
+
+
+@jitable
 def arm_regressor(x, vr1, vr2, ar1, ar2, Y):
     """Y(q, q̇, q̇_r, q̈_r) with Y a = M(q) q̈_r + C(q, q̇) q̇_r, linear in a = (a_1 … a_4)
     of (64) (Slotine & Li 1991, Example 9.2): Y (2, 4) of the first four columns."""
@@ -183,15 +191,9 @@ class Robot2DofVertical(Robot2Dof):
                 "g2": p.g * p.me * p.lce, "delta_e": p.delta_e}
 
     @staticmethod
-    def gravity(x, k):
-        """g(q) = ∂P/∂q (see the class docstring)."""
-        load = k.g2 * np.cos(x[0] + x[2] - k.delta_e)
-        return k.g1 * np.cos(x[0]) + load, load
-
-    @staticmethod
     def drift_and_gain(x, k, F, G):
-        load = k.g2 * np.cos(x[0] + x[2] - k.delta_e)
-        arm_forces(x, k, k.g1 * np.cos(x[0]) + load, load, F, G)
+        load1, load2 = arm_gravity(x, k)
+        arm_forces(x, k, load1, load2, F, G)
 
     @staticmethod
     def regressor(x, k, vr1, vr2, ar1, ar2, Y):
@@ -206,7 +208,7 @@ class Robot2DofVertical(Robot2Dof):
         """g(q) = ∂P/∂q, shape (..., 2)."""
         x, p = self._prepare(x)
         k = types.SimpleNamespace(**self.kernel_coefficients(p))
-        return stack_vector(list(self.gravity(np.moveaxis(x, -1, 0), k)))
+        return stack_vector(list(arm_gravity(np.moveaxis(x, -1, 0), k)))
 
     def potential_energy(self, x) -> np.ndarray:
         """P(q) (see the class docstring), shape (...)."""
