@@ -21,8 +21,6 @@ from conftest import CLI, run_cli
 from flush_hook import FlushHook
 from it2exp.traces import completed_seeds as traces_completed
 
-pytestmark = pytest.mark.slow  # each test starts, kills or fills up a CLI run
-
 # A run of 300 s of the default loop takes about a second alone; one of 2,000 s several:
 # long enough to interrupt a job between two flushed runs. Every 100th step is recorded,
 # so their traces are as large as those of 3 s and 20 s runs at every step.
@@ -212,7 +210,8 @@ def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, r
     out = _refused_by_the_report(tmp_path, reference, "seed_000003", "y")
     resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
     assert resumed.returncode == 0, resumed.stderr
-    assert "recomputing a damaged run" in resumed.stdout and "seed_000003" in resumed.stdout
+    assert f"a damaged run: {out / 'traces.h5'}: run seed_000003: dataset y fails its checksum" in resumed.stdout
+    assert f"set aside 1 complete runs (damaged; seeds 3) in {out / 'traces.set-aside.h5'}" in resumed.stdout
     assert "1 simulated now, 5 resumed" in resumed.stdout
     _assert_same_runs(out / "traces.h5", reference)
 
@@ -279,6 +278,8 @@ def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env
 FILL_AFTER_RESERVING = """
 import os, sys
 import it2exp.runner as runner
+
+pytestmark = pytest.mark.slow  # each test starts, kills or fills up a CLI run
 reserve, calls = runner.reserve, []
 
 def reserve_then_fill(path, nbytes):
