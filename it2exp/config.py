@@ -25,7 +25,7 @@ from typing import Any, Callable, Dict, List, Optional
 from omegaconf import MISSING
 
 from .options import (AdaptSign, ApproximatorKind, DelayKind, DisturbanceKind, DriftSign,
-                      Feedback, KcReading, Layout, Method, MetricReading, NegativeDelay, Nominal, Reducer,
+                      Feedback, Firing, KcReading, Layout, Method, MetricReading, NegativeDelay, Nominal, Reducer,
                       Regularization, SigmaConvention)
 
 
@@ -227,6 +227,7 @@ class ErrataConf:
     adapt_sign: AdaptSign = AdaptSign.derived  # errata 2
     drift_sign: DriftSign = DriftSign.eq64  # errata 3
     metric: MetricReading = MetricReading.integral  # errata 8: what Table 1's IAE is
+    firing: Firing = Firing.linear  # errata 11: the basis ξ = f / Σf in the log domain or not
 
 
 @dataclass

@@ -138,6 +138,13 @@ class DriftSign(Option):
     eq65 = auto()
 
 
+class Firing(Option):
+    """errata.firing: how the fuzzy basis ξ = f / Σf is computed from the firing (17)–(19) (errata 11)."""
+
+    linear = auto()  # f = exp(log f) as (17)–(19) print it: far outside the rule base f underflows
+    log_sum_exp = auto()  # f·exp(−max log f_upper): the same ξ, with the largest upper firing 1
+
+
 class MetricReading(Option):
     """errata.metric: what Table 1's IAE and IAU are (errata 8)."""
 

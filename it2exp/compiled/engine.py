@@ -22,7 +22,7 @@ import numpy as np
 from ..delay import ConstantDelay, HistoryBuffer, NoDelay, SinusoidalDelay
 from ..fuzzy.approximator import IT2Approximator, Type1Approximator
 from ..fuzzy.typereduce import EXACT_METHODS
-from ..options import Method, NegativeDelay
+from ..options import Firing, Method, NegativeDelay
 from ..sim import Result
 from . import kernel, loop
 
@@ -57,7 +57,7 @@ Controller = namedtuple("Controller", (
     "n", "m", "K", "p", "A", "B", "C", "K_C", "K_O", "P1_K_O", "R_inv", "gamma0", "gain1", "gain2",
     "D1", "D2", "split", "compensators", "regularised", "epsilon", "has_nominal", "g_min", "state_feedback",
     "gains", "params",
-    "approximator", "weight", "centres", "delta", "sigma"))
+    "approximator", "weight", "centres", "delta", "sigma", "log_firing"))
 Scratch = namedtuple("Scratch", (
     "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
     "u", "u_hold", "w", "v_last", "w_last", "y", "y_measured", "solve", "F", "G", "F_delayed", "G_delayed",
@@ -75,7 +75,8 @@ def _approximator_fields(approximator, n: int = 0) -> dict:
     """The loop's approximator constants; for no approximator (a comparator, which never
     calls `approximate`), empty rule tables of the same array types (n: the state size)."""
     if approximator is None:
-        return dict(approximator=-1, weight=1.0, centres=np.zeros((0, n)), delta=np.zeros((0, n)), sigma=np.ones((0, n)))
+        return dict(approximator=-1, weight=1.0, centres=np.zeros((0, n)), delta=np.zeros((0, n)), sigma=np.ones((0, n)),
+                    log_firing=False)
     if type(approximator) is IT2Approximator:
         kind = loop.IT2_EXACT if approximator.reducer in EXACT_METHODS else loop.IT2_NIE_TAN
         weight = 0.5 if approximator.half else 1.0  # (24) with or without the 1/2
@@ -86,7 +87,8 @@ def _approximator_fields(approximator, n: int = 0) -> dict:
     rules = approximator.rules
     shape = rules.centres.shape
     return dict(approximator=kind, weight=weight, centres=_array(rules.centres),
-                delta=_array(np.broadcast_to(rules.delta, shape)), sigma=_array(np.broadcast_to(rules.sigma, shape)))
+                delta=_array(np.broadcast_to(rules.delta, shape)), sigma=_array(np.broadcast_to(rules.sigma, shape)),
+                log_firing=rules.normalisation == Firing.log_sum_exp)  # errata 11
 
 
 def coefficient_records(plant, N: int) -> np.ndarray:
@@ -331,7 +333,7 @@ def evaluate(approximator, x, theta) -> tuple[np.ndarray, np.ndarray]:
     values, regressor = np.empty((K, L)), np.empty((K * p, L))
     if L:
         loop.approximate(fields["approximator"], fields["weight"], X, 0, n, K, p, fields["centres"], fields["delta"],
-                         fields["sigma"], np.empty((M, L)), np.empty((M, L)), values, regressor, np.empty((M, L)), np.empty((5, L)),
+                         fields["sigma"], fields["log_firing"], np.empty((M, L)), np.empty((M, L)), values, regressor, np.empty((M, L)), np.empty((5, L)),
                          np.full((2 * K, L), np.nan))
     return values.T.reshape(leading + (K,)), regressor.T.reshape(leading + (K, p))
 

@@ -43,13 +43,17 @@ NO_DELAY, CONSTANT_DELAY, SINUSOIDAL_ABS, SINUSOIDAL_CLIP = 0, 1, 2, 3
 
 
 @jit
-def firing(kind, x, row, centres, delta, sigma, lower, upper):
+def firing(kind, log_domain, x, row, centres, delta, sigma, lower, upper, shift):
     """Firing interval (17)–(19) of the M rules at x[row:row + n] (product t-norm), into
-    lower, upper (M, L); type-1 firing (delta unused) into both. All-zero firing becomes
-    unit firing (ξ = 1/M, it2exp.fuzzy.typereduce's convention)."""
+    lower, upper (M, L); type-1 firing (delta unused) into both. log_domain (errata 11,
+    errata.firing=log_sum_exp): every log-firing less the lane's largest upper one, so the
+    largest upper firing is 1 and ξ = f / Σ f, unchanged in exact arithmetic, keeps its
+    precision far from every centre; a lane with no finite log-firing (x infinite) is not
+    shifted. All-zero firing becomes unit firing (ξ = 1/M, it2exp.fuzzy.typereduce's
+    convention). shift: (L,) scratch, the subtracted log-firing."""
     M, n = centres.shape
     L = x.shape[1]
-    for i in range(M):
+    for i in range(M):  # lower, upper ← Σ_k ((|x_k − c_ik| ± δ)/σ)², −2 × the log-firing
         for l in range(L):
             lower[i, l] = 0.0
             upper[i, l] = 0.0
@@ -61,9 +65,18 @@ def firing(kind, x, row, centres, delta, sigma, lower, upper):
                 near = distance * s if kind == TYPE1 else max(distance - d, 0.0) * s  # upper MF: 1 on [c − δ, c + δ]
                 lower[i, l] += far * far
                 upper[i, l] += near * near
+    for l in range(L):
+        shift[l] = -math.inf if log_domain else 0.0
+    if log_domain:
+        for i in range(M):
+            for l in range(L):
+                shift[l] = max(shift[l], -0.5 * upper[i, l])
         for l in range(L):
-            upper[i, l] = math.exp(-0.5 * upper[i, l])  # (19)
-            lower[i, l] = upper[i, l] if kind == TYPE1 else math.exp(-0.5 * lower[i, l])  # (18)
+            shift[l] = shift[l] if shift[l] > -math.inf else 0.0  # no rule fires: unit firing below
+    for i in range(M):
+        for l in range(L):
+            upper[i, l] = math.exp(-0.5 * upper[i, l] - shift[l])  # (19)
+            lower[i, l] = upper[i, l] if kind == TYPE1 else math.exp(-0.5 * lower[i, l] - shift[l])  # (18)
     for l in range(L):
         total = 0.0
         for i in range(M):
@@ -133,17 +146,17 @@ def exact_basis(theta, start, sign, lower, upper, xi, out_row, ys, scan, switch)
 
 
 @jit
-def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, lower, upper,
+def approximate(kind, weight, X, x_row, theta_row, K, p, centres, delta, sigma, log_firing, lower, upper,
                 values, regressor, ys, scan, switch):
     """The K fuzzy systems y_q = θ_qᵀ ξ_q(x̂) at x̂ = X[x_row:], θ_q = X[theta_row + q·p:]:
     values (K, L) and regressor ξ (K·p, L), (22)–(28).
 
     IT2 (p = 2M): ξ_q = w [ξ_l; ξ_r] with w = `weight` (1/2 in (24)); an exact reducer gives
     each system its own switch points, Nie–Tan the shared mid-firing basis. Type-1 (p = M):
-    ξ = f / Σ f, shared."""
+    ξ = f / Σ f, shared. log_firing: `firing`'s log_domain."""
     M = lower.shape[0]
     L = X.shape[1]
-    firing(kind, X, x_row, centres, delta, sigma, lower, upper)
+    firing(kind, log_firing, X, x_row, centres, delta, sigma, lower, upper, scan[4])
     for q in range(K):
         base, rows = theta_row + q * p, q * p
         if kind == IT2_EXACT:

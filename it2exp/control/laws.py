@@ -27,7 +27,7 @@ def fuzzy_law(c, X, x_d, y_m_r, hold, u_hold, ws, u, dX):
     x_hat, theta0_row, Theta = n, 2 * n, 2 * n + 1
     compensators = c.compensators
     values, regressor = ws.values, ws.regressor
-    approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma,
+    approximate(c.approximator, c.weight, X, x_hat, Theta, K, p, c.centres, c.delta, c.sigma, c.log_firing,
                 ws.lower, ws.upper, values, regressor, ws.ys, ws.scan, ws.switch)
     F_hat, G_hat = ws.F_hat, ws.G_hat
     nominal = c.has_nominal

@@ -49,7 +49,7 @@ def approximator_from(cfg, n: int):
                           f"({limit:.4g}), where every lower membership is 0 in floating "
                           f"point; got {a.delta}")
     try:
-        rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta)
+        rules = RuleBase.from_layout(n, list(a.centres), a.layout, sigma, a.delta, normalisation=cfg.errata.firing)
         if a.kind == ApproximatorKind.it2:
             return IT2Approximator(rules, reducer=a.reducer, half=a.half)
         return Type1Approximator(rules)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..options import Layout, SigmaConvention
+from ..options import Firing, Layout, SigmaConvention
 
 
 def finite_array(name, value):
@@ -70,6 +70,21 @@ def _sum_over_inputs(a):
     return np.einsum("...k->...", a)
 
 
+def _exponentiated(normalisation, *log_firings):
+    """exp of log-firings (..., M), the first the upper one; with log_sum_exp (errata 11) each
+    less the state's largest upper log-firing, so that the largest upper firing is 1 and no
+    fired rule underflows: the basis f / sum f is unchanged in exact arithmetic (it is
+    invariant under a common scale of the firing) and keeps its precision far from every
+    centre. Where no rule fires even in the log domain (every log-firing -inf: an infinite
+    state) nothing is subtracted, so the firing is all zero and the unfired convention
+    (typereduce: xi = 1/M) applies as with linear firing; a NaN state stays NaN."""
+    if normalisation == Firing.log_sum_exp:
+        shift = np.max(log_firings[0], axis=-1, keepdims=True)
+        shift = np.where(shift > -np.inf, shift, 0.0)
+        log_firings = tuple(log - shift for log in log_firings)
+    return tuple(np.exp(log) for log in log_firings)
+
+
 def gaussian(x, mean, sigma):
     """Type-1 Gaussian MF exp(-((x - mean)/sigma)^2 / 2); sigma is the standard deviation (> 0)."""
     x = finite_array("x", x)
@@ -117,11 +132,15 @@ class RuleBase:
     centres: (M, n) antecedent centres c_ik (the mean of rule i on input k).
     sigma:   standard deviation, scalar or broadcastable to (M, n), > 0.
     delta:   half-width of the uncertain mean, scalar or broadcastable to (M, n), >= 0.
+    normalisation: Firing.linear (the firing as (17)-(19) print it) or Firing.log_sum_exp
+             (the firing of each state scaled so that its largest upper firing is 1; errata 11).
+             The approximators' basis f / sum f is the same in exact arithmetic.
     """
 
     centres: np.ndarray
     sigma: np.ndarray
     delta: np.ndarray
+    normalisation: Firing = Firing.linear
 
     def __post_init__(self):
         centres = finite_array("centres", self.centres)
@@ -131,17 +150,19 @@ class RuleBase:
         delta = _nonnegative_array("delta", self.delta)
         for name, array in (("sigma", sigma), ("delta", delta)):
             _require_broadcasts_to(name, array, centres.shape)
+        if self.normalisation not in tuple(Firing):
+            raise ValueError(f"normalisation must be one of {', '.join(Firing)}, got {self.normalisation!r}")
         object.__setattr__(self, "centres", _frozen(centres))
         object.__setattr__(self, "sigma", _frozen(sigma))
         object.__setattr__(self, "delta", _frozen(delta))
 
     @classmethod
-    def from_layout(cls, n_inputs, centres_1d, layout, sigma, delta):
+    def from_layout(cls, n_inputs, centres_1d, layout, sigma, delta, normalisation=Firing.linear):
         """Rule base from 1-D centres.
 
         layout "diagonal": rule k uses centres_1d[k] on every input (M = len(centres_1d)),
         our reading of the paper's 7 rules on 4 inputs; "grid": every combination of
-        centres_1d over the inputs (M = len(centres_1d) ** n_inputs).
+        centres_1d over the inputs (M = len(centres_1d) ** n_inputs). normalisation: as in RuleBase.
         """
         if isinstance(n_inputs, bool) or not isinstance(n_inputs, (int, np.integer)) or n_inputs < 1:
             raise ValueError(f"n_inputs must be an integer >= 1, got {n_inputs!r}")
@@ -154,7 +175,7 @@ class RuleBase:
             centres = np.repeat(centres_1d[:, None], n_inputs, axis=1)
         else:
             centres = np.array(list(itertools.product(centres_1d, repeat=n_inputs)))
-        return cls(centres=centres, sigma=sigma, delta=delta)
+        return cls(centres=centres, sigma=sigma, delta=delta, normalisation=normalisation)
 
     @property
     def n_rules(self):
@@ -181,23 +202,25 @@ class RuleBase:
         path: (f_lower, f_upper) of (18)-(19), each (..., M)."""
         distance = self._distances(x)
         # (18)-(19): product over inputs of the lower / upper MFs, as exp of a sum of logs
-        f_lower = np.exp(_sum_over_inputs(_log_lower(distance, self.delta, self.sigma)))
-        f_upper = np.exp(_sum_over_inputs(_log_upper(distance, self.delta, self.sigma)))
+        log_lower = _sum_over_inputs(_log_lower(distance, self.delta, self.sigma))
+        log_upper = _sum_over_inputs(_log_upper(distance, self.delta, self.sigma))
+        f_upper, f_lower = _exponentiated(self.normalisation, log_upper, log_lower)
         return f_lower, f_upper
 
     def firing_type1_unchecked(self, x):
         """`firing_type1` without validating x (float (..., n)): the product of the Gaussians
         at the centres, (..., M)."""
-        return np.exp(_sum_over_inputs(_log_gaussian(self._distances(x), self.sigma)))
+        return _exponentiated(self.normalisation, _sum_over_inputs(_log_gaussian(self._distances(x), self.sigma)))[0]
 
     def firing_interval(self, x):
         """Firing interval [f_lower, f_upper] of every rule, (17)-(19), product t-norm.
 
-        x: (..., n) singleton inputs.  Returns (f_lower, f_upper), each (..., M).
+        x: (..., n) singleton inputs.  Returns (f_lower, f_upper), each (..., M); with
+        normalisation=log_sum_exp, both scaled by the state's 1 / max f_upper.
         """
         return self.firing_interval_unchecked(self._checked_x(x))
 
     def firing_type1(self, x):
         """Type-1 firing f = prod_k exp(-((x_k - c_ik)/sigma)^2 / 2), (..., M); equals both
-        ends of firing_interval when delta = 0."""
+        ends of firing_interval when delta = 0 (with normalisation=log_sum_exp, scaled by 1 / max f)."""
         return self.firing_type1_unchecked(self._checked_x(x))
