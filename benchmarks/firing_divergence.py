@@ -7,7 +7,9 @@ across both loops, and does it leave the stable cells alone?
    errata.firing=linear and =log_sum_exp, with Clopper–Pearson 95 % intervals (scipy).
    Over the replicas that ran, each loop's IAE and IAU (median [p5, p95]) and whether the two
    loops' replicas are one distribution (two-sample Kolmogorov–Smirnov, scipy).
-2. The stable cells (case 1–3, it2 + iait2f and type1 + iait2f) in both loops: the largest
+2. The engine's exact reducer against the numpy one far outside the rule base (ERRATA 11's
+   known limit).
+3. The stable cells (case 1–3, it2 + iait2f and type1 + iait2f) in both loops: the largest
    relative difference of IAE, IAU and of every trace between the two settings.
 
   .venv/bin/python benchmarks/firing_divergence.py [--replicas 32] [--oracle-replicas 32] [--seeds 3]
@@ -26,9 +28,10 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest, ks_2samp
 
-from it2exp.compiled import simulate
+from it2exp.compiled import evaluate, simulate
 from it2exp.compose import compose
 from it2exp.experiment import batch_inputs, design
+from it2exp.fuzzy import IT2Approximator, RuleBase
 from it2exp.metrics import tracking_metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -63,8 +66,9 @@ def band(values):
 
 def divergence_shares(replicas, oracle_replicas):
     """Three tables: the divergence shares; each loop's IAE, IAU over its replicas that did
-    not diverge; and, per setting, whether the two loops' replicas are one distribution
-    (two-sample Kolmogorov–Smirnov p-values) and how far apart they are replica by replica."""
+    not diverge; and whether the two loops' replicas (and the oracle's two settings) are one
+    distribution (two-sample Kolmogorov–Smirnov p-values) and how far apart they are
+    replica by replica."""
     shares = ["| loop | errata.firing | diverged | share | Clopper–Pearson 95 % |", "|---|---|---|---|---|"]
     spread = ["| loop | errata.firing | replicas run | IAE₁ | IAE₂ | IAU₁ | IAU₂ |", "|---|---|---|---|---|---|---|"]
     results = {}
@@ -80,17 +84,19 @@ def divergence_shares(replicas, oracle_replicas):
             spread.append(f"| {name} | `{firing}` | {int(ran.sum())} of {count} | " + " | ".join(columns) + " |")
             print(f"  {name} {firing}: {time.perf_counter() - start:.0f} s", file=sys.stderr)
     common = min(replicas, oracle_replicas)
-    same = ["| errata.firing | KS p-value, engine against oracle: IAE₁, IAE₂, IAU₁, IAU₂ | replicas run in both "
-            "| replica by replica, max relative difference of IAE / IAU |", "|---|---|---|---|"]
-    for firing in FIRINGS:
-        (engine, engine_diverged), (oracle, oracle_diverged) = results["engine", firing], results["numpy oracle", firing]
-        ran = ~(engine_diverged[:common] | oracle_diverged[:common])
-        pairs = {key: (engine[key][:common][ran], oracle[key][:common][ran]) for key in METRICS}
-        ran_e, ran_o = ~engine_diverged, ~oracle_diverged  # each loop's own replicas that ran
-        p_values = ", ".join(f"{ks_2samp(engine[key][ran_e, c], oracle[key][ran_o, c]).pvalue:.2g}"
-                             for key in METRICS for c in (0, 1)) if min(ran_e.sum(), ran_o.sum()) >= 8 else "(too few ran)"
+    same = ["| replicas of | against | KS p-value: IAE₁, IAE₂, IAU₁, IAU₂ | replicas run in both "
+            "| replica by replica, max relative difference of IAE / IAU |", "|---|---|---|---|---|"]
+    for a, b in ((("engine", "linear"), ("numpy oracle", "linear")),
+                 (("engine", "log_sum_exp"), ("numpy oracle", "log_sum_exp")),
+                 (("numpy oracle", "linear"), ("numpy oracle", "log_sum_exp"))):
+        (first, first_diverged), (second, second_diverged) = results[a], results[b]
+        ran_a, ran_b = ~first_diverged, ~second_diverged  # each one's own replicas that ran
+        p_values = ", ".join(f"{ks_2samp(first[key][ran_a, c], second[key][ran_b, c]).pvalue:.2g}"
+                             for key in METRICS for c in (0, 1)) if min(ran_a.sum(), ran_b.sum()) >= 8 else "(too few ran)"
+        ran = ~(first_diverged[:common] | second_diverged[:common])
+        pairs = {key: (first[key][:common][ran], second[key][:common][ran]) for key in METRICS}
         differences = " / ".join(f"{relative_difference(*pairs[key]):.1e}" for key in METRICS) if ran.any() else ""
-        same.append(f"| `{firing}` | {p_values} | {int(ran.sum())} of {common} | {differences} |")
+        same.append(f"| {a[0]} `{a[1]}` | {b[0]} `{b[1]}` | {p_values} | {int(ran.sum())} of {common} | {differences} |")
     return shares, spread, same
 
 
@@ -114,6 +120,25 @@ def stable_differences(seeds):
     return rows
 
 
+def exact_reducer_disagreement(distances=(30, 36, 37, 38, 39, 40, 45, 60), count=300):
+    """The engine's exact reducer (loop.exact_basis, an iteration) against the numpy one
+    (typereduce, every switch point) with the paper's rule base, at states near `distance`
+    on every input (± 0.5, random θ): the share of states whose y differ by more than 1e-3."""
+    rng = np.random.default_rng(1)
+    rows = ["| errata.firing | " + " | ".join(f"{d}" for d in distances) + " |", "|---" * (len(distances) + 1) + "|"]
+    for firing in FIRINGS:
+        approximator = IT2Approximator(RuleBase.from_layout(4, np.arange(-3.0, 4.0), "diagonal", sigma=2.0, delta=0.5,
+                                                            normalisation=firing))
+        shares = []
+        for distance in distances:
+            x = distance + rng.uniform(-0.5, 0.5, (count, 4))
+            theta = rng.normal(size=(count, 2, approximator.n_params))
+            gap = np.abs(evaluate(approximator, x, theta)[0] - approximator.evaluate(x, theta)[0]).max(axis=1)
+            shares.append(f"{np.mean(gap > 1e-3):.2f}")
+        rows.append(f"| `{firing}` | " + " | ".join(shares) + " |")
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicas", type=int, default=32, help="engine replicas of the erratic cell")
@@ -125,8 +150,11 @@ def main(argv=None):
     print("\n".join(shares))
     print("\nIAE and IAU (median [p5, p95]) over the replicas that ran:\n")
     print("\n".join(spread))
-    print("\nOne distribution in both loops? (the replicas that ran in both):\n")
+    print("\nOne distribution? (two-sample Kolmogorov–Smirnov over the replicas that ran):\n")
     print("\n".join(same))
+    print("\nThe engine's exact reducer against the numpy one: share of states whose y differ by > 1e-3, "
+          "at x = (column) ± 0.5 on every input (the centres are −3 … 3):\n")
+    print("\n".join(exact_reducer_disagreement()))
     print("\nStable cells, errata.firing=linear against log_sum_exp (max relative difference):\n")
     print("\n".join(stable_differences(args.seeds)))
 

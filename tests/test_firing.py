@@ -47,10 +47,30 @@ KINDS = [("exact", False), ("nie_tan", False), ("type1", False), ("exact", True)
 
 
 def far_states(n_inputs, count, seed):
-    """States 30–60 away from every centre on each input (random signs): log-firing −300 to
-    −2000, where exp underflows to subnormals or 0."""
+    """States 30–60 in magnitude on each input (random signs), 27–57 from the nearest centre:
+    largest log-firing −350 or below (to about −2000), so that the linear firing of most is
+    subnormal (below −708) or 0 (below −745)."""
     rng = np.random.default_rng(seed)
     return rng.uniform(30.0, 60.0, (count, n_inputs)) * rng.choice([-1.0, 1.0], (count, n_inputs))
+
+
+def subnormal_states(base, count):
+    """`count` states on the diagonal x = t (1, …, 1) where the largest linear upper firing is
+    subnormal (0 < f < the smallest normal float): ξ then has a few significant bits."""
+    x = np.arange(10.0, 100.0, 0.01)[:, None] * np.ones(base.n_inputs)
+    largest = RuleBase(base.centres, base.sigma, base.delta).firing_interval(x)[1].max(axis=-1)
+    band = x[(largest > 0) & (largest < np.finfo(float).tiny)]
+    return band[np.linspace(0, len(band) - 1, count).astype(int)]
+
+
+def underflowed(linear, x):
+    """The states at which the linear firing's largest upper firing is subnormal or 0."""
+    return linear.rules.firing_interval(x)[1].max(axis=-1) < np.finfo(float).tiny
+
+
+def outside(base, seed):
+    """Far states (firing 0) and subnormal-band states, 16 in all."""
+    return np.concatenate([far_states(base.n_inputs, 12, seed), subnormal_states(base, 4)])
 
 
 # ----------------------------------------------------------------------------- the exact oracle
@@ -137,9 +157,9 @@ def test_log_sum_exp_firing_is_the_linear_firing_over_its_largest_upper_firing()
 def test_far_from_the_rule_base_log_sum_exp_keeps_every_digit_of_the_shared_basis(kind, grid):
     """Far outside the rule base, where the linear firing underflows (subnormal or 0, so the
     linear ξ has a few bits or is the unfired 1/M), the log-sum-exp basis is the exact one
-    to 1e-12 relative, entry by entry (entries down to ~1e-150), in both implementations."""
+    to 1e-12 relative, entry by entry (entries down to ~1e-196), in both implementations."""
     log_sum_exp, linear = approximator(kind, "log_sum_exp", grid), approximator(kind, "linear", grid)
-    x = far_states(log_sum_exp.n_inputs, 12, seed=5)
+    x = outside(log_sum_exp.rules, seed=5)
     theta = np.random.default_rng(6).normal(size=(len(x), K, log_sum_exp.n_params))
     want = [exact_basis(log_sum_exp.rules, x_i, theta_i, kind) for x_i, theta_i in zip(x, theta)]
     want_values, want_regressor = np.array([w[0] for w in want]), np.array([w[1] for w in want])
@@ -149,8 +169,8 @@ def test_far_from_the_rule_base_log_sum_exp_keeps_every_digit_of_the_shared_basi
         np.testing.assert_allclose(regressor, want_regressor, rtol=1e-12, atol=0)
         # θᵀξ with Σ ξ = 1 (w = 1/2 for each side): within 1e-12 max |θ| when ξ is within 1e-12 relative
         np.testing.assert_allclose(values, want_values, rtol=0, atol=1e-12 * np.abs(theta).max())
-        linear_regressor = run(linear)[1]
-        assert np.max(np.abs(linear_regressor - want_regressor) / want_regressor) > 1e-3  # what the switch fixes
+        linear_error = np.abs(run(linear)[1] - want_regressor) / want_regressor
+        assert (linear_error.max(axis=(1, 2))[underflowed(linear, x)] > 1e-3).all()  # what the switch fixes
 
 
 def test_far_from_the_rule_base_the_exact_reduction_is_the_enumerated_one():
@@ -158,14 +178,15 @@ def test_far_from_the_rule_base_the_exact_reduction_is_the_enumerated_one():
     the numpy building blocks against every corner in 50-digit decimals, far outside the
     rule base; with the linear firing they are off."""
     log_sum_exp, linear = approximator("exact", "log_sum_exp"), approximator("exact", "linear")
-    x = far_states(4, 8, seed=9)
+    x = outside(log_sum_exp.rules, seed=9)
     theta = np.random.default_rng(10).normal(size=(len(x), K, log_sum_exp.n_params))
     want = [exact_basis(log_sum_exp.rules, x_i, theta_i, "exact") for x_i, theta_i in zip(x, theta)]
     want_values, want_regressor = np.array([w[0] for w in want]), np.array([w[1] for w in want])
     values, regressor = log_sum_exp.evaluate(x, theta)
     np.testing.assert_allclose(values, want_values, rtol=1e-12)
     np.testing.assert_allclose(regressor, want_regressor, rtol=0, atol=1e-12)
-    assert np.max(np.abs(linear.evaluate(x, theta)[0] - want_values)) > 1e-3
+    linear_error = np.max(np.abs(linear.evaluate(x, theta)[1] - want_regressor), axis=(1, 2))
+    assert (linear_error[underflowed(linear, x)] > 1e-3).all()
 
 
 @pytest.mark.xfail(strict=True, reason="loop.exact_basis stalls at a corner that is not the optimum when the "
@@ -248,3 +269,19 @@ def test_unfired_and_nan_states_in_the_building_blocks(normalisation):
     _, regressor = a.evaluate_unchecked(x, np.ones((2, K, a.n_params)))
     assert np.array_equal(regressor[0], np.full((K, a.n_params), 1.0 / a.n_params))
     assert np.isnan(regressor[1]).all()
+
+
+def test_an_unknown_normalisation_is_refused_by_name():
+    with pytest.raises(ValueError, match="normalisation must be one of linear, log_sum_exp"):
+        RuleBase.from_layout(4, [0.0], "diagonal", sigma=2.0, delta=0.5, normalisation="log")
+
+
+def test_nie_tan_keeps_a_least_subnormal_firing():
+    """Linear firing whose largest value is the least subnormal (4.9e-324): halving it for
+    f_mid would round it to 0 and give ξ = 0/0; the basis must stay a finite partition of 1."""
+    a = approximator("nie_tan", "linear")
+    x = subnormal_states(a.rules, 4)[-1:]
+    assert a.rules.firing_interval(x)[1].max() == np.nextafter(0.0, 1.0)
+    regressor = a.evaluate(x, np.ones((1, K, a.n_params)))[1]
+    assert np.isfinite(regressor).all()
+    np.testing.assert_allclose(regressor.sum(axis=-1), 1.0, rtol=1e-15)

@@ -297,7 +297,7 @@ def nie_tan(f_lower, f_upper, y_left, y_right):
     yl = sum y_left f_mid / sum f_mid, yr = sum y_right f_mid / sum f_mid (not exact)."""
     lower, upper, y_left, y_right = _checked(f_lower, f_upper, y_left, y_right)
     lower, upper = _uniform_if_unfired(lower, upper)
-    xi = _normalised(0.5 * (lower + upper))
+    xi = _normalised(lower + upper)  # f_mid / sum f_mid: the 1/2 cancels (and rounds the least subnormal to 0)
     return rule_dot(xi, y_left), rule_dot(xi, y_right)
 
 
@@ -329,7 +329,7 @@ def basis_unchecked(lower, upper, y_left, y_right, exact):
     """
     lower, upper = _uniform_if_unfired(lower, upper)
     if not exact:
-        xi = np.broadcast_to(_normalised(0.5 * (lower + upper)), np.broadcast_shapes(lower.shape, y_left.shape))
+        xi = np.broadcast_to(_normalised(lower + upper), np.broadcast_shapes(lower.shape, y_left.shape))  # as nie_tan
         return rule_dot(xi, y_left), rule_dot(xi, y_right), xi, xi
     y = _sides(y_left, y_right, lower.shape)
     value, threshold, den = _exhaustive_min(y, lower, upper)  # (20)-(21)
