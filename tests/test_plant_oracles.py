@@ -15,9 +15,9 @@ oracle independent of that code.
   E(T) − E(0) = ∫ (−δ ṗ² + ṗ G(p) u) dt along scipy's solve_ivp at tight tolerance.
 
 tests/test_plants.py holds the checks these do not repeat: the arm's kinetic energy from its
-centre-of-mass velocities, Ṁ − 2C skew, g = ∂P/∂q by finite differences, energy
-conservation under RK4 for the arms, the pendulum and the undamped belt, and the belt's
-pointwise power balance.
+centre-of-mass velocities, Ṁ − 2C skew, the public gravity_vector = ∂P/∂q by finite
+differences, energy conservation under RK4 for the arms, the pendulum and the undamped
+belt, and the belt's pointwise power balance dE/dt = u_1 v + u_2 (ṗ − v) − b_b v² − b_c (v − ṗ)².
 """
 import importlib.util
 import types
@@ -30,9 +30,14 @@ from scipy.integrate import solve_ivp
 
 from it2exp.plants import make_plant
 
-RNG = np.random.default_rng(20261218)
 REPO = Path(__file__).resolve().parents[1]
 N_STATES = 40
+
+
+@pytest.fixture
+def rng():
+    """Each test its own stream, so a test's draws do not depend on which tests ran before."""
+    return np.random.default_rng(20261218)
 
 
 def numeric(expr, symbols):
@@ -90,18 +95,18 @@ def arm_model():
     return types.SimpleNamespace(M=M, b=b, gravity=gravity, C=C)
 
 
-def random_arm_params(vertical: bool, n: int) -> dict:
+def random_arm_params(rng, vertical: bool, n: int) -> dict:
     """Per-run parameters (arrays (n,)) away from the defaults, so no default hides an error."""
-    p = {name: RNG.uniform(0.2, 2.5, n) for name in ("m1", "me", "l1", "lc1", "lce")}
-    p.update(I1=RNG.uniform(0.05, 0.5, n), Ie=RNG.uniform(0.05, 0.5, n), delta_e=RNG.uniform(-np.pi, np.pi, n))
+    p = {name: rng.uniform(0.2, 2.5, n) for name in ("m1", "me", "l1", "lc1", "lce")}
+    p.update(I1=rng.uniform(0.05, 0.5, n), Ie=rng.uniform(0.05, 0.5, n), delta_e=rng.uniform(-np.pi, np.pi, n))
     if vertical:
-        p["g"] = RNG.uniform(5.0, 15.0, n)
+        p["g"] = rng.uniform(5.0, 15.0, n)
     return p
 
 
-def random_arm_states(n):
-    return np.stack([RNG.uniform(-np.pi, np.pi, n), RNG.uniform(-3.0, 3.0, n),
-                     RNG.uniform(-np.pi, np.pi, n), RNG.uniform(-3.0, 3.0, n)], axis=-1)
+def random_arm_states(rng, n):
+    return np.stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n),
+                     rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)], axis=-1)
 
 
 def arm_values(x, p):
@@ -110,10 +115,11 @@ def arm_values(x, p):
 
 
 @pytest.mark.parametrize("name", ["robot2dof", "robot2dof_vertical"])
-def test_arm_drift_and_gain_are_the_lagrangian_dynamics(arm_model, name):
-    """F = −M⁻¹(C q̇ + g) (the eq64 sign) and G = M⁻¹ from sympy's M and b, to 1e-12."""
+def test_arm_drift_and_gain_are_the_lagrangian_dynamics(arm_model, name, rng):
+    """F = −M⁻¹(C q̇ + g) (the eq64 sign) and G = M⁻¹ from sympy's M and b = C q̇ + g, to 1e-12
+    (measured ≈ 1e-15 relative)."""
     vertical = name == "robot2dof_vertical"
-    p, x = random_arm_params(vertical, N_STATES), random_arm_states(N_STATES)
+    p, x = random_arm_params(rng, vertical, N_STATES), random_arm_states(rng, N_STATES)
     plant = make_plant(name, **p)
     values = arm_values(x, p)
     M = numeric(arm_model.M, ARM + ARM_PARAMS)(*values)
@@ -122,18 +128,6 @@ def test_arm_drift_and_gain_are_the_lagrangian_dynamics(arm_model, name):
     F = -np.einsum("nij,nj->ni", G, b)
     np.testing.assert_allclose(plant.input_gain(x), G, rtol=1e-12, atol=1e-12 * np.abs(G).max())
     np.testing.assert_allclose(plant.drift(x), F, rtol=1e-12, atol=1e-12 * np.abs(F).max())
-    if vertical:  # gravity is in b: at rest F = −M⁻¹ g(q) ≠ 0
-        at_rest = x.copy()
-        at_rest[:, [1, 3]] = 0.0
-        assert np.abs(plant.drift(at_rest)).min() > 1e-3
-
-
-def test_arm_gravity_is_the_potentials_gradient(arm_model):
-    """The vertical arm's g(q) (gravity_vector) against sympy's ∂V/∂q."""
-    p, x = random_arm_params(True, N_STATES), random_arm_states(N_STATES)
-    expected = numeric(arm_model.gravity, ARM + ARM_PARAMS)(*arm_values(x, p))[..., 0]
-    np.testing.assert_allclose(make_plant("robot2dof_vertical", **p).gravity_vector(x), expected, rtol=1e-12,
-                               atol=1e-12 * np.abs(expected).max())
 
 
 def regressor_parameters(k, vertical: bool) -> np.ndarray:
@@ -146,7 +140,7 @@ def regressor_parameters(k, vertical: bool) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", ["robot2dof", "robot2dof_vertical"])
-def test_arm_regressor_is_the_lagrangian_dynamics(arm_model, name):
+def test_arm_regressor_is_the_lagrangian_dynamics(arm_model, name, rng):
     """Y(q, q̇, q̇_r, q̈_r) a = M q̈_r + C(q, q̇) q̇_r (+ g) at random states, references and
     parameters, with sympy's M, Christoffel C and g."""
     vertical = name == "robot2dof_vertical"
@@ -155,9 +149,9 @@ def test_arm_regressor_is_the_lagrangian_dynamics(arm_model, name):
         expr += arm_model.gravity
     torque = numeric(expr, ARM + ARM_PARAMS + ARM_ACCEL)
     for _ in range(N_STATES):
-        p = {key: value[0] for key, value in random_arm_params(vertical, 1).items()}
+        p = {key: value[0] for key, value in random_arm_params(rng, vertical, 1).items()}
         plant = make_plant(name, **p)
-        x, ref = random_arm_states(1)[0], RNG.uniform(-3.0, 3.0, 4)
+        x, ref = random_arm_states(rng, 1)[0], rng.uniform(-3.0, 3.0, 4)
         k = types.SimpleNamespace(**plant.kernel_coefficients(types.SimpleNamespace(**plant.params)))
         Y = np.full((2, plant.REGRESSOR_PARAMETERS), np.nan)
         plant.regressor(x, k, *ref, Y)
@@ -168,7 +162,7 @@ def test_arm_regressor_is_the_lagrangian_dynamics(arm_model, name):
 
 
 # ----- the inverted pendulum ------------------------------------------------------------
-def test_inverted_pendulum_is_the_cart_and_pole_lagrangian():
+def test_inverted_pendulum_is_the_cart_and_pole_lagrangian(rng):
     """Cart at s (mass m_c, force u), pole a uniform rod of mass m, half-length l (inertia m l²/3
     about its centre) with its centre at (s − l sin θ, l cos θ): θ > 0 leans it against u, the
     sign for which Wang's G = cos θ / ((m_c + m) l (…)) is positive at the upright. θ̈ solved
@@ -184,10 +178,10 @@ def test_inverted_pendulum_is_the_cart_and_pole_lagrangian():
     drift, gain = theta_ddot.subs(u, 0), sp.diff(theta_ddot, u)
 
     n = N_STATES
-    p = dict(g=RNG.uniform(5.0, 15.0, n), mc=RNG.uniform(0.2, 3.0, n), m=RNG.uniform(0.05, 1.0, n), l=RNG.uniform(0.2, 1.5, n))
-    x = np.stack([RNG.uniform(-1.5, 1.5, n), RNG.uniform(-4.0, 4.0, n)], axis=-1)
+    p = dict(g=rng.uniform(5.0, 15.0, n), mc=rng.uniform(0.2, 3.0, n), m=rng.uniform(0.05, 1.0, n), l=rng.uniform(0.2, 1.5, n))
+    x = np.stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-4.0, 4.0, n)], axis=-1)
     # the cart's speed cancels from θ̈ (not simplified here): any value must do
-    values = [RNG.uniform(-3.0, 3.0, n), x[:, 1], x[:, 0], p["g"], p["mc"], p["m"], p["l"]]
+    values = [rng.uniform(-3.0, 3.0, n), x[:, 1], x[:, 0], p["g"], p["mc"], p["m"], p["l"]]
     symbols = (ds, dth, th, g, mc, m, l)
     plant = make_plant("inverted_pendulum", **p)
     np.testing.assert_allclose(plant.drift(x), numeric(drift, symbols)(*values)[..., 0], rtol=1e-12, atol=1e-12)
@@ -195,7 +189,7 @@ def test_inverted_pendulum_is_the_cart_and_pole_lagrangian():
 
 
 # ----- the belt and mass ----------------------------------------------------------------
-def test_belt_mass_is_the_lagrangian_with_rayleigh_dissipation():
+def test_belt_mass_is_the_lagrangian_with_rayleigh_dissipation(rng):
     """Belt at s (v = ṡ, mass m_b, drag b_b), mass at p (m_s, spring k p + k_3 p³), the viscous
     coupling b_c (v − ṗ) in Rayleigh's D = ½ b_b ṡ² + ½ b_c (ṡ − ṗ)²; u_1 pushes the belt and
     u_2, mounted on the belt, pushes the mass: virtual work u_1 δs + u_2 (δp − δs)."""
@@ -211,9 +205,9 @@ def test_belt_mass_is_the_lagrangian_with_rayleigh_dissipation():
     gain = accel.jacobian([u1, u2])
 
     n = N_STATES
-    p = dict(m_b=RNG.uniform(0.5, 3.0, n), b_b=RNG.uniform(0.0, 2.0, n), b_c=RNG.uniform(0.0, 2.0, n),
-             m_s=RNG.uniform(0.5, 3.0, n), k=RNG.uniform(0.5, 6.0, n), k3=RNG.uniform(0.0, 3.0, n))
-    x = RNG.uniform(-2.0, 2.0, (n, 3))
+    p = dict(m_b=rng.uniform(0.5, 3.0, n), b_b=rng.uniform(0.0, 2.0, n), b_c=rng.uniform(0.0, 2.0, n),
+             m_s=rng.uniform(0.5, 3.0, n), k=rng.uniform(0.5, 6.0, n), k3=rng.uniform(0.0, 3.0, n))
+    x = rng.uniform(-2.0, 2.0, (n, 3))
     symbols = (v, pos, vel, m_b, b_b, b_c, m_s, k, k3)
     values = [x[:, 0], x[:, 1], x[:, 2]] + [p[str(sym)] for sym in symbols[3:]]
     plant = make_plant("belt_mass", **p)
@@ -231,27 +225,27 @@ def duffing_class():
 
 
 @pytest.mark.parametrize("damped_and_driven", [False, True], ids=["conservative", "damped_driven"])
-def test_duffing_power_balance_along_solve_ivp(damped_and_driven):
+def test_duffing_power_balance_along_solve_ivp(damped_and_driven, rng):
     """E = ½ ṗ² + ½ α p² + ¼ β p⁴ (duffing.py's docstring) changes by the work of the damping
     and of the input, ∫ (−δ ṗ² + ṗ b (1 + 0.3 cos p) u) dt, integrated alongside the state
     by DOP853 at rtol 1e-12 (u = 0 and δ = 0: E is conserved, the docstring's statement)."""
     delta, u = (0.3, lambda t: 0.8 * np.sin(1.3 * t)) if damped_and_driven else (0.0, lambda t: 0.0)
-    plant = duffing_class()(delta=delta, alpha=RNG.uniform(0.5, 2.0), beta=RNG.uniform(0.2, 1.5), b=RNG.uniform(0.5, 2.0))
+    plant = duffing_class()(delta=delta, alpha=rng.uniform(0.5, 2.0), beta=rng.uniform(0.2, 1.5), b=rng.uniform(0.5, 2.0))
     p = plant.params
 
     def energy(x):
         return 0.5 * x[1] ** 2 + 0.5 * p["alpha"] * x[0] ** 2 + 0.25 * p["beta"] * x[0] ** 4
 
-    def augmented(t, z):
+    def augmented(t, z):  # the state, then the work of the damping and of the input
         x, force = z[:2], u(t)
-        power = -p["delta"] * x[1] ** 2 + x[1] * p["b"] * (1.0 + 0.3 * np.cos(x[0])) * force
-        return np.append(plant.rhs(x, [force]), power)
+        damping, drive = -p["delta"] * x[1] ** 2, x[1] * p["b"] * (1.0 + 0.3 * np.cos(x[0])) * force
+        return np.concatenate([plant.rhs(x, [force]), [damping, drive]])
 
     x0 = np.array([1.2, -0.4])
-    sol = solve_ivp(augmented, (0.0, 20.0), np.append(x0, 0.0), method="DOP853", rtol=1e-12, atol=1e-12)
+    sol = solve_ivp(augmented, (0.0, 20.0), np.append(x0, [0.0, 0.0]), method="DOP853", rtol=1e-12, atol=1e-12)
     assert sol.success
-    x1, work = sol.y[:2, -1], sol.y[2, -1]
-    np.testing.assert_allclose(energy(x1) - energy(x0), work, atol=1e-10 * energy(x0))  # measured ≈ 4e-12
+    x1, works = sol.y[:2, -1], sol.y[2:, -1]
+    np.testing.assert_allclose(energy(x1) - energy(x0), works.sum(), atol=1e-10 * energy(x0))  # measured ≤ 8e-12
     assert np.abs(x1 - x0).max() > 0.1  # the oscillator moved
-    if damped_and_driven:
-        assert abs(work) > 0.1 * energy(x0)  # and the balance is not 0 = 0
+    if damped_and_driven:  # and neither work is negligible: the balance is not 0 = 0
+        assert np.all(np.abs(works) > 0.1 * energy(x0))
