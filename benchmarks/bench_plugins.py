@@ -208,7 +208,8 @@ def section(rows, load_before: str) -> str:
     lines = [BEGIN, f"## Plug-ins against today's engine ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
              f"Written by `make bench` (benchmarks/bench_plugins.py; the cold `make reproduce` row with {COLD_ENV}=1). "
              f"CPU: {platform.processor() or _cpu()}, {os.cpu_count()} cores; at the start {load_before}, at the end "
-             f"{load_line()} (a shared machine: other jobs ran alongside). Today's engine = commit {TODAY_COMMIT} "
+             f"{load_line()} (a shared machine: other jobs ran alongside; this run at niceness {os.nice(0)}). "
+             f"Today's engine = commit {TODAY_COMMIT} "
              "(before the plug-ins), run with the same venv.", "",
              "| what | target | this tree | today's | note |", "| :--- | :--- | ---: | ---: | :--- |"]
     lines += [f"| {' | '.join(row)} |" for row in rows]
