@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from it2exp.report.cli import load
+from it2exp.report.frame import load
+from it2exp.report.output import Output
 from it2exp.report import claims as C
 
 H, DT = 10.0, 0.1
@@ -173,10 +174,13 @@ def test_claims_files_written(tmp_path):
     for (case, side), c in paper_like().items():
         _write(root / f"c{case}{side}" / "traces.h5", case, side, c["e"], c["u"], c["status"])
     out = tmp_path / "r"
-    written = C.write_claims(load([root]), out)
+    files = {}
+    results = C.write_claims(load([root]), out, files)
+    with Output(dirs=[out]) as output:
+        output.publish(files)
     data = json.loads((out / "claims.json").read_text())
     assert [d["id"] for d in data] == [c.id for c in C.CLAIMS]
     assert all(d["verdict"] in C.VERDICTS and d["paper_verdict"] in C.VERDICTS for d in data)
     md = (out / "claims.md").read_text()
     assert all(f"| {c.id} |" in md for c in C.CLAIMS)
-    assert written["results"] == data
+    assert results == data

@@ -12,6 +12,7 @@ from scipy import stats
 
 from it2exp.report import cli as report_cli
 from it2exp.report import comparators
+from it2exp.report.output import Output
 
 from conftest import TINY, run_cli
 
@@ -63,7 +64,8 @@ def test_the_diverged_share_and_the_means_over_the_runs_that_finished(synthetic)
 def test_the_page_regenerates_byte_for_byte(synthetic, tmp_path):
     table, _ = synthetic
     for out in (tmp_path / "a", tmp_path / "b"):
-        comparators.publish(table.reset_index(), out)
+        with Output(dirs=[out]) as output:
+            output.publish(comparators.files(table.reset_index(), out))
     for name in ("README.md", "summary.csv", "comparators.png"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
 

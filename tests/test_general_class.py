@@ -14,7 +14,7 @@ from it2exp.compose import compose
 from it2exp.config import ConfigError
 from it2exp.experiment import describe, design, run_batch
 from it2exp.plants import PLANTS
-from it2exp.report import cli as report_cli
+from it2exp.report import reproduce as report_cli
 from it2exp.traces import config_hash, write_meta, write_run
 
 EXACT = ["controller.nominal=exact", "controller.regularization=none",

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import yaml
 
-from it2exp.report import cli, figures
-from it2exp.report.cli import load
+from it2exp.report import cli, figures, reproduce
+from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
+from it2exp.report.output import Output
 
 H = 2.0   # horizon [s]
 DT = 0.05
@@ -189,6 +190,11 @@ FIG_STEMS = {1: ["fig06_case1_outputs", "fig07_case1_errors", "fig08_case1_contr
              3: ["fig12_case3_outputs", "fig13_case3_errors", "fig14_case3_control"]}
 
 
+def _publish(out, files):
+    with Output(dirs=[out]) as output:
+        output.publish(files)
+
+
 def _assert_written(out, stems):
     for stem in stems:
         for ext in ("png", "pdf"):
@@ -200,7 +206,7 @@ def _assert_written(out, stems):
 def test_every_figure_written_and_non_empty_m2(tmp_path):
     synthetic_sweep(tmp_path / "runs", m=2)
     out = tmp_path / "reports"
-    result = cli.run([tmp_path / "runs"], out, tmp_path / "ERRATA.md", backlash_fn=_backlash())
+    result = reproduce.run([tmp_path / "runs"], out, tmp_path / "ERRATA.md", backlash_fn=_backlash())
     _assert_written(out, ["fig01_hysteresis"] + sum(FIG_STEMS.values(), []))
     assert [f["number"] for f in result["figures"]] == list(range(1, 2)) + list(range(6, 15))
     text = (out / "REPRODUCTION.md").read_text()
@@ -214,7 +220,9 @@ def test_figures_for_other_numbers_of_outputs(tmp_path, m):
         write_traces(tmp_path / "runs" / approx / "traces.h5", name="case1", approximator=approx,
                      controller=ctrl, e=[0.1 * (i + 1) for i in range(m)], u=[1.0 + i for i in range(m)])
     out = tmp_path / "reports"
-    figs = figures.pair_figures(load([tmp_path / "runs"]), out)
+    files = {}
+    figs = figures.pair_figures(load([tmp_path / "runs"]), out, files)
+    _publish(out, files)
     assert [f["number"] for f in figs] == [6, 7, 8]
     _assert_written(out, FIG_STEMS[1])
 
@@ -228,7 +236,9 @@ def test_figures_with_one_side_only_and_several_seeds(tmp_path):
     frame = load([tmp_path / "a"])
     side = figures._side(frame, cell_runs(frame, 2, ("it2", "iait2f")))
     assert figures._envelope(side, "errors", 0)[2][0] == pytest.approx(0.15)
-    figs = figures.pair_figures(frame, out)
+    files = {}
+    figs = figures.pair_figures(frame, out, files)
+    _publish(out, files)
     assert [f["number"] for f in figs] == [9, 10, 11]
     _assert_written(out, FIG_STEMS[2])
     assert not (out / "fig06_case1_outputs.png").exists()
@@ -239,7 +249,7 @@ def test_fig1_skipped_with_a_note_without_a_backlash_operator(tmp_path, monkeypa
     write_traces(tmp_path / "a/traces.h5", name="other", approximator="it2", controller="baseline",
                  e=[0.1], u=[1.0])
     out = tmp_path / "r"
-    result = cli.run([tmp_path / "a"], out, tmp_path / "ERRATA.md")
+    result = reproduce.run([tmp_path / "a"], out, tmp_path / "ERRATA.md")
     assert result["figures"] == [] and not (out / "fig01_hysteresis.png").exists()
     assert "Fig. 1 not drawn" in (out / "REPRODUCTION.md").read_text()
     rows = _csv(out / "table_2x2.csv")  # a non-paper case still gets its 2x2 rows

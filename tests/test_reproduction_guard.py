@@ -30,9 +30,10 @@ from omegaconf import OmegaConf
 
 from it2exp.compose import compose
 from it2exp.experiment import batch_inputs, describe, design, run_batch
-from it2exp.report import cli, figures
-from it2exp.report.cli import load
+from it2exp.report import cli, figures, reproduce
+from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
+from it2exp.report.output import Output
 from it2exp.report import claims as claims_mod
 from it2exp.report import replicas as replicas_mod
 from it2exp.report.guard import (DIVERGED_CONFIDENCE, STABLE_FACTOR, load_committed, stable_tolerance,
@@ -96,7 +97,10 @@ def replicas_of(root):
 
 def committed_from(root, out):
     """What the report commits for the replicas under `root`, read back as the guard reads it."""
-    replicas_mod.write_replicas(load([root]), out)
+    files = {}
+    replicas_mod.write_replicas(load([root]), out, files)
+    with Output(dirs=[out]) as output:
+        output.publish(files)
     return load_committed(out / "replicas.csv")
 
 
@@ -104,7 +108,7 @@ def committed_from(root, out):
 def committed(tmp_path_factory):
     """The committed side at this module's constants: seeds 0..REPLICAS-1, through replicas.csv."""
     base = tmp_path_factory.mktemp("committed")
-    return committed_from(simulate(base / "reproduce", 0), base)
+    return committed_from(simulate(base / "reproduce", 0), base / "out")
 
 
 @pytest.fixture(scope="module")
@@ -345,9 +349,10 @@ def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
     # the fake run of seed k has e = 0.01 (k + 1): seeds 0..16 give 0.01..0.17 at every t
     t, med, lo, hi = figures._median_band(figures._side(frame, cell_runs(frame, 1, ("type1", "baseline"))), "errors", 0)
     assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.09], [0.018], [0.162]], T.size, axis=1))
-    figs = figures.pair_figures(frame, tmp_path / "out", replicas_of(tmp_path / "r"))
+    files = {}
+    figs = figures.pair_figures(frame, tmp_path / "out", files, replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
-    assert all(f["png"].stat().st_size > 1000 for f in figs)
+    assert all(files[f["png"]][:4] == b"\x89PNG" for f in figs)
 
 
 def test_guard_command_passes_on_the_same_replicas_and_fails_on_a_moved_stable_number(tmp_path, capsys):

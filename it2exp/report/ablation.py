@@ -29,10 +29,11 @@ import pandas as pd
 import yaml
 
 from ..compose import conf_dir
-from . import ReportError, atomic_write_bytes, atomic_write_text, cfg_get
+from . import ReportError, cfg_get
 from .calibration import spread_of
 from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, cell_name
 from .frame import config_of, config_value, find_traces, runs
+from .output import Output
 from .render import md_table, png as _png, shown as _shown, sig as g
 
 DEFAULT_ROOT = "experiments/ablations"
@@ -299,17 +300,22 @@ def page(spec: Ablation, points: pd.DataFrame, cfg: dict, sweep_dir) -> str:
 
 
 def write_page(name: str, sweep_dir=None, out_dir=DEFAULT_OUT, figures: bool = True) -> dict:
+    """`<out_dir>/<name>.md` (and .png) of one ablation's sweep."""
+    with Output(dirs=[out_dir]) as output:
+        r = _page_files(name, sweep_dir, Path(out_dir), figures)
+        output.publish(r["files"])
+    return r
+
+
+def _page_files(name: str, sweep_dir, out: Path, figures: bool) -> dict:
     if name not in ABLATIONS:
         raise ReportError(f"unknown ablation {name!r}; known: {', '.join(ABLATIONS)}")
     spec = ABLATIONS[name]
     sweep_dir = Path(sweep_dir or Path(DEFAULT_ROOT) / name)
     points, cfg = load(spec, sweep_dir)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if figures:
-        atomic_write_bytes(out / f"{name}.png", _png(figure(spec, points)))
-    atomic_write_text(out / f"{name}.md", page(spec, points, cfg, sweep_dir))
-    return {"spec": spec, "points": points, "page": out / f"{name}.md"}
+    files = {out / f"{name}.png": _png(figure(spec, points))} if figures else {}
+    files[out / f"{name}.md"] = page(spec, points, cfg, sweep_dir)
+    return {"spec": spec, "points": points, "page": out / f"{name}.md", "files": files}
 
 
 def index(results: Sequence[dict], missing: Sequence[str]) -> str:
@@ -343,11 +349,38 @@ def index(results: Sequence[dict], missing: Sequence[str]) -> str:
 
 def write_all(root=DEFAULT_ROOT, out_dir=DEFAULT_OUT, figures: bool = True) -> dict:
     """The page of every ablation whose sweep exists below `root`, and the index README.md."""
-    results, missing = [], []
-    for name in ABLATIONS:
-        if find_traces([Path(root) / name]):
-            results.append(write_page(name, Path(root) / name, out_dir, figures))
-        else:
-            missing.append(name)
-    atomic_write_text(Path(out_dir) / "README.md", index(results, missing))
+    results, missing, out = [], [], Path(out_dir)
+    with Output(dirs=[out]) as output:
+        for name in ABLATIONS:
+            if find_traces([Path(root) / name]):
+                results.append(_page_files(name, Path(root) / name, out, figures))
+            else:
+                missing.append(name)
+        files = {path: text for r in results for path, text in r["files"].items()}
+        output.publish({**files, out / "README.md": index(results, missing)})
     return {"results": results, "missing": missing}
+
+
+COMMAND = "ablation"
+ORDER = 20
+HELP = "an ablation page, or --all of them"
+
+
+def arguments(p) -> None:
+    p.add_argument("name", nargs="?", help=f"one of {', '.join(ABLATIONS)}")
+    p.add_argument("--all", action="store_true", help="every ablation whose sweep exists, and the index")
+    p.add_argument("--dir", help="the sweep directory (default experiments/ablations/NAME)")
+    p.add_argument("--root", default=DEFAULT_ROOT, help="where --all looks for the sweeps")
+    p.add_argument("--out", default=DEFAULT_OUT)
+    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+
+
+def main(args) -> str:
+    if bool(args.name) == bool(args.all):
+        raise ReportError("ablation: give one ablation NAME or --all")
+    if args.name:
+        r = write_page(args.name, args.dir, args.out, not args.no_figures)
+        return f"{args.name}: {len(r['points'])} points -> {r['page']}"
+    r = write_all(args.root, args.out, not args.no_figures)
+    return (f"{len(r['results'])} pages" + (f", not run: {', '.join(r['missing'])}" if r["missing"] else "")
+            + f" -> {args.out}")

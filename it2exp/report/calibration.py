@@ -33,10 +33,11 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import ReportError, atomic_write_text, paper_values
+from . import ReportError, paper_values
 from ..metrics import tracking_metrics
 from .cells import PAIR as SIDES, case_number, side_of
 from .frame import config_value, find_traces, runs, traces_of
+from .output import Output
 from .render import md_table, shown as _shown, sig as g
 
 DEFAULT_INPUT = "experiments/calibration"
@@ -335,17 +336,41 @@ def experiment_files(b: dict, runs: pd.DataFrame) -> Dict[str, str]:
 
 def write(paths: Sequence, out, experiments: Optional[str] = None, horizons: Sequence[float] = HORIZONS,
           defaults: Optional[dict] = None) -> dict:
-    runs, notes = load(paths, horizons)
-    rows = grid(runs, horizons=horizons)
-    if not rows:
-        raise ReportError("no complete grid combination (every case and side at one setting) found")
-    split_rows = grid(runs, split=True, horizons=horizons)
-    sources = ", ".join(f"`{_shown(Path(p))}`" for p in paths)
-    atomic_write_text(Path(out), page(runs, rows, split_rows, notes, sources, defaults or DEFAULTS))
-    b = best(rows)
-    written = []
-    if experiments:
-        for name, text in experiment_files(b, runs).items():
-            atomic_write_text(Path(experiments) / name, text)
-            written.append(Path(experiments) / name)
-    return {"runs": runs, "rows": rows, "best": b, "page": Path(out), "experiments": written}
+    targets = [Path(out)] + ([Path(experiments) / f"calibrated_case{c}.yaml" for c in (1, 2, 3)]
+                             if experiments else [])
+    with Output(files=targets) as output:
+        runs, notes = load(paths, horizons)
+        rows = grid(runs, horizons=horizons)
+        if not rows:
+            raise ReportError("no complete grid combination (every case and side at one setting) found")
+        split_rows = grid(runs, split=True, horizons=horizons)
+        sources = ", ".join(f"`{_shown(Path(p))}`" for p in paths)
+        b = best(rows)
+        files = {Path(experiments) / name: text for name, text in experiment_files(b, runs).items()} \
+            if experiments else {}
+        output.publish({Path(out): page(runs, rows, split_rows, notes, sources, defaults or DEFAULTS), **files})
+    return {"runs": runs, "rows": rows, "best": b, "page": Path(out), "experiments": list(files)}
+
+
+COMMAND = "calibration"
+ORDER = 30
+HELP = "the calibration page"
+
+
+def arguments(p) -> None:
+    p.add_argument("paths", nargs="*", metavar="DIR", help=f"the grid sweep (default {DEFAULT_INPUT})")
+    p.add_argument("--out", default=DEFAULT_OUT)
+    p.add_argument("--experiments", help="write calibrated_case{1,2,3}.yaml into this directory")
+    p.add_argument("--horizons", default=",".join(f"{h:g}" for h in HORIZONS),
+                   help="horizons T to evaluate, comma-separated (default %(default)s)")
+
+
+def main(args) -> str:
+    try:
+        horizons = tuple(float(h) for h in args.horizons.split(","))
+    except ValueError:
+        raise ReportError(f"--horizons: not a comma-separated list of numbers: {args.horizons!r}") from None
+    r = write(args.paths or [DEFAULT_INPUT], args.out, args.experiments, horizons)
+    b = r["best"]
+    return (f"{len(r['runs'])} runs, {len(r['rows'])} combinations; best residual {b['residual']:.4g} "
+            f"({settings_text(b)}) -> {r['page']}")

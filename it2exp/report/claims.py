@@ -46,7 +46,6 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from . import atomic_write_text
 from . import paper_values
 from .cells import PAIR, metric_column
 from .frame import cell_runs, horizon, representative, table_values, traces_of
@@ -521,9 +520,10 @@ def claims_markdown(results: List[dict]) -> str:
     return text
 
 
-def write_claims(frame: Optional[pd.DataFrame], out_dir) -> Dict[str, Path]:
+def write_claims(frame: Optional[pd.DataFrame], out_dir, files: dict) -> List[dict]:
+    """claims.json and claims.md into `files` (path: text); the evaluated claims."""
     results = evaluate(frame)
     out = Path(out_dir)
-    atomic_write_text(out / "claims.json", json.dumps(results, indent=2, ensure_ascii=False) + "\n")
-    atomic_write_text(out / "claims.md", claims_markdown(results))
-    return {"claims.json": out / "claims.json", "claims.md": out / "claims.md", "results": results}
+    files[out / "claims.json"] = json.dumps(results, indent=2, ensure_ascii=False) + "\n"
+    files[out / "claims.md"] = claims_markdown(results)
+    return results

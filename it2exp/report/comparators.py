@@ -33,9 +33,10 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import ReportError, atomic_write_bytes, atomic_write_text, paper_values
+from . import ReportError, paper_values
 from .cells import TYPE2
 from .frame import config_value, one_config_per_cell
+from .output import Output
 from .frame import runs as load_runs
 from .render import MISSING, interval, md_table, png, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
@@ -182,7 +183,7 @@ def markdown(table: pd.DataFrame, figure: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(table: pd.DataFrame, path: Path) -> None:
+def plot(table: pd.DataFrame) -> bytes:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -211,27 +212,45 @@ def plot(table: pd.DataFrame, path: Path) -> None:
     fig.suptitle("Mean over the Monte Carlo seeds that finished, 95 % bootstrap intervals (lower left is better; "
                  "open marks: type-1)")
     fig.tight_layout(rect=(0, 0.12, 1, 1))
-    atomic_write_bytes(path, png(fig))
-    plt.close(fig)
+    try:
+        return png(fig)
+    finally:
+        plt.close(fig)
 
 
 def write(paths, out: Path, figures: bool = True, replicas=None) -> pd.DataFrame:
     """summary.csv, comparators.png and README.md of the runs below `paths` into `out`;
     `replicas`: the directories of the same cells' replicas (their stable/erratic column)."""
-    table = summarise(load(paths))
-    if replicas:
-        table = table.merge(replica_classes(load(replicas)), on=CELL, how="left")
-    publish(table, out, figures)
+    with Output(dirs=[out]) as output:
+        table = summarise(load(paths))
+        if replicas:
+            table = table.merge(replica_classes(load(replicas)), on=CELL, how="left")
+        output.publish(files(table, out, figures))
     return table
 
 
-def publish(table: pd.DataFrame, out, figures: bool = True) -> None:
-    """The page's files from the summary table."""
+def files(table: pd.DataFrame, out, figures: bool = True) -> dict:
+    """The page's files by path, from the summary table."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
-    figure = None
+    written = {out / "summary.csv": table.to_csv(index=False, float_format="%.6g")}
     if figures:
-        plot(table, out / "comparators.png")
-        figure = "comparators.png"
-    atomic_write_text(out / "README.md", markdown(table, figure))
+        written[out / "comparators.png"] = plot(table)
+    written[out / "README.md"] = markdown(table, "comparators.png" if figures else None)
+    return written
+
+
+COMMAND = "comparators"
+ORDER = 50
+HELP = "the extended Table 1 (make comparators)"
+
+
+def arguments(p) -> None:
+    p.add_argument("paths", nargs="+", metavar="DIR", help="the Monte Carlo cells of every controller")
+    p.add_argument("--replicas", nargs="*", metavar="DIR", default=(), help="the same cells as replicas")
+    p.add_argument("--out", default="reports/comparators", help="output directory (default reports/comparators)")
+    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+
+
+def main(args) -> str:
+    table = write(args.paths, args.out, figures=not args.no_figures, replicas=args.replicas)
+    return f"{len(table)} cells -> {args.out}"

@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 
 import pandas as pd
 
-from . import atomic_write_bytes, paper_values
+from . import paper_values
 from .cells import PAIR, SIDES, case_number
 from .frame import case_names, cell_runs, channels, horizon, representative, traces_of
 from .replicas import BAND, ERRATIC, STABLE
@@ -51,16 +51,16 @@ FIG1 = dict(amplitude=6.5, omega=2.3, alpha=1.0, c=3.1635, b1=0.345, w0=0.0, t_e
 
 
 # --------------------------------------------------------------------------- saving
-def _save(fig: Figure, out_dir: Path, stem: str) -> Dict[str, Path]:
-    """The figure as `<stem>.png` and `<stem>.pdf`, each written atomically; the PDF without
-    its creation date, so reruns on the same traces give the same bytes."""
+def _save(fig: Figure, out_dir: Path, stem: str, files: dict) -> Dict[str, Path]:
+    """The figure as `<stem>.png` and `<stem>.pdf` into `files` (path: bytes); the PDF
+    without its creation date, so reruns on the same traces give the same bytes."""
     paths = {}
     for ext in ("png", "pdf"):
         buf = io.BytesIO()
         kwargs = {"metadata": {"CreationDate": None}} if ext == "pdf" else {"dpi": PNG_DPI}
         fig.savefig(buf, format=ext, **kwargs)
         paths[ext] = out_dir / f"{stem}.{ext}"
-        atomic_write_bytes(paths[ext], buf.getvalue())
+        files[paths[ext]] = buf.getvalue()
     return paths
 
 
@@ -83,7 +83,7 @@ def _default_backlash() -> Optional[Callable]:
     return backlash
 
 
-def fig01_hysteresis(out_dir, backlash_fn: Optional[Callable] = None) -> Optional[dict]:
+def fig01_hysteresis(out_dir, files: dict, backlash_fn: Optional[Callable] = None) -> Optional[dict]:
     """Fig. 1: omega = P[v] against v for v = 6.5 sin 2.3t, alpha = 1, c = 3.1635, B1 = 0.345, omega(0) = 0.
 
     Returns None (and writes nothing) when no backlash operator is available.
@@ -107,7 +107,7 @@ def fig01_hysteresis(out_dir, backlash_fn: Optional[Callable] = None) -> Optiona
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    paths = _save(fig, Path(out_dir), "fig01_hysteresis")
+    paths = _save(fig, Path(out_dir), "fig01_hysteresis", files)
     return {"number": 1, "title": "Fig. 1 - Backlash-like hysteresis", **paths}
 
 
@@ -263,7 +263,7 @@ def _zoom_first_second(ax, cells: Dict[str, dict], i: int, first: bool) -> None:
     ax.tick_params(labelsize=7)
 
 
-def pair_figures(frame: pd.DataFrame, out_dir, reps: Optional[dict] = None) -> List[dict]:
+def pair_figures(frame: pd.DataFrame, out_dir, files: dict, reps: Optional[dict] = None) -> List[dict]:
     """Figs. 6-8, 9-11, 12-14 (and the same for any other case found): type-1 vs type-2.
     `reps`: the cells' `replicas.Replicas` by cell key (none: every cell drawn as stable)."""
     out = Path(out_dir)
@@ -289,16 +289,16 @@ def pair_figures(frame: pd.DataFrame, out_dir, reps: Optional[dict] = None) -> L
             stem = (f"fig{numbers[k]:02d}_{_slug(case_name)}_{kind}" if numbers
                     else f"fig_{_slug(case_name)}_{kind}")
             fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), classes=classes)
-            paths = _save(fig, out, stem)
+            paths = _save(fig, out, stem, files)
             written.append({"number": numbers[k] if numbers else None, "title": title, **paths})
     return written
 
 
-def write_figures(frame: pd.DataFrame, out_dir, backlash_fn: Optional[Callable] = None,
+def write_figures(frame: pd.DataFrame, out_dir, files: dict, backlash_fn: Optional[Callable] = None,
                   reps: Optional[dict] = None) -> List[dict]:
     figs = []
-    f1 = fig01_hysteresis(out_dir, backlash_fn)
+    f1 = fig01_hysteresis(out_dir, files, backlash_fn)
     if f1 is not None:
         figs.append(f1)
-    figs += pair_figures(frame, out_dir, reps)
+    figs += pair_figures(frame, out_dir, files, reps)
     return figs

@@ -248,3 +248,9 @@ def representative(rows: pd.DataFrame) -> pd.DataFrame:
     """The run a figure draws for a cell: the lowest seed among its ok runs (else among all), one row."""
     ok = rows[rows["status"] == "ok"]
     return (ok if len(ok) else rows).sort_values(["seed", "run_id"]).iloc[:1]
+
+
+def load(paths, check_datasets: bool = True) -> pd.DataFrame:
+    """The runs below `paths` as the pages of one study read them: every dataset verified
+    (`check_datasets`), one config per cell."""
+    return one_config_per_cell(runs(paths, check_datasets=check_datasets))

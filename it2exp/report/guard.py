@@ -32,6 +32,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 from scipy.stats import binomtest
 
 from . import ReportError, paper_values
+from .frame import load
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
 METRICS = paper_values.COLUMNS
@@ -127,11 +128,29 @@ def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], 
         committed_claims = json.loads(Path(claims_json).read_text(encoding="utf-8")) if claims_json else None
     except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
         raise ReportError(f"{exc}") from None
-    from .cli import load
-
     frame = load(paths)
     reps = classify_all(frame)
     found = violations(reps, committed)
     if committed_claims is not None:
         found += claim_changes(claims_mod.evaluate(frame), committed_claims)
     return found, len(reps)
+
+
+COMMAND = "guard"
+ORDER = 40
+HELP = "fresh replicas against the committed ones"
+
+
+def arguments(p) -> None:
+    p.add_argument("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas")
+    p.add_argument("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv")
+    p.add_argument("--claims", default="reports/claims.json",
+                   help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")
+
+
+def main(args):
+    found, n_cells = check(args.paths, args.committed, args.claims)
+    for line in found:
+        print(line)
+    return (f"{n_cells} cells against {args.committed}: "
+            + (f"{len(found)} violations" if found else "all within their committed bands")), 1 if found else 0

@@ -31,9 +31,10 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import atomic_write_bytes, atomic_write_text, cfg_get
+from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
 from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
+from .output import Output
 from .render import MISSING, csv_text, interval, md_table, pct, png, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
@@ -367,17 +368,22 @@ def paired_figure(frame: pd.DataFrame):
 # --------------------------------------------------------------------------- entry point
 def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
     """Write the Monte Carlo page and its CSVs and figures into `out_dir`; what was written."""
-    frame = load(paths)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = summary_rows(frame)
-    paired = paired_rows(frame)
-    atomic_write_text(out / "summary.csv", _csv(summary, SUMMARY_FIELDS))
-    atomic_write_text(out / "paired.csv", _csv(paired, PAIRED_FIELDS))
+    with Output(dirs=[out]) as output:
+        frame = load(paths)
+        summary, paired = summary_rows(frame), paired_rows(frame)
+        output.publish(_files(frame, summary, paired, paths, out, figures))
+    return {"frame": frame, "cells": frame.groupby(CELL).ngroups, "summary": summary, "paired": paired, "out": out}
+
+
+def _files(frame: pd.DataFrame, summary: List[dict], paired: List[dict], paths: Sequence, out: Path,
+           figures: bool) -> dict:
+    """The page's files by path: the CSVs, the figures (unless not `figures`) and README.md."""
+    files = {out / "summary.csv": _csv(summary, SUMMARY_FIELDS), out / "paired.csv": _csv(paired, PAIRED_FIELDS)}
     figs = []
     if figures:
-        atomic_write_bytes(out / "boxes.png", png(boxes_figure(frame)))
-        atomic_write_bytes(out / "paired.png", png(paired_figure(frame)))
+        files[out / "boxes.png"] = png(boxes_figure(frame))
+        files[out / "paired.png"] = png(paired_figure(frame))
         figs = ["boxes.png", "paired.png"]
     roots = [Path(p) for p in paths]
     resources = next((r / RESOURCES for r in roots if (r / RESOURCES).is_file()), roots[0] / RESOURCES)
@@ -385,5 +391,21 @@ def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
     order = sorted(cells.index, key=lambda k: (case_number(k[0]) or 0, k))
     sources = [f"{'/'.join(k)}: " + ", ".join(shown(f) for f in cells.loc[k, "files"]) + f" ({cells.loc[k, 'n']} runs)"
                for k in order]
-    atomic_write_text(out / "README.md", page(frame, summary, paired, sources, resources, figs))
-    return {"frame": frame, "cells": len(cells), "summary": summary, "paired": paired, "out": out}
+    files[out / "README.md"] = page(frame, summary, paired, sources, resources, figs)
+    return files
+
+
+COMMAND = "montecarlo"
+ORDER = 10
+HELP = "the Monte Carlo page"
+
+
+def arguments(p) -> None:
+    p.add_argument("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+
+
+def main(args) -> str:
+    r = write_report(args.paths or [DEFAULT_INPUT], args.out, figures=not args.no_figures)
+    return f"{r['cells']} cells, {len(r['paired'])} paired comparisons -> {r['out']}"

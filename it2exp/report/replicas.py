@@ -26,7 +26,7 @@ import numpy as np
 
 import pandas as pd
 
-from . import ReportError, atomic_write_text, cfg_get
+from . import ReportError, cfg_get
 from .cells import metric_column, table_columns as metric_columns
 from .frame import cell_runs, cells, channels, config_of, table_values
 from .render import MISSING, csv_text, fixed, md_table, sig
@@ -195,12 +195,12 @@ def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int)
     return text
 
 
-def write_replicas(frame: pd.DataFrame, out_dir, threshold: float = STABLE_THRESHOLD,
+def write_replicas(frame: pd.DataFrame, out_dir, files: dict, threshold: float = STABLE_THRESHOLD,
                    decimals: int = 3) -> Dict[str, object]:
+    """replicas.csv into `files` (path: text); its Markdown table and the cells' Replicas."""
     reps = sorted(classify_all(frame, threshold).values(), key=lambda r: r.key)
-    out = Path(out_dir)
-    atomic_write_text(out / "replicas.csv", replicas_csv(reps))
-    return {"replicas.csv": out / "replicas.csv", "markdown": replicas_markdown(reps, threshold, decimals),
+    files[Path(out_dir) / "replicas.csv"] = replicas_csv(reps)
+    return {"markdown": replicas_markdown(reps, threshold, decimals),
             "replicas": {r.key: r for r in reps}}
 
 

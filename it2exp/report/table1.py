@@ -25,7 +25,6 @@ import numpy as np
 
 import pandas as pd
 
-from . import atomic_write_text
 from . import paper_values, replicas as replicas_mod
 from .cells import (APPROXIMATORS, CONTROLLERS, PAIR, SIDE_LABEL, SIDES, case_number, metric_column, side_of,
                     split_metric_column, table_columns as metric_columns)
@@ -325,20 +324,19 @@ def table_2x2_markdown(frame: pd.DataFrame, reps: dict) -> str:
 
 
 # --------------------------------------------------------------------------- write
-def write_tables(frame: pd.DataFrame, out_dir, reps: Optional[dict] = None) -> Dict[str, Path]:
-    """Table 1 and the 2x2 tables; `reps` the cells' replica classes (classified here if None)."""
+def write_tables(frame: pd.DataFrame, out_dir, files: dict, reps: Optional[dict] = None) -> Dict[str, str]:
+    """Table 1 and the 2x2 tables into `files` (path: text), and by name; `reps` the cells'
+    replica classes (classified here if None)."""
     out = Path(out_dir)
     reps = replicas_mod.classify_all(frame) if reps is None else reps
     rows = table1_rows(frame, reps)
-    files = {
+    tables = {
         "table1.md": table1_markdown(rows, _readings(frame)),
         "table1.csv": table1_csv(rows),
         "table1.tex": table1_latex(rows),
         "table_2x2.md": table_2x2_markdown(frame, reps),
         "table_2x2.csv": table_2x2_csv(frame, reps),
     }
-    written = {}
-    for name, text in files.items():
-        atomic_write_text(out / name, text)
-        written[name] = out / name
-    return written
+    for name, text in tables.items():
+        files[out / name] = text
+    return tables

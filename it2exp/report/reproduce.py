@@ -1,0 +1,129 @@
+"""`it2exp-report [reproduce] [RUN_OR_SWEEP_DIR ...] [--out reports/]`: the paper's Section 5.
+
+fig01_hysteresis.{png,pdf}, fig06..fig14_<case>_{outputs,errors,control}.{png,pdf},
+table1.{md,csv,tex}, table_2x2.{md,csv}, replicas.csv, claims.{md,json} and REPRODUCTION.md,
+from the runs below the inputs (default experiments/reproduce), written together
+(`output.Output`): into a directory that is new, empty, or one the report wrote before.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List
+
+import numpy as np
+import pandas as pd
+
+from . import cfg_get
+from .cells import APPROXIMATORS, CONTROLLERS, cell_name
+from .frame import case_names, cell_runs, cells, channels, config_of, config_value, load, metric_values, traces_of
+from .output import Output
+from .render import shown
+from .replicas import STABLE_THRESHOLD, check_threshold
+
+COMMAND = "reproduce"
+ORDER = 0
+HELP = "the paper's Section 5 (the default)"
+DEFAULT_INPUT = "experiments/reproduce"
+
+
+def arguments(p) -> None:
+    p.add_argument("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
+                   help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}")
+    p.add_argument("--out", default="reports", help="output directory (default: reports/)")
+    p.add_argument("--errata", default="reports/ERRATA.md",
+                   help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)")
+    p.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
+                   help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
+                        f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
+    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+
+
+def consistency_notes(frame: pd.DataFrame) -> List[str]:
+    """Cross-check stored IAE against the trace: which reading (integral or mean) it matches."""
+    notes = []
+    for key in sorted(cells(frame).index):
+        rows = cell_runs(frame, key[0], key[1:])
+        ok = rows[rows["status"] == "ok"].iloc[:1]
+        if ok.empty:
+            continue
+        rep = traces_of(ok)[0]
+        if len(rep["t"]) < 2:
+            continue
+        name = "/".join(key)
+        stored = metric_values(ok, "IAE", channels(frame, rows))[0]
+        if not np.isfinite(stored).all():
+            notes.append(f"{name}: run {ok['run_id'].iloc[0]} has no finite stored IAE")
+            continue
+        e, t = np.abs(rep["y"] - rep["y_ref"]), rep["t"]
+        integral = np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)[:, None], axis=0)
+        span = t[-1] - t[0]
+        readings = {"integral": integral, "mean": integral / span if span > 0 else integral}
+        match = [k for k, v in readings.items() if np.allclose(stored, v, rtol=0.02, atol=1e-9)]
+        declared = cfg_get(config_of(frame, ok["path"].iloc[0]), "errata.metric")
+        if not match:
+            notes.append(f"{name}: stored IAE {np.round(stored, 4).tolist()} matches neither "
+                         f"the trapezoid integral of |e| {np.round(integral, 4).tolist()} nor its time mean")
+        elif declared is not None and declared not in match:
+            notes.append(f"{name}: config says errata.metric={declared} but the stored IAE "
+                         f"matches the {match[0]} reading of the trace")
+    return notes
+
+
+def _grid_notes(frame: pd.DataFrame) -> List[str]:
+    table = cells(frame)
+    metrics = sorted({str(m) for m in config_value(frame, "errata.metric", "unstated")})
+    notes = ["IAE/IAU reading in the configs (errata item 8, `errata.metric`): " + ", ".join(metrics)]
+    for case_name in case_names(frame):
+        missing = [cell_name(a, c) for a in APPROXIMATORS for c in CONTROLLERS if (case_name, a, c) not in table.index]
+        if missing:
+            notes.append(f"{case_name}: no traces for " + ", ".join(missing))
+    for key, cell in table.sort_index().iterrows():
+        if cell["diverged"]:
+            notes.append(f"{'/'.join(key)}: {cell['diverged']}/{cell['runs']} runs diverged")
+    return notes
+
+
+def _sources(frame: pd.DataFrame) -> List[str]:
+    """One line per cell: the cell, its trace file (relative to the working directory when below it), runs."""
+    return [f"{case} {cell_name(a, c)}: `{shown(cell['path'])}` ({cell['ok']}/{cell['runs']} runs ok)"
+            for (case, a, c), cell in cells(frame).iterrows()]
+
+
+def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
+        stable_threshold: float = STABLE_THRESHOLD) -> dict:
+    """Build the whole report; returns what was written. Raises ReportError on bad inputs."""
+    from . import claims as claims_mod
+    from . import markdown, replicas, table1
+
+    threshold = check_threshold(stable_threshold)
+    out = Path(out_dir)
+    with Output(dirs=[out]) as output:
+        frame = load(paths)
+        files = {}
+        notes = _grid_notes(frame)
+        reps = replicas.write_replicas(frame, out, files, threshold, table1.VALUE_DECIMALS)
+        figs = []
+        if figures:
+            from . import figures as figures_mod
+            figs = figures_mod.write_figures(frame, out, files, backlash_fn=backlash_fn, reps=reps["replicas"])
+            if not any(f["number"] == 1 for f in figs):
+                notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
+        tables = table1.write_tables(frame, out, files, reps["replicas"])
+        cl = claims_mod.write_claims(frame, out, files)
+        notes += consistency_notes(frame)
+        files[out / "REPRODUCTION.md"] = markdown.reproduction_markdown(
+            out_dir=out, table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"],
+            claims_md=files[out / "claims.md"],
+            replicas_md=reps["markdown"], replicas=list(reps["replicas"].values()),
+            figures=figs, sources=_sources(frame), errata_path=errata_path, notes=notes)
+        output.publish(files)
+    return {"frame": frame, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
+            "reproduction": out / "REPRODUCTION.md", "notes": notes}
+
+
+def main(args) -> str:
+    result = run(args.paths or [DEFAULT_INPUT], args.out, args.errata, figures=not args.no_figures,
+                 stable_threshold=args.stable_threshold)
+    verdicts = [r["verdict"] for r in result["claims"]]
+    return (f"{len(cells(result['frame']))} cells, {len(result['figures'])} figures, "
+            f"{len(verdicts)} claims ({sum(v == 'reproduced' for v in verdicts)} reproduced) -> {args.out}")

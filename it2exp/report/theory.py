@@ -1,0 +1,48 @@
+"""`it2exp-report theory [--paper-cases] [--out FILE] [OVERRIDE ...]`: Theorem 1's conditions.
+
+The sufficient conditions of Theorem 1 (it2exp.control.theory) for the config the Hydra
+overrides compose, or for the paper's cases 1-3 in one page (reports/THEORY.md); no runs
+are read. Printed, or written to --out (a file the report wrote before, or a new one).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import ReportError
+from .output import Output
+
+COMMAND = "theory"
+ORDER = 60
+HELP = "Theorem 1's sufficient conditions for a config, or the paper's cases"
+
+
+def arguments(p) -> None:
+    p.add_argument("overrides", nargs="*", metavar="OVERRIDE", help="Hydra overrides of it2exp-run, e.g. experiment=case2")
+    p.add_argument("--paper-cases", action="store_true", help="cases 1-3 in one page (reports/THEORY.md)")
+    p.add_argument("--out", help="write the page here (default: print it)")
+
+
+def _page(args) -> str:
+    from hydra.errors import HydraException
+
+    from ..compose import compose
+    from ..config import ConfigError
+    from ..control import theory
+
+    try:
+        return (theory.paper_cases_page(args.overrides) if args.paper_cases
+                else theory.theory_page(compose(args.overrides)))
+    except ConfigError as exc:
+        raise ReportError(str(exc)) from None
+    except HydraException as exc:  # an unknown option or key, a wrong type: Hydra's message and its cause
+        cause = f": {exc.__cause__}" if exc.__cause__ is not None else ""
+        raise ReportError(" ".join(f"{exc}{cause}".split())) from None
+
+
+def main(args) -> str:
+    if not args.out:
+        print(_page(args), end="")
+        return "printed"
+    with Output(files=[args.out]) as output:
+        output.publish({Path(args.out): _page(args)})
+    return f"-> {args.out}"
