@@ -46,8 +46,9 @@ def write_traces(path, *, name, approximator, controller, e, u, horizon=H, dt=DT
     y_ref = np.sin(t)[:, None] * np.ones(m)
     y = y_ref + e
     uu = np.ones((t.size, m)) * u
+    number = {"case1": 1, "case2": 2, "case3": 3}.get(name, 1)  # the paper's switches (Sec. 5.1-5.3)
     config = {"name": name, "approximator": {"kind": approximator}, "controller": {"kind": controller},
-              "delay": {"kind": "none"}, "hysteresis": {"enabled": False},
+              "delay": {"kind": "sinusoidal" if number >= 2 else "none"}, "hysteresis": {"enabled": number == 3},
               "sim": {"dt": dt, "horizon": horizon}, "errata": {"metric": metric}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

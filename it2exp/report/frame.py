@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from pathlib import Path
 from typing import Iterable, List, Optional, Sequence
 
@@ -36,15 +37,59 @@ NOT_SETTINGS = ("name", "approximator.kind", "controller.kind") + tuple(traces.H
 
 
 def find_traces(paths: Iterable) -> List[Path]:
-    """Every `traces.h5` at or below the given paths (files are taken as given), sorted."""
-    found = set()
-    for p in paths:
-        p = Path(p)
+    """Every `traces.h5` at or below the given paths (files are taken as given), sorted;
+    symlinked directories are followed (each real directory once), and a file reached by
+    two paths is read once."""
+    found, seen = {}, set()
+    for p in map(Path, paths):
         if p.is_file():
-            found.add(p)
-        elif p.is_dir():
-            found.update(q for q in p.rglob(TRACES_NAME) if q.is_file())
-    return sorted(found)
+            found.setdefault(p.resolve(), p)
+        for root, dirs, names in (os.walk(p, followlinks=True) if p.is_dir() else ()):
+            real = os.path.realpath(root)
+            if real in seen:
+                dirs[:] = []  # a link back up the tree, or a second link to one directory
+                continue
+            seen.add(real)
+            if TRACES_NAME in names and os.path.isfile(os.path.join(root, TRACES_NAME)):
+                found.setdefault(Path(root, TRACES_NAME).resolve(), Path(root, TRACES_NAME))
+    return sorted(found.values())
+
+
+#: The switches that make the paper's cases (Sec. 5.1-5.3) what they are: case 1 neither,
+#: case 2 the delay, case 3 both; their values are those of conf/experiment/case<N>.yaml.
+CASE_SWITCHES = ("delay.kind", "hysteresis.enabled")
+
+
+@functools.lru_cache(maxsize=None)
+def paper_case_switches(number: int) -> tuple:
+    """The CASE_SWITCHES of `experiment=case<number>`, as composed by Hydra."""
+    from omegaconf import OmegaConf
+
+    from ..compose import compose
+
+    cfg = OmegaConf.to_container(compose([f"experiment=case{number}"]), resolve=True)
+    return tuple(cfg_get(cfg, k) for k in CASE_SWITCHES)
+
+
+def case_of(cfg: dict, path) -> str:
+    """A file's case, taken from its config: its `name`, refused (ReportError) when the name
+    says a paper case N (1-3) that its delay and hysteresis are not (`name` is outside the
+    config hash, so `name=case1` on a case-3 run would file case-3 runs as case 1)."""
+    name = str(cfg.get("name", "default"))
+    number = case_number(name)
+    if number not in (1, 2, 3):
+        return name
+    ours = tuple(cfg_get(cfg, k) for k in CASE_SWITCHES)
+    paper = {n: paper_case_switches(n) for n in (1, 2, 3)}
+    # a config without a switch (not written by it2exp-run) cannot be checked on it
+    same = lambda n: all(o is None or o == p for o, p in zip(ours, paper[n]))  # noqa: E731
+    if same(number):
+        return name
+    actual = [f"case{n}" for n in paper if same(n)]
+    says = ", ".join(f"{k}={v}" for k, v in zip(CASE_SWITCHES, ours))
+    raise ReportError(f"{path}: name: {name} says case {number}, but its config ({says}) is "
+                      f"{actual[0] if actual else 'none of the paper cases'}; the report files runs by "
+                      "their config, so rerun with the name of their case")
 
 
 def _hashable(value):
@@ -108,7 +153,7 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
         metas[str(f)] = meta
         raw[str(f)] = flatten(cfg)
         flat[str(f)] = {k: json.dumps(v) for k, v in raw[str(f)].items() if k not in NOT_SETTINGS}
-        frames.append(frame.assign(path=str(f), case=str(cfg.get("name", "default")),
+        frames.append(frame.assign(path=str(f), case=case_of(cfg, f), code_fingerprint=meta.get("code_fingerprint"),
                                    approximator=str((cfg.get("approximator") or {}).get("kind", "?")),
                                    controller=str((cfg.get("controller") or {}).get("kind", "?"))))
     keys = sorted(set().union(*flat.values()))
@@ -164,8 +209,17 @@ def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u"
 
 
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
-    """`frame`, refused (ReportError) when the files of one cell hold different configs: a
-    page of one study over several files (seed batches) needs them to be one cell."""
+    """`frame`, refused (ReportError) when the files of one cell hold different configs or
+    were computed by different code (`code_fingerprint`): a page of one study over several
+    files (seed batches) needs them to be one cell."""
+    versions = frame.groupby(CELL)["code_fingerprint"].nunique(dropna=False)
+    if (versions > 1).any():
+        key = versions[versions > 1].index[0]
+        rows = frame[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1)]
+        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
+        raise ReportError(f"{' and '.join(files.iloc[:2])} are both cell {'/'.join(key)} but were computed by "
+                          f"{versions[key]} code versions (code_fingerprint); rerun the older batches "
+                          "with it2exp-run, which recomputes them")
     settings = frame.attrs["settings"]
     if settings:
         mixed = frame.groupby(CELL)[settings].nunique(dropna=False).max(axis=1) > 1

@@ -1,0 +1,216 @@
+"""What the report writes and refuses (issue 27, items 1, 7, 8, 15, 16).
+
+Each test runs `it2exp-report ...` (cli.main) and states the exit code, the one line on
+stderr and what is left on disk. The traces are the synthetic ones of test_report.py
+(constant error and control, so every page has closed-form numbers).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import pytest
+
+from it2exp.report import cli
+from it2exp.report import output as output_mod
+from it2exp.report.output import MANIFEST, STAGE, Output
+
+from test_report import synthetic_sweep, write_traces
+
+
+@pytest.fixture()
+def sweep(tmp_path):
+    synthetic_sweep(tmp_path / "runs")
+    return tmp_path / "runs"
+
+
+def _report(sweep, out, *extra):
+    return cli.main([str(sweep), "--out", str(out), "--no-figures", *extra])
+
+
+def _snapshot(directory: Path) -> dict:
+    return {p.relative_to(directory).as_posix(): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def _one_error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+# --------------------------------------------------------------------------- 27.1: foreign files
+FOREIGN_DIR = [  # every subcommand that fills an --out directory
+    ["reproduce", "{runs}", "--no-figures"],
+    ["montecarlo", "{runs}", "--no-figures"],
+    ["comparators", "{runs}", "--no-figures"],
+    ["ablation", "delta", "--dir", "{runs}", "--no-figures"],
+    ["ablation", "--all", "--root", "{runs}", "--no-figures"],
+]
+
+
+@pytest.mark.parametrize("command", FOREIGN_DIR, ids=lambda c: " ".join(c[:2]))
+def test_every_directory_page_refuses_a_directory_of_files_it_did_not_write(sweep, tmp_path, capsys, command):
+    """`it2exp-report <cmd> ... --out DIR` with DIR holding the user's notes.md: exit 2, one
+    line naming the file, DIR exactly as it was."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.md").write_text("my notes\n")
+    (out / "summary.csv").write_text("mine,too\n")
+    before = _snapshot(out)
+    args = [a.format(runs=sweep) for a in command] + ["--out", str(out)]
+    assert cli.main(args) == 2
+    assert "holds files the report did not write (notes.md, summary.csv)" in _one_error(capsys)
+    assert _snapshot(out) == before and sorted(p.name for p in out.iterdir()) == ["notes.md", "summary.csv"]
+
+
+@pytest.mark.parametrize("command", [["theory", "--paper-cases"], ["calibration", "{runs}"]], ids=lambda c: c[0])
+def test_every_file_page_refuses_an_out_file_it_did_not_write(sweep, tmp_path, capsys, command):
+    """`it2exp-report theory|calibration --out FILE` on the user's FILE: exit 2, FILE unchanged."""
+    target = tmp_path / "THEORY.md"
+    target.write_text("the user's own page\n")
+    assert cli.main([a.format(runs=sweep) for a in command] + ["--out", str(target)]) == 2
+    assert f"--out {target}: a file the report did not write" in _one_error(capsys)
+    assert target.read_text() == "the user's own page\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["THEORY.md", "runs"]
+
+
+def test_a_file_named_like_a_page_in_a_report_directory_is_refused(sweep, tmp_path, capsys):
+    """A directory the report wrote, in which the user then put a file the next report
+    would write (table1.md not in the manifest): exit 2, the user's file kept."""
+    out = tmp_path / "r"
+    assert _report(sweep, out) == 0
+    names = set((out / MANIFEST).read_text().split())
+    (out / MANIFEST).write_text("".join(f"{n}\n" for n in sorted(names - {"table1.md"})))
+    (out / "table1.md").write_text("mine\n")
+    assert _report(sweep, out) == 2
+    assert "holds table1.md, which the report did not write" in _one_error(capsys)
+    assert (out / "table1.md").read_text() == "mine\n"
+
+
+def test_bad_input_leaves_no_output_directory(tmp_path, capsys):
+    """A missing input into a new --out a/b/c: exit 2, no directory made."""
+    out = tmp_path / "a" / "b" / "c"
+    assert cli.main([str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    assert "does not exist" in _one_error(capsys)
+    assert not (tmp_path / "a").exists()
+
+
+# --------------------------------------------------------------------------- 27.1: atomic, rerun
+def test_a_report_killed_before_its_commit_point_leaves_the_old_page_and_the_rerun_accepts_it(sweep, tmp_path):
+    """A kill while the new files are staged leaves the old files and a staging directory
+    (no commit mark), exactly what a SIGKILL leaves; the rerun drops the staging and writes."""
+    out = tmp_path / "r"
+    assert _report(sweep, out) == 0
+    old = _snapshot(out)
+    stage = out / STAGE
+    stage.mkdir()
+    (stage / "table1.md").write_text("half a new page")  # no .complete: not committed
+    assert {k: v for k, v in _snapshot(out).items() if not k.startswith(STAGE)} == old
+    assert _report(sweep, out) == 0
+    assert _snapshot(out) == old and not stage.exists()
+
+
+def test_a_report_killed_after_its_commit_point_is_finished_by_the_next_one(sweep, tmp_path, monkeypatch):
+    """A kill while the committed files are moved into place (here: the third move fails)
+    leaves a mix on disk; the next report into the directory moves the rest first, then
+    writes, and the page is whole."""
+    out = tmp_path / "r"
+    assert _report(sweep, out) == 0
+    whole = _snapshot(out)
+    moves = []
+
+    def dying_replace(src, dst):
+        moves.append(dst)
+        if len(moves) == 3:
+            raise KeyboardInterrupt  # what SIGINT does; SIGKILL leaves the same files
+        os.rename(src, dst)
+    monkeypatch.setattr(output_mod.os, "replace", dying_replace)
+    with pytest.raises(KeyboardInterrupt):
+        _report(sweep, out)
+    monkeypatch.undo()
+    assert (out / STAGE / ".complete").is_file()
+    output_mod.recover(out)
+    assert _snapshot(out) == whole  # the same inputs: the finished page equals the first
+
+
+def test_a_full_disk_keeps_the_old_page_and_the_rerun_writes(sweep, tmp_path, monkeypatch, capsys):
+    """ENOSPC while staging: exit 2 with the OS's words, the old files byte for byte, no
+    staging left; the rerun (space freed) is accepted."""
+    out = tmp_path / "r"
+    assert _report(sweep, out) == 0
+    old = _snapshot(out)
+    real = Path.write_bytes
+
+    def full(self, data):
+        if STAGE in self.parts and self.name == "table1.csv":
+            raise OSError(28, "No space left on device", str(self))
+        return real(self, data)
+    monkeypatch.setattr(Path, "write_bytes", full)
+    assert _report(sweep, out) == 2
+    assert "No space left on device" in _one_error(capsys)
+    monkeypatch.undo()
+    assert _snapshot(out) == old and not (out / STAGE).exists()
+    assert _report(sweep, out) == 0
+
+
+def test_two_reports_into_one_directory_do_not_both_succeed(sweep, tmp_path, capsys):
+    """While one report holds --out (its lock), a second one exits 2 and writes nothing."""
+    out = tmp_path / "r"
+    with Output(dirs=[out]):
+        assert _report(sweep, out) == 2
+        assert "another it2exp-report is writing into it" in _one_error(capsys)
+        assert list(out.iterdir()) == []
+    assert _report(sweep, out) == 0  # the lock ends with its holder
+
+
+# --------------------------------------------------------------------------- 27.16: modes
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_files_get_the_users_umask(sweep, tmp_path, umask, mode):
+    old = os.umask(umask)
+    try:
+        assert cli.main([str(sweep), "--out", str(tmp_path / "r")]) == 0
+        assert cli.main(["theory", "--paper-cases", "--out", str(tmp_path / "r" / "THEORY.md")]) == 0
+    finally:
+        os.umask(old)
+    files = [p for p in (tmp_path / "r").iterdir() if p.is_file()]
+    assert len(files) > 20 and {p.name for p in files} >= {"THEORY.md", "table1.md", "fig06_case1_outputs.png"}
+    assert {oct(p.stat().st_mode & 0o777) for p in files} == {oct(mode)}
+
+
+# --------------------------------------------------------------------------- 27.7, 27.8, 27.15
+def test_a_name_that_contradicts_the_config_is_refused(tmp_path, capsys):
+    """`name=case1` on a run with the delay and hysteresis of case 3: exit 2, no output."""
+    path = write_traces(tmp_path / "runs/x/traces.h5", name="case3", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.1], u=[1.0, 1.0])
+    with h5py.File(path, "a") as f:
+        f.attrs["config"] = f.attrs["config"].replace("name: case3", "name: case1")
+    assert cli.main([str(tmp_path / "runs"), "--out", str(tmp_path / "r")]) == 2
+    line = _one_error(capsys)
+    assert "name: case1 says case 1" in line and "is case3" in line
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_cell_of_two_code_versions_is_refused(tmp_path, capsys):
+    """Two seed batches of one cell whose code_fingerprints differ: exit 2, naming both files."""
+    for k, fp in enumerate(("aaaa", "bbbb")):
+        p = write_traces(tmp_path / f"runs/b{k}/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                         e=[0.1 * (k + 1)] * 2, u=[1.0, 1.0], seeds=(k,))
+        with h5py.File(p, "a") as f:
+            f.attrs["code_fingerprint"] = fp
+    assert cli.main([str(tmp_path / "runs"), "--out", str(tmp_path / "r")]) == 2
+    line = _one_error(capsys)
+    assert "b0/traces.h5 and" in line and "b1/traces.h5" in line and "2 code versions" in line
+
+
+def test_an_input_of_symlinked_cells_is_read(tmp_path, capsys):
+    """A directory whose cells are symlinks to run directories elsewhere (and a link back up,
+    a loop): every cell is found once."""
+    synthetic_sweep(tmp_path / "store")
+    links = tmp_path / "links"
+    links.mkdir()
+    for d in sorted((tmp_path / "store").iterdir()):
+        (links / d.name).symlink_to(d, target_is_directory=True)
+    (links / "loop").symlink_to(links, target_is_directory=True)
+    assert cli.main([str(links), "--out", str(tmp_path / "r"), "--no-figures"]) == 0
+    assert "12 cells" in capsys.readouterr().out
