@@ -197,19 +197,49 @@ def _publish(out, files):
 
 
 def _assert_written(out, stems):
+    """Each figure is a PNG and a PDF (by their magic bytes), with no temporary file left."""
     for stem in stems:
-        for ext in ("png", "pdf"):
-            p = out / f"{stem}.{ext}"
-            assert p.is_file() and p.stat().st_size > 1000, p
-    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
+        assert (out / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", stem
+        assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-", stem
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name.startswith(".it2exp-report.stage")]
 
 
-def test_every_figure_written_and_non_empty_m2(tmp_path):
-    synthetic_sweep(tmp_path / "runs", m=2)
+def _line(ax, label):
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+
+
+PAIR_LABEL = {"type-1": "type-1 [24] (type1 + baseline)", "type-2": "type-2 IAIT2F (it2 + iait2f)"}
+PAIR_CELL = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}
+
+
+def test_every_figure_draws_the_traces_with_names_and_units_m2(tmp_path):
+    """Figs. 6-14: the lines are the synthetic traces (y = sin t + e, e, u constant, written
+    above), on axes labelled with the file's names and units; Fig. 1 and the page's links."""
+    values = synthetic_sweep(tmp_path / "runs", m=2)
     out = tmp_path / "reports"
     result = reproduce.run([tmp_path / "runs"], out, tmp_path / "ERRATA.md", backlash_fn=_backlash())
     _assert_written(out, ["fig01_hysteresis"] + sum(FIG_STEMS.values(), []))
-    assert [f["number"] for f in result["figures"]] == list(range(1, 2)) + list(range(6, 15))
+    figs = {f["number"]: f for f in result["figures"]}
+    assert list(figs) == [1] + list(range(6, 15))
+    t = np.linspace(0.0, H, int(round(H / DT)) + 1)
+    for case in (1, 2, 3):
+        outputs, errors, control = (figs[n]["figure"] for n in range(6 + 3 * (case - 1), 9 + 3 * (case - 1)))
+        for i in range(2):
+            ax_y, ax_e, ax_u = outputs.axes[i], errors.axes[i], control.axes[i]
+            np.testing.assert_allclose(_line(ax_y, "reference")[1], np.sin(t), rtol=0, atol=1e-15)
+            for side, label in PAIR_LABEL.items():
+                e, u = values[(case, *PAIR_CELL[side])]
+                x, y = _line(ax_y, label)
+                np.testing.assert_array_equal(x, t)
+                np.testing.assert_allclose(y, np.sin(t) + e[i], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(_line(ax_e, label)[1], e[i], rtol=0, atol=1e-12)
+                np.testing.assert_array_equal(_line(ax_u, label)[1], np.full(t.size, u[i]))
+            assert ax_y.get_ylabel() == f"q{i + 1} [rad]"
+            assert ax_e.get_ylabel() == f"e{i + 1} = q{i + 1} - ref [rad]"
+            assert ax_u.get_ylabel() == f"tau{i + 1} [N m]"
+            assert not ax_y.collections  # one run per cell: no band
+        assert outputs.axes[1].get_xlabel() == "t [s]"
     text = (out / "REPRODUCTION.md").read_text()
     assert "(fig06_case1_outputs.png)" in text and "(fig14_case3_control.png)" in text
     assert "make reproduce" in text and "](../ERRATA.md)" in text

@@ -349,10 +349,14 @@ def test_erratic_cells_are_drawn_as_the_median_with_the_p5_p95_band(tmp_path):
     # the fake run of seed k has e = 0.01 (k + 1): seeds 0..16 give 0.01..0.17 at every t
     t, med, lo, hi = figures._median_band(figures._side(frame, cell_runs(frame, 1, ("type1", "baseline"))), "errors", 0)
     assert np.stack([med, lo, hi]) == pytest.approx(np.repeat([[0.09], [0.018], [0.162]], T.size, axis=1))
-    files = {}
-    figs = figures.pair_figures(frame, tmp_path / "out", files, replicas_of(tmp_path / "r"))
+    figs = figures.pair_figures(frame, tmp_path / "out", {}, replicas_of(tmp_path / "r"))
     assert [f["number"] for f in figs] == [6, 7, 8]  # case 2 has no cell of the paper pair
-    assert all(files[f["png"]][:4] == b"\x89PNG" for f in figs)
+    ax = figs[1]["figure"].axes[0]  # Fig. 7, e1: the erratic type-1 cell as its median and band
+    (median,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("type-1") and "erratic" in ln.get_label()]
+    np.testing.assert_allclose(median.get_ydata(), 0.09, rtol=1e-12)
+    (band,) = [c for c in ax.collections if c.get_label() == "type-1: p5-p95 band"]
+    y = band.get_paths()[0].vertices[:, 1]
+    np.testing.assert_allclose(sorted(set(np.round(y, 12))), [0.018, 0.162], rtol=1e-9)
 
 
 def test_guard_command_passes_on_the_same_replicas_and_fails_on_a_moved_stable_number(tmp_path, capsys):

@@ -290,7 +290,7 @@ def pair_figures(frame: pd.DataFrame, out_dir, files: dict, reps: Optional[dict]
                     else f"fig_{_slug(case_name)}_{kind}")
             fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), classes=classes)
             paths = _save(fig, out, stem, files)
-            written.append({"number": numbers[k] if numbers else None, "title": title, **paths})
+            written.append({"number": numbers[k] if numbers else None, "title": title, "figure": fig, **paths})
     return written
 
 

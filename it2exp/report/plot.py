@@ -1,0 +1,118 @@
+"""`it2exp-report plot RUN_DIR [--seeds 0,1] [--out plots/]`: one run's picture.
+
+The panels of the paper's Figs. 6-8 for any plant and any cell: per output, y_i against
+its reference y_ref,i, and the error e_i = y_i - y_ref,i; per input, the commanded u_j.
+Names and units come from the trace file (`output_names`, `output_units`, `input_names`,
+`input_units`); each selected seed is one line (default: the file's lowest seed), a run
+that diverged is drawn up to its last finite sample and marked in the legend. Written as
+`<stem>.png` and `<stem>.pdf` into --out (stem: `<case>_<approximator>-<controller>`),
+never into the run directory, which it2exp-run keeps for its own files.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from . import ReportError, cfg_get
+from .figures import _finite, _label, _save, _slug
+from .frame import find_traces, runs, traces_of
+from .output import Output
+
+COMMAND = "plot"
+ORDER = 80
+HELP = "one run's outputs, errors and controls (Figs. 6-8 for any plant)"
+DEFAULT_OUT = "plots"
+
+
+def arguments(p) -> None:
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory of it2exp-run (or its traces.h5)")
+    p.add_argument("--seeds", help="comma-separated seeds to draw (default: the lowest seed in the file)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}/)")
+
+
+def _seeds(text, available: List[int]) -> List[int]:
+    if text is None:
+        return available[:1]
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise ReportError(f"--seeds: not a comma-separated list of integers: {text!r}") from None
+    missing = sorted(set(seeds) - set(available))
+    if missing:
+        raise ReportError(f"--seeds: {', '.join(map(str, missing))} not in the file (its seeds: "
+                          f"{', '.join(map(str, available))})")
+    return list(dict.fromkeys(seeds))
+
+
+def _names(meta: dict, key: str, n: int, sym: str = "") -> List[str]:
+    """The file's `key` list padded to n: `<sym><i>` for a missing name, "" for a missing unit."""
+    values = [str(v) for v in np.atleast_1d(meta.get(key, []))]
+    return [values[i] if i < len(values) and values[i] else (f"{sym}{i + 1}" if sym else "") for i in range(n)]
+
+
+def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
+    """Columns outputs | errors | controls, a row per channel; `rows` the runs' frame rows."""
+    m, r = traces[0]["y"].shape[1], traces[0]["u"].shape[1]
+    out_names, in_names = _names(meta, "output_names", m, "y"), _names(meta, "input_names", r, "u")
+    out_units, in_units = _names(meta, "output_units", m), _names(meta, "input_units", r)
+    n = max(m, r)
+    fig = Figure(figsize=(13.0, 1.2 + 2.3 * n), layout="constrained")
+    axes = fig.subplots(n, 3, squeeze=False)
+    for (_, row), run in zip(rows.iterrows(), traces):
+        label = f"seed {row['seed']}" + ("" if row["status"] == "ok" else f" (diverged at t = {row['diverged_time']:g} s)")
+        for i in range(m):
+            axes[i][0].plot(run["t"], _finite(run["y"][:, i]), label=label)
+            axes[i][1].plot(run["t"], _finite(run["y"][:, i] - run["y_ref"][:, i]), label=label)
+        for j in range(r):
+            axes[j][2].plot(run["t"], _finite(run["u"][:, j]), label=label)
+    ref = traces[0]
+    for i in range(m):
+        axes[i][0].plot(ref["t"], _finite(ref["y_ref"][:, i]), color="black", linestyle="--", label="reference")
+        axes[i][0].set_ylabel(_label(out_names[i], out_units[i]))
+        axes[i][1].set_ylabel(_label(f"e{i + 1} = {out_names[i]} - ref", out_units[i]))
+    for j in range(r):
+        axes[j][2].set_ylabel(_label(in_names[j], in_units[j]))
+    for column, (count, what) in enumerate(((m, "outputs and reference"), (m, "tracking errors"), (r, "control signals"))):
+        axes[0][column].set_title(what, fontsize=9)
+        for k in range(n):
+            ax = axes[k][column]
+            if k >= count:
+                ax.set_axis_off()
+                continue
+            ax.grid(True, alpha=0.3)
+            ax.set_xlabel("t [s]")
+    axes[0][0].legend(loc="best", fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def build(run_dir, seeds=None):
+    """(figure, file stem) of the run in `run_dir` (a directory of one traces.h5, or the file)."""
+    found = find_traces([run_dir]) if Path(run_dir).exists() else []
+    if len(found) != 1:
+        raise ReportError(f"{run_dir}: {'no traces.h5 found' if not found else f'{len(found)} traces.h5 files'}; "
+                          "give the directory of one run")
+    frame = runs(found, check_datasets=True)
+    rows = frame.set_index("seed").loc[_seeds(seeds, sorted(frame["seed"].tolist()))].reset_index()
+    case, approximator, controller = rows.iloc[0][["case", "approximator", "controller"]]
+    meta = frame.attrs["files"][str(found[0])]
+    title = f"{case}: {approximator} + {controller}, plant {cfg_get(meta['config'], 'plant.name', '?')} ({found[0]})"
+    return figure(rows, traces_of(rows), meta, title), _slug(f"{case}_{approximator}-{controller}")
+
+
+def write(run_dir, out, seeds=None) -> Dict[str, Path]:
+    """`<out>/<stem>.png` and `.pdf` of the run in `run_dir`; their paths by extension."""
+    with Output(dirs=[out]) as output:
+        files: dict = {}
+        fig, stem = build(run_dir, seeds)
+        paths = _save(fig, Path(out), stem, files)
+        output.publish(files)
+    return paths
+
+
+def main(args) -> str:
+    paths = write(args.run_dir, args.out, args.seeds)
+    return f"{paths['png']} and {paths['pdf'].name}"
