@@ -1,0 +1,246 @@
+"""`it2exp-report sweep DIR [--out DIR]`: a page for any multirun of it2exp-run.
+
+The swept keys are the overrides whose values differ between the jobs' `.hydra/overrides.yaml`
+(the cell's own groups, approximator, controller and experiment, make the cell instead);
+without them, the config keys that differ between the files. Each setting's value is read
+from the config stored in its traces.h5. Per setting and cell (`analyse`): the runs, the
+diverged share with its Wilson interval, and per metric the median and p5-p95 band over the
+runs that finished, with the mean and its bootstrap interval (`it2exp.stats.describe`). The
+page (templates/sweep.md.j2) says only what the configs show: the random sources that were
+on, the seeds, and the command the jobs' overrides give. Written as README.md, points.csv
+and sweep.png.
+"""
+from __future__ import annotations
+
+import functools
+import shlex
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from .. import stats
+from . import ReportError, cfg_get
+from .frame import CELL, config_of, runs
+from .output import Output
+from .render import png, shown
+
+COMMAND = "sweep"
+ORDER = 25
+HELP = "a page for any multirun: the swept keys, per setting medians, intervals, diverged share"
+CELL_GROUPS = ("approximator", "controller", "experiment")
+NOT_SWEPT = CELL_GROUPS + ("seeds", "n_jobs", "batch_size", "overwrite")
+BAND = (5, 95)
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+def arguments(p) -> None:
+    p.add_argument("dir", metavar="DIR", help="the sweep directory (hydra.sweep.dir)")
+    p.add_argument("--out", help="output directory (default reports/sweeps/<DIR's name>)")
+    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+
+
+# --------------------------------------------------------------------------- what the jobs say
+def overrides_of(traces_path) -> List[str]:
+    """The job's task overrides (`.hydra/overrides.yaml` beside its traces.h5), [] if none."""
+    path = Path(traces_path).parent / ".hydra" / "overrides.yaml"
+    return [str(o) for o in (yaml.safe_load(path.read_text(encoding="utf-8")) or [])] if path.is_file() else []
+
+
+def _split(override: str):
+    key, _, value = override.partition("=")
+    return key.lstrip("+~"), value
+
+
+def _job_number(traces_path) -> int:
+    path = Path(traces_path).parent / ".hydra" / "hydra.yaml"
+    job = cfg_get(yaml.safe_load(path.read_text(encoding="utf-8")) or {}, "hydra.job.num") if path.is_file() else None
+    return int(job) if job is not None else 0
+
+
+def command(files: List[str], sweep_dir) -> Dict[str, object]:
+    """The it2exp-run overrides that give the jobs (values in the order of the jobs'
+    numbers), and whether the jobs are the whole grid of them."""
+    values: Dict[str, list] = {}
+    jobs = sorted(files, key=lambda f: (_job_number(f), f))
+    for f in jobs:
+        for key, value in map(_split, overrides_of(f)):
+            values.setdefault(key, [])
+            if value not in values[key]:
+                values[key].append(value)
+    if not values:
+        return {"command": None, "values": {}, "full_grid": True, "grid_jobs": 0}
+    parts = [shlex.quote(f"{k}={','.join(v)}") for k, v in values.items()]
+    grid = int(np.prod([len(v) for v in values.values()]))
+    return {"command": " ".join(parts + [shlex.quote(f"hydra.sweep.dir={shown(sweep_dir)}")]), "values": values,
+            "full_grid": grid == len(jobs), "grid_jobs": grid}
+
+
+def swept_keys(frame: pd.DataFrame, override_values: Dict[str, list]) -> List[str]:
+    """The keys the sweep varies besides the cell: from the overrides, else from the configs."""
+    keys = [k for k, v in override_values.items() if len(v) > 1 and k not in NOT_SWEPT and not k.startswith("hydra.")]
+    if keys or override_values:
+        return keys
+    settings = frame.attrs["settings"]
+    per_cell = frame.groupby(CELL)[settings].nunique(dropna=False).max() if settings else pd.Series(dtype=int)
+    return [k for k in settings if not k.startswith(tuple(f"{g}." for g in CELL_GROUPS)) or per_cell[k] > 1]
+
+
+def _setting(frame: pd.DataFrame, key: str) -> pd.Series:
+    """Each run's value of `key`: the stored config's (a config key), else its job's override (a group)."""
+    files = frame.attrs["files"]
+
+    @functools.lru_cache(maxsize=None)
+    def value(path: str):
+        v = cfg_get(files[path]["config"], key)
+        if v is None:
+            v = dict(map(_split, overrides_of(path))).get(key)
+        return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip() if isinstance(
+            v, (list, dict)) else v
+    return frame["path"].map(value)
+
+
+def random_sources(cfg: dict) -> List[str]:
+    """The random sources a config turns on, in words (what `experiment.draw_scenario` draws
+    per seed: parameters, x(0), d(t), measurement noise)."""
+    found = []
+    uncertainty = cfg_get(cfg, "plant.uncertainty", {}) or {}
+    if any(float(v) > 0 for v in uncertainty.values()):
+        found.append("plant parameters ± " + ", ".join(f"{k} {v:g}" for k, v in uncertainty.items()) +
+                     " relative (`plant.uncertainty`)")
+    if float(cfg_get(cfg, "plant.x0_noise_std", 0) or 0) > 0:
+        found.append(f"x(0) + N(0, {cfg_get(cfg, 'plant.x0_noise_std'):g}²) (`plant.x0_noise_std`)")
+    kind = str(cfg_get(cfg, "disturbance.kind", "none"))
+    if kind != "none" and float(cfg_get(cfg, "disturbance.amplitude", 0) or 0) > 0:
+        found.append(f"d(t) `{kind}`, amplitude {cfg_get(cfg, 'disturbance.amplitude'):g} (`disturbance`)")
+    if float(cfg_get(cfg, "disturbance.noise_std", 0) or 0) > 0:
+        found.append(f"noise on y, σ = {cfg_get(cfg, 'disturbance.noise_std'):g} (`disturbance.noise_std`)")
+    return found
+
+
+def _random_text(frame: pd.DataFrame) -> str:
+    by_file = {tuple(random_sources(m["config"])) for m in frame.attrs["files"].values()}
+    if by_file == {()}:
+        return "none: the seeds of a setting repeat one computation (turn one on, e.g. `perturbation=small`)."
+    if len(by_file) == 1:
+        return "; ".join(next(iter(by_file))) + ", drawn per seed."
+    return "they differ between the jobs: " + " | ".join("; ".join(s) or "none" for s in sorted(by_file)) + "."
+
+
+# --------------------------------------------------------------------------- analysis
+def metrics(frame: pd.DataFrame) -> List[str]:
+    """IAE_1.., IAU_1..: the per-output integrals stored."""
+    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
+    return sorted(cols, key=lambda c: (c[:3] != "IAE", int(c[4:])))
+
+
+def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
+    """One row per (setting, cell): runs, diverged, its share and Wilson interval, and per
+    metric the median, p5, p95 over the finished runs and the mean with its bootstrap CI."""
+    frame = frame.assign(**{k: _setting(frame, k) for k in keys})
+    rows = []
+    for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
+        ok = g[g["status"] == "ok"]
+        diverged = len(g) - len(ok)
+        lo, hi = stats.wilson_interval(diverged, len(g))
+        row = dict(zip(keys + CELL, key if isinstance(key, tuple) else (key,)))
+        row.update(runs=len(g), diverged=diverged, diverged_share=diverged / len(g), diverged_low=lo, diverged_high=hi)
+        for m in metrics(frame):
+            v = ok[m].to_numpy(float)
+            d = stats.describe(v)
+            p5, p95 = np.percentile(v, BAND) if len(v) else (np.nan, np.nan)
+            row.update({m: d["median"], f"{m}_p5": p5, f"{m}_p95": p95, f"{m}_mean": d["mean"],
+                        f"{m}_mean_low": d["ci_low"], f"{m}_mean_high": d["ci_high"]})
+        rows.append(row)
+    return pd.DataFrame(rows).sort_values(keys + CELL, kind="stable", ignore_index=True)
+
+
+# --------------------------------------------------------------------------- rendering
+def _g(x, digits=4) -> str:
+    return "—" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{digits}g}"
+
+
+def table(points: pd.DataFrame, keys: List[str], names: List[str]) -> str:
+    """The per-setting table as Markdown (DataFrame.to_markdown)."""
+    shown_ = points[keys].astype(str).copy()
+    shown_["cell"] = points["approximator"] + "+" + points["controller"] + " (" + points["case"] + ")"
+    shown_["diverged"] = [f"{r.diverged}/{r.runs} = {_g(r.diverged_share, 3)} [{_g(r.diverged_low, 2)}, "
+                          f"{_g(r.diverged_high, 2)}]" for r in points.itertuples()]
+    for m in names:
+        shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [
+            f"{_g(r[m])} [{_g(r[f'{m}_p5'])}, {_g(r[f'{m}_p95'])}]" for _, r in points.iterrows()]
+        shown_[f"{m} mean [95 % CI]"] = [
+            f"{_g(r[f'{m}_mean'])} [{_g(r[f'{m}_mean_low'])}, {_g(r[f'{m}_mean_high'])}]" for _, r in points.iterrows()]
+    return shown_.to_markdown(index=False, disable_numparse=True)
+
+
+def figure(points: pd.DataFrame, keys: List[str], names: List[str]):
+    """Per metric, the median and p5-p95 band of each cell against the setting; and the diverged share."""
+    from matplotlib.figure import Figure
+
+    labels = list(dict.fromkeys(", ".join(str(v) for v in r) for r in points[keys].itertuples(index=False)))
+    fig = Figure(figsize=(3.4 * (len(names) + 1), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(names) + 1, squeeze=False)[0]
+    for cell, g in points.groupby(CELL, sort=False):
+        x = [labels.index(", ".join(str(v) for v in r)) for r in g[keys].itertuples(index=False)]
+        name = f"{cell[1]}+{cell[2]} ({cell[0]})"
+        for ax, m in zip(axes, names):
+            ax.errorbar(x, g[m], yerr=[g[m] - g[f"{m}_p5"], g[f"{m}_p95"] - g[m]], marker="o", capsize=3, label=name)
+        axes[-1].errorbar(x, g["diverged_share"], marker="s", capsize=3, label=name,
+                          yerr=[g["diverged_share"] - g["diverged_low"], g["diverged_high"] - g["diverged_share"]])
+    for ax, title in zip(axes, names + ["diverged share"]):
+        ax.set_xticks(range(len(labels)), labels, rotation=30, fontsize=7)
+        ax.set_xlabel(", ".join(keys), fontsize=8)
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"median and p{BAND[0]}-p{BAND[1]} band over the seeds; diverged share with its Wilson 95 % interval",
+                 fontsize=9)
+    return fig
+
+
+def render(template: str, **values) -> str:
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined)
+    return env.get_template(template).render(**values)
+
+
+def write(sweep_dir, out=None, figures: bool = True) -> dict:
+    """README.md, points.csv and sweep.png of the multirun in `sweep_dir` into `out`."""
+    out = Path(out or Path("reports/sweeps") / Path(sweep_dir).resolve().name)
+    with Output(dirs=[out]) as output:
+        frame = runs([sweep_dir])
+        files_ = sorted(frame["path"].unique())
+        cmd = command(files_, sweep_dir)
+        keys = swept_keys(frame, cmd["values"])
+        if not keys:
+            raise ReportError(f"{sweep_dir}: its jobs differ in no key besides the cell; nothing was swept")
+        points = analyse(frame, keys)
+        names = metrics(frame)
+        cfg = config_of(frame)
+        per_job = frame.groupby("path")["seed"].agg(lambda s: tuple(sorted(s)))
+        seed_sets = sorted(set(per_job))
+        seeds = (f"{len(seed_sets[0])} per job (seeds {', '.join(map(str, seed_sets[0]))}), the same in every job"
+                 if len(seed_sets) == 1 else f"they differ between the jobs ({', '.join(str(len(s)) for s in seed_sets)})")
+        files = {out / "points.csv": points.to_csv(index=False, float_format="%.10g")}
+        if figures:
+            files[out / "sweep.png"] = png(figure(points, keys, names))
+        files[out / "README.md"] = render(
+            "sweep.md.j2", varied=keys, source=shown(sweep_dir), out=shown(out), command=cmd["command"],
+            full_grid=cmd["full_grid"], grid_jobs=cmd["grid_jobs"], jobs=len(files_),
+            varied_values={k: list(dict.fromkeys(points[k].astype(str))) for k in keys},
+            cells=[f"{c}/{a}/{k}" for c, a, k in dict.fromkeys(points[CELL].itertuples(index=False, name=None))],
+            seeds=seeds, random=_random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
+            band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED, table=table(points, keys, names),
+            figure="sweep.png" if figures else None, sources=[shown(f) for f in files_])
+        output.publish(files)
+    return {"points": points, "keys": keys, "out": out, "command": cmd["command"]}
+
+
+def main(args) -> str:
+    r = write(args.dir, args.out, figures=not args.no_figures)
+    return f"{', '.join(r['keys'])}: {len(r['points'])} points -> {r['out']}"
