@@ -86,10 +86,19 @@ def _get(cfg, dotted):
     return list(node) if hasattr(node, "__len__") and not isinstance(node, str) else node
 
 
-def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0):
+def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0, overrides=None, x0_noise=0.0):
+    """One job of a delta sweep; `overrides` its .hydra/overrides.yaml (default: those of
+    `it2exp-run -m experiment=ablation_delta`), [] for none."""
     config = {"name": "ablation_delta", "approximator": {"kind": approx, "delta": delta},
-              "controller": {"kind": ctrl}, "sim": {"horizon": horizon, "dt": 0.01}}
+              "controller": {"kind": ctrl}, "sim": {"horizon": horizon, "dt": 0.01},
+              "plant": {"x0_noise_std": x0_noise}}
     path.mkdir(parents=True, exist_ok=True)
+    if overrides is None:
+        overrides = ["experiment=ablation_delta", f"approximator={approx}", f"controller={ctrl}",
+                     f"approximator.delta={delta}"]
+    if overrides:
+        (path / ".hydra").mkdir()
+        (path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
     with h5py.File(path / "traces.h5", "w") as h5:
         traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))
         traces.write_run(h5, {"seed": 0, "status": status,
@@ -111,6 +120,7 @@ def test_page_from_a_sweep(tmp_path):
     assert "| 0.5 (paper, default) | it2+iait2f | 1/1 | 1.5 | 3 | 15 | 30 |" in text
     assert "| 1.0 | it2+baseline | 0/1 diverged | — |" in text
     assert "make ablation-delta" in text and "![delta](delta.png)" in text
+    assert "1 run(s) per point (no random source: the paper's deterministic scenario)." in text
     assert ablation.sensitivity(r["points"], ("it2", "iait2f"), "IAE_1") == pytest.approx(2.0)
     assert (out / "delta.png").stat().st_size > 10_000
     # the index page
@@ -222,3 +232,22 @@ def test_calibration_finds_a_planted_optimum(tmp_path):
     # the slice along the horizon: T = 10 s is the one exact level
     prof = dict((lv, sl) for lv, sl, _ in calibration.slice_and_profile(r["rows"], b, "horizon"))
     assert prof[10.0] == pytest.approx(0.0, abs=1e-9) and all(v > 0.01 for k, v in prof.items() if k != 10.0)
+
+
+def test_a_users_sweep_gets_no_sentence_its_configs_do_not_show(tmp_path):
+    """The issue's case: a user's `-m` sweep (not conf/experiment/ablation_delta.yaml) with
+    x(0) noise on. The page names the jobs' own command and the random source, and neither
+    `make ablation-delta`, the ablation's yaml, nor "no random source"."""
+    sweep = tmp_path / "mine"
+    for d in (0.0, 0.5):
+        _write_job(sweep / f"d{d}", d, "it2", "iait2f", 1.0 + d, x0_noise=0.05,
+                   overrides=[f"approximator.delta={d}", "perturbation=small", "seeds=1"])
+    ablation.write_page("delta", sweep, tmp_path / "out", figures=False)
+    text = (tmp_path / "out" / "delta.md").read_text()
+    assert "`it2exp-run -m approximator.delta=0.0,0.5 perturbation=small seeds=1 hydra.sweep.dir=" in text
+    assert "random sources: x(0) + N(0, 0.05²) (`plant.x0_noise_std`), drawn per seed)" in text
+    assert "make ablation" not in text and "ablation_delta.yaml" not in text and "no random source" not in text
+    for d in (0.0, 0.5):  # without overrides, the page says the command is not known
+        (sweep / f"d{d}" / ".hydra" / "overrides.yaml").unlink()
+    ablation.write_page("delta", sweep, tmp_path / "out", figures=False)
+    assert "so the command that made the runs is not known" in (tmp_path / "out" / "delta.md").read_text()

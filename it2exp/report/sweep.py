@@ -120,13 +120,14 @@ def random_sources(cfg: dict) -> List[str]:
     return found
 
 
-def _random_text(frame: pd.DataFrame) -> str:
+def random_text(frame: pd.DataFrame):
+    """The random sources of the frame's files in words; None when every file has none."""
     by_file = {tuple(random_sources(m["config"])) for m in frame.attrs["files"].values()}
     if by_file == {()}:
-        return "none: the seeds of a setting repeat one computation (turn one on, e.g. `perturbation=small`)."
+        return None
     if len(by_file) == 1:
-        return "; ".join(next(iter(by_file))) + ", drawn per seed."
-    return "they differ between the jobs: " + " | ".join("; ".join(s) or "none" for s in sorted(by_file)) + "."
+        return "; ".join(next(iter(by_file))) + ", drawn per seed"
+    return "they differ between the jobs: " + " | ".join("; ".join(s) or "none" for s in sorted(by_file))
 
 
 # --------------------------------------------------------------------------- analysis
@@ -234,7 +235,7 @@ def write(sweep_dir, out=None, figures: bool = True) -> dict:
             full_grid=cmd["full_grid"], grid_jobs=cmd["grid_jobs"], jobs=len(files_),
             varied_values={k: list(dict.fromkeys(points[k].astype(str))) for k in keys},
             cells=[f"{c}/{a}/{k}" for c, a, k in dict.fromkeys(points[CELL].itertuples(index=False, name=None))],
-            seeds=seeds, random=_random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
+            seeds=seeds, random=random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
             band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED, table=table(points, keys, names),
             figure="sweep.png" if figures else None, sources=[shown(f) for f in files_])
         output.publish(files)
