@@ -15,6 +15,7 @@ from typing import Iterable, Optional, Sequence
 MISSING = "—"
 MISSING_TEX = "--"
 PNG_DPI = 120
+TEMPLATES = Path(__file__).with_name("templates")
 
 
 def _missing(x) -> bool:
@@ -106,3 +107,12 @@ def shown(p) -> str:
         return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
     except ValueError:
         return p.as_posix()
+
+
+def render(template: str, **values) -> str:
+    """templates/<template> (Jinja2) filled with `values`; an undefined name is an error."""
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=False,
+                             undefined=jinja2.StrictUndefined)
+    return env.get_template(template).render(**values)

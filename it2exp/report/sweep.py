@@ -25,7 +25,7 @@ from .. import stats
 from . import ReportError, cfg_get
 from .frame import CELL, config_of, runs
 from .output import Output
-from .render import png, shown
+from .render import png, render, shown
 
 COMMAND = "sweep"
 ORDER = 25
@@ -33,7 +33,6 @@ HELP = "a page for any multirun: the swept keys, per setting medians, intervals,
 CELL_GROUPS = ("approximator", "controller", "experiment")
 NOT_SWEPT = CELL_GROUPS + ("seeds", "n_jobs", "batch_size", "overwrite")
 BAND = (5, 95)
-TEMPLATES = Path(__file__).with_name("templates")
 
 
 def arguments(p) -> None:
@@ -200,14 +199,6 @@ def figure(points: pd.DataFrame, keys: List[str], names: List[str]):
     fig.suptitle(f"median and p{BAND[0]}-p{BAND[1]} band over the seeds; diverged share with its Wilson 95 % interval",
                  fontsize=9)
     return fig
-
-
-def render(template: str, **values) -> str:
-    import jinja2
-
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=True,
-                             undefined=jinja2.StrictUndefined)
-    return env.get_template(template).render(**values)
 
 
 def write(sweep_dir, out=None, figures: bool = True) -> dict:
