@@ -35,7 +35,7 @@ from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
 from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
 from .output import Output
-from .render import MISSING, csv_text, interval, md_table, pct, png, shown, sig as g
+from .render import MISSING, csv_text, interval, md_table, pct, png, render, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -162,125 +162,51 @@ def _summary_table(rows: List[dict], metrics: List[str]) -> str:
 
 
 
-def _setup_lines(frame: pd.DataFrame) -> List[str]:
-    c = config_of(frame)
-    seeds = sorted(frame["seed"].unique().tolist())
-    per_cell = sorted(set(frame.groupby(CELL).size().tolist()))
-    d = cfg_get(c, "disturbance", {}) or {}
-    lines = [
-        f"- Cells: {frame.groupby(CELL).ngroups} ({', '.join(case_names(frame))} × approximator × controller); "
-        f"seeds per cell: {', '.join(map(str, per_cell))} (seeds {seeds[0]}…{seeds[-1]}, the same seeds in every cell).",
-        f"- Simulation: horizon {cfg_get(c, 'sim.horizon')} s, dt = {cfg_get(c, 'sim.dt')} s, method "
-        f"`{cfg_get(c, 'sim.method')}`.",
-        "- Randomness, drawn per seed from the run's own streams (identical across cells for one seed):",
-        f"  - disturbance d(t): `{d.get('kind')}`, RMS amplitude {d.get('amplitude')}"
-        + (f", bandwidth {d.get('bandwidth')} rad/s" if d.get("kind") == "bandlimited" else
-           f", {d.get('n_components')} sinusoids" if d.get("kind") == "sinusoids" else ""),
-        f"  - measurement noise on y: σ = {d.get('noise_std')} (`disturbance.noise_std`)",
-        f"  - plant parameters: uniform ± relative {cfg_get(c, 'plant.uncertainty', {})} (`plant.uncertainty`)",
-        f"  - initial state: x(0) = plant.x0 + N(0, {cfg_get(c, 'plant.x0_noise_std')}²) (`plant.x0_noise_std`)",
-        f"- Metrics: IAE_i = ∫|y_i − y_mi| dt and IAU_i = ∫|u_i| dt over the horizon (the integral reading, "
-        f"`errata.metric={cfg_get(c, 'errata.metric', 'integral')}` in the configs; the time mean is the integral / "
-        f"{cfg_get(c, 'sim.horizon')}).",
-        f"- Statistics (`it2exp.stats`): mean, std (ddof = 1) and the 95 % percentile bootstrap CI of the mean "
-        f"(B = {stats.DEFAULT_B} resamples of the seeds, RNG seed {stats.DEFAULT_SEED}, so the page is "
-        "deterministic). Paired comparisons resample seeds jointly for both cells; \"b wins\" is the share of "
-        "seeds where b's metric is lower, with its Wilson 95 % interval. Diverged runs are counted, left out "
-        "of the means, and a seed where either side diverged is dropped from its pair's means and "
-        "differences (\"pairs\", \"b wins\"); \"b wins, diverged = loss\" scores every seed where at least "
-        "one side finished, a diverged run losing.",
-    ]
-    return lines
-
-
 def _range(rows, comparison, case) -> str:
     r = [x["ratio"] for x in rows if x["comparison"] == comparison and x["case"] == case and np.isfinite(x["ratio"])]
     return f"{g(min(r), 3)}–{g(max(r), 3)}" if r else MISSING
 
 
-def headline_lines(frame: pd.DataFrame, paired: List[dict]) -> List[str]:
-    """One sentence per case: the paper pair, then what each factor alone contributes."""
-    lines = []
+def headlines(frame: pd.DataFrame, paired: List[dict]) -> List[dict]:
+    """Per case: the paper pair's ratios and wins, then what each factor alone changes."""
+    out = []
     for case in case_names(frame):
         rows = [r for r in paired if r["case"] == case and r["comparison"] == "paper_pair"]
-        if not rows:
-            continue
-        ratios = ", ".join(f"{g(r['ratio'], 3)} ({r['metric']})" for r in rows)
-        wins = min(r["wins_all"] for r in rows)
-        a_fail, b_fail, n = rows[0]["n_a_failed"], rows[0]["n_b_failed"], rows[0]["seeds_common"]
-        lines.append(
-            f"- **{case}**: mean it2+iait2f / type1+baseline = {ratios}; IT2 is better on ≥ {pct(wins)} of "
-            f"the seeds in each metric (a diverged run losing); diverged: type1+baseline "
-            f"{a_fail}/{n}, it2+iait2f {b_fail}/{n}. The approximator alone (type1 → it2 under iait2f) "
-            f"changes the means by ×{_range(paired, 'approximator@iait2f', case)}; the controller alone "
-            f"(baseline → iait2f with type1) by ×{_range(paired, 'controller@type1', case)}.")
-    return lines
+        if rows:
+            out.append({"case": case, "ratios": ", ".join(f"{g(r['ratio'], 3)} ({r['metric']})" for r in rows),
+                        "wins": pct(min(r["wins_all"] for r in rows)), "a_fail": rows[0]["n_a_failed"],
+                        "b_fail": rows[0]["n_b_failed"], "n": rows[0]["seeds_common"],
+                        "approximator": _range(paired, "approximator@iait2f", case),
+                        "controller": _range(paired, "controller@type1", case)})
+    return out
 
 
-def _resources_lines(log_path: Path) -> List[str]:
+def _records(log_path: Path):
+    """The resources log's records, None without one, "unreadable" for a broken one."""
     if not log_path.is_file():
-        return [f"- Not measured (no `{log_path.name}` in the input directory; `make montecarlo` writes it)."]
+        return None
     try:
-        records = json.loads(log_path.read_text())
+        return json.loads(log_path.read_text())
     except (OSError, ValueError):
-        return [f"- `{log_path}` is unreadable."]
-    simulating = [r for r in records if r.get("runs_after", 0) > r.get("runs_before", 0)]
-    lines = []
-    for r in (simulating[-1:] or records[-1:]):
-        lines.append(
-            f"- Sweep ({r.get('started', '?')}): wall time **{r['wall_s']:.0f} s** ({r['wall_s'] / 60:.1f} min) "
-            f"for {r.get('runs_after', 0) - r.get('runs_before', 0)} runs simulated "
-            f"({r.get('runs_after', '?')} complete afterwards); peak memory **{r['peak_rss_tree_mib']:.0f} MiB** "
-            f"(sum of the RSS of the process tree, sampled every {r.get('interval_s', 0.25)} s; the largest "
-            f"single process: {r['max_rss_single_mib']:.0f} MiB); {r.get('cpus', '?')} CPUs, "
-            f"exit status {r.get('returncode')}.")
-        lines.append(f"  Command: `{r.get('command', '')}`")
-    if len(records) > len(simulating[-1:] or records[-1:]):
-        lines.append(f"- {len(records)} invocations logged in `{log_path.name}` (later ones may be resumes).")
-    return lines
+        return "unreadable"
 
 
 def page(frame: pd.DataFrame, summary: List[dict], paired: List[dict], sources: Sequence, resources: Path,
          figures: Sequence[str]) -> str:
-    metrics = _metrics(frame)
-    parts = [
-        "# Monte Carlo: cases 1–3 × approximator × controller",
-        "",
-        "Generated by `it2exp-report montecarlo`; do not edit (regenerate with `make montecarlo`, which "
-        "resumes complete runs, or `it2exp-report montecarlo experiments/montecarlo` for the page alone).",
-        "",
-        "## Setup",
-        "",
-        *_setup_lines(frame),
-        "",
-        "## Resources",
-        "",
-        *_resources_lines(resources),
-        "",
-        "## In short",
-        "",
-        *headline_lines(frame, paired),
-        "",
-    ]
-    for cid, title, a_key, b_key in COMPARISONS:
-        rows = [r for r in paired if r["comparison"] == cid]
-        if not rows:
-            continue
-        head = "## Headline: " if cid == "paper_pair" else "### "
-        if cid == "approximator@iait2f":
-            parts += ["## Per factor (same seeds)", ""]
-        parts += [f"{head}{title}", "", f"a = `{'+'.join(a_key)}`, b = `{'+'.join(b_key)}`; "
-                  "b − a < 0 and b / a < 1 mean b is better.", "", _paired_table(rows)]
-    parts += ["## Per cell", "", _summary_table(summary, metrics)]
-    if figures:
-        parts += ["## Figures", ""]
-        for fig in figures:
-            parts += [f"![{fig}]({fig})", ""]
-        parts += ["`boxes.png`: each cell's distribution over seeds (log scale; box = quartiles, whiskers = "
-                  "1.5 IQR). `paired.png`: per-seed ratios b / a of each comparison (log scale; below 1: b "
-                  "better).", ""]
-    parts += ["## Sources", ""] + [f"- `{s}`" for s in sources] + [""]
-    return "\n".join(parts)
+    """README.md: templates/montecarlo.md.j2 filled from the frame and the statistics."""
+    records = _records(resources)
+    listed = records if isinstance(records, list) else []
+    simulating = [r for r in listed if r.get("runs_after", 0) > r.get("runs_before", 0)]
+    comparisons = [{"id": cid, "title": title, "a": "+".join(a), "b": "+".join(b),
+                    "table": _paired_table([r for r in paired if r["comparison"] == cid])}
+                   for cid, title, a, b in COMPARISONS if any(r["comparison"] == cid for r in paired)]
+    return render(
+        "montecarlo.md.j2", c=config_of(frame), get=cfg_get, n_cells=frame.groupby(CELL).ngroups,
+        cases=case_names(frame), per_cell=sorted(set(frame.groupby(CELL).size().tolist())),
+        seeds=sorted(frame["seed"].unique().tolist()), B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED,
+        records=records, shown_records=simulating[-1:] or listed[-1:], log_name=resources.name, log_path=resources,
+        headlines=headlines(frame, paired), comparisons=comparisons,
+        summary_table=_summary_table(summary, _metrics(frame)), figures=figures, sources=sources)
 
 
 # --------------------------------------------------------------------------- figures
