@@ -35,7 +35,7 @@ from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, cell_
 from .frame import config_of, config_value, find_traces, runs
 from .output import Output
 from .sweep import command, overrides_of, random_text
-from .render import md_table, png as _png, shown as _shown, sig as g
+from .render import md_table, png as _png, render, shown as _shown, sig as g
 
 DEFAULT_ROOT = "experiments/ablations"
 DEFAULT_OUT = "reports/ablations"
@@ -257,59 +257,31 @@ def _provenance(spec: Ablation, frame: pd.DataFrame, sweep_dir) -> str:
             f"{head}; no job holds `.hydra/overrides.yaml`, so the command that made the runs is not known. Do not edit.")
 
 
+def _point(points: pd.DataFrame, cell, setting):
+    return next((q for q in points.itertuples() if q.cell == cell and q.setting == setting), None)
+
+
 def page(spec: Ablation, points: pd.DataFrame, frame: pd.DataFrame, sweep_dir) -> str:
-    cfg = config_of(frame)
-    sources = random_text(frame)
-    settings = _settings(spec, points)
-    cells = _cells(points)
-    seeds = sorted(set(points["n_runs"]))
-    paper = "not stated in the paper" if spec.paper is None else f"the paper's: **{spec.paper}**"
-    parts = [
-        f"# Ablation: {spec.title}",
-        "",
-        _provenance(spec, frame, sweep_dir),
-        "",
-        f"- Swept: `{spec.key}` → {spec.label}: {', '.join(str(s) for s in settings)} ({paper}; our default: "
-        f"**{spec.default}**).",
-        f"- Scenario: {spec.case} (`name: {cfg.get('name')}`), horizon {cfg_get(cfg, 'sim.horizon')} s, "
-        f"dt {cfg_get(cfg, 'sim.dt')} s" + (" (swept)" if spec.key == "sim.dt" else "") + ", "
-        f"{'/'.join(map(str, seeds))} run(s) per point ("
-        + ("no random source: the paper's deterministic scenario)." if sources is None else f"random sources: {sources})"),
-        f"- Cells: {', '.join('`' + cell_name(*c) + '`' for c in cells)}. Metrics: IAE_i = ∫|e_i| dt, "
-        "IAU_i = ∫|u_i| dt over the horizon (integral reading).",
-        f"- {spec.note}" if spec.note else "",
-        "",
-        f"![{spec.name}]({spec.name}.png)",
-        "",
-        "## Values",
-        "",
-    ]
-    body = []
-    for cell in cells:
-        for s in settings:
-            p = next((q for q in points.itertuples() if q.cell == cell and q.setting == s), None)
-            if p is None:
-                continue
-            ok = f"{p.n_ok}/{p.n_runs}" + (" diverged" if p.n_ok < p.n_runs else "")
-            body.append([f"{s}{_mark(spec, s)}", cell_name(*cell), ok] + [g(getattr(p, m)) for m in METRICS])
-    parts.append(md_table(["setting", "cell", "ok runs"] + list(METRICS), body, ["l", "l", "r"] + ["r"] * 4))
-    parts += ["## Sensitivity", "",
-              "max / min of each metric over the settings (finite values only; 1 = no effect):", ""]
-    body = [[cell_name(*c)] + [g(sensitivity(points, c, m), 3) for m in METRICS] for c in cells]
-    parts.append(md_table(["cell"] + list(METRICS), body, ["l"] + ["r"] * 4))
-    pair = [c for c in (("type1", "baseline"), ("it2", "iait2f")) if c in cells]
-    if len(pair) == 2:
-        parts += ["IT2 IAIT2F / type-1 [24] (it2+iait2f over type1+baseline) at each setting:", ""]
-        body = []
-        for s in settings:
-            a = next((q for q in points.itertuples() if q.cell == pair[0] and q.setting == s), None)
-            b = next((q for q in points.itertuples() if q.cell == pair[1] and q.setting == s), None)
-            if a and b:
-                body.append([f"{s}{_mark(spec, s)}"] + [g(getattr(b, m) / getattr(a, m) if getattr(a, m) else math.nan, 3)
-                                                        for m in METRICS])
-        parts.append(md_table(["setting"] + list(METRICS), body, ["l"] + ["r"] * 4))
-    parts += ["## Sources", ""] + [f"- `{_shown(p.path)}`" for p in sorted(points.itertuples(), key=lambda p: str(p.path))] + [""]
-    return "\n".join(parts)
+    """<name>.md: templates/ablation.md.j2 filled from the sweep's points."""
+    settings, cells = _settings(spec, points), _cells(points)
+    values = [[f"{s}{_mark(spec, s)}", cell_name(*c), f"{p.n_ok}/{p.n_runs}" + (" diverged" if p.n_ok < p.n_runs else "")]
+              + [g(getattr(p, m)) for m in METRICS]
+              for c in cells for s in settings for p in [_point(points, c, s)] if p is not None]
+    pair = ""
+    if TYPE1 in cells and TYPE2 in cells:
+        rows = [[f"{s}{_mark(spec, s)}"] + [g(getattr(b, m) / getattr(a, m) if getattr(a, m) else math.nan, 3)
+                                            for m in METRICS]
+                for s in settings for a, b in [(_point(points, TYPE1, s), _point(points, TYPE2, s))] if a and b]
+        pair = md_table(["setting"] + list(METRICS), rows, ["l"] + ["r"] * 4)
+    return render(
+        "ablation.md.j2", spec=spec, provenance=_provenance(spec, frame, sweep_dir), settings=[str(s) for s in settings],
+        cfg=config_of(frame), get=cfg_get, seeds=sorted(set(points["n_runs"])), random=random_text(frame),
+        cells=[f"`{cell_name(*c)}`" for c in cells],
+        values=md_table(["setting", "cell", "ok runs"] + list(METRICS), values, ["l", "l", "r"] + ["r"] * 4),
+        sensitivity=md_table(["cell"] + list(METRICS), [[cell_name(*c)] + [g(sensitivity(points, c, m), 3)
+                                                                            for m in METRICS] for c in cells],
+                             ["l"] + ["r"] * 4),
+        pair=pair, sources=[_shown(p.path) for p in sorted(points.itertuples(), key=lambda p: str(p.path))])
 
 
 def write_page(name: str, sweep_dir=None, out_dir=DEFAULT_OUT, figures: bool = True) -> dict:
