@@ -214,3 +214,14 @@ def test_an_input_of_symlinked_cells_is_read(tmp_path, capsys):
     (links / "loop").symlink_to(links, target_is_directory=True)
     assert cli.main([str(links), "--out", str(tmp_path / "r"), "--no-figures"]) == 0
     assert "12 cells" in capsys.readouterr().out
+
+
+def test_an_input_of_dangling_symlinks_says_so(tmp_path, capsys):
+    """Cells linked to run directories that were moved away: exit 2, the line names them."""
+    links = tmp_path / "links"
+    links.mkdir()
+    (links / "case1").symlink_to(tmp_path / "moved" / "case1", target_is_directory=True)
+    assert cli.main([str(links), "--out", str(tmp_path / "r")]) == 2
+    line = _one_error(capsys)
+    assert f"no traces.h5 found under {links} (1 symlinks below point nowhere, e.g. {links / 'case1'})" in line
+    assert not (tmp_path / "r").exists()

@@ -145,7 +145,10 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
     files = find_traces(paths)
     if not files:
         shown = ", ".join(str(p) for p in paths) or "(no path given)"
-        raise ReportError(f"no {TRACES_NAME} found under {shown}")
+        dangling = sorted(str(q) for p in map(Path, paths) if p.is_dir() for q in p.rglob("*")
+                          if q.is_symlink() and not q.exists())
+        why = f" ({len(dangling)} symlinks below point nowhere, e.g. {dangling[0]})" if dangling else ""
+        raise ReportError(f"no {TRACES_NAME} found under {shown}{why}")
     metas, frames, flat, raw = {}, [], {}, {}
     for f in files:
         meta, frame = _read_file(f, check_datasets)

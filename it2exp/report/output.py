@@ -109,12 +109,10 @@ class Output:
 
     def __enter__(self) -> "Output":
         self._check_shapes()
-        locked = []
         try:
             for d in dict.fromkeys(p.resolve() for p in self.dirs + [f.parent for f in self.files]):
                 self._make(d)
                 self._lock(d)
-                locked.append(d)
                 recover(d)
             self._check_foreign()
         except BaseException:
