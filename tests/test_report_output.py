@@ -225,3 +225,57 @@ def test_an_input_of_dangling_symlinks_says_so(tmp_path, capsys):
     line = _one_error(capsys)
     assert f"no traces.h5 found under {links} (1 symlinks below point nowhere, e.g. {links / 'case1'})" in line
     assert not (tmp_path / "r").exists()
+
+
+KILLED_MIDWAY = """
+import os, sys
+from it2exp.report import cli, output
+real = os.replace
+moved = []
+def replace(src, dst):
+    moved.append(dst)
+    if len(moved) == 5:  # the commit mark, the manifest and two files moved: tell the test, wait for the kill
+        with open(sys.argv[1], "w") as fifo:
+            fifo.write("moving\\n")
+        with open(sys.argv[2]) as never:
+            never.read()
+    real(src, dst)
+output.os.replace = replace
+sys.exit(cli.main(sys.argv[3:]))
+"""
+
+
+def test_kill_9_after_the_commit_point_then_a_rerun_gives_the_whole_new_page(sweep, tmp_path):
+    """`kill -9` of a report while it moves its committed files (synchronised on a FIFO the
+    report writes once it is there, no clock): the directory holds a mix and the committed
+    staging; the next report finishes the move first, and the page is whole."""
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "r"
+    assert _report(sweep, out) == 0
+    whole = _snapshot(out)
+    for k in (0, 1, 2, 3):  # a different page: another sweep's numbers
+        write_traces(tmp_path / f"other/c{k}/traces.h5", name="case1", approximator=("it2", "type1")[k % 2],
+                     controller=("iait2f", "baseline")[k // 2], e=[0.3, 0.4], u=[7.0, 8.0])
+    here, never = tmp_path / "here.fifo", tmp_path / "never.fifo"
+    os.mkfifo(here)
+    os.mkfifo(never)
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_MIDWAY, str(here), str(never),
+                             str(tmp_path / "other"), "--out", str(out), "--no-figures"])
+    with open(here) as fifo:
+        assert fifo.readline() == "moving\n"
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL
+    assert (out / STAGE / ".complete").is_file()
+    mixed = _snapshot(out)
+    placed = [k for k in whole if k != MANIFEST and mixed.get(k) != whole[k]]
+    staged = [k for k in mixed if k.startswith(STAGE + "/") and not k.endswith(".complete")]
+    assert len(placed) == 2 and staged  # two new files in place, the rest still staged
+    assert _report(tmp_path / "other", out) == 0
+    assert not (out / STAGE).exists()
+    fresh = tmp_path / "fresh"
+    assert _report(tmp_path / "other", fresh) == 0
+    assert {k: v for k, v in _snapshot(out).items() if k != MANIFEST} == \
+        {k: v for k, v in _snapshot(fresh).items() if k != MANIFEST}
