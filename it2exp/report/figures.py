@@ -51,7 +51,7 @@ FIG1 = dict(amplitude=6.5, omega=2.3, alpha=1.0, c=3.1635, b1=0.345, w0=0.0, t_e
 
 
 # --------------------------------------------------------------------------- saving
-def _save(fig: Figure, out_dir: Path, stem: str, files: dict) -> Dict[str, Path]:
+def save(fig: Figure, out_dir: Path, stem: str, files: dict) -> Dict[str, Path]:
     """The figure as `<stem>.png` and `<stem>.pdf` into `files` (path: bytes); the PDF
     without its creation date, so reruns on the same traces give the same bytes."""
     paths = {}
@@ -64,11 +64,11 @@ def _save(fig: Figure, out_dir: Path, stem: str, files: dict) -> Dict[str, Path]
     return paths
 
 
-def _label(name: str, unit: str) -> str:
+def axis_label(name: str, unit: str) -> str:
     return f"{name} [{unit}]" if unit else name
 
 
-def _finite(a: np.ndarray) -> np.ndarray:
+def finite(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a[~np.isfinite(a)] = np.nan
     return a
@@ -107,7 +107,7 @@ def fig01_hysteresis(out_dir, files: dict, backlash_fn: Optional[Callable] = Non
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    paths = _save(fig, Path(out_dir), "fig01_hysteresis", files)
+    paths = save(fig, Path(out_dir), "fig01_hysteresis", files)
     return {"number": 1, "title": "Fig. 1 - Backlash-like hysteresis", **paths}
 
 
@@ -142,7 +142,7 @@ def _envelope(side: dict, kind: str, i: int):
     runs = side["ok"]
     if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
         return None
-    stack = np.stack([_finite(_series(r, kind)[:, i]) for r in runs])
+    stack = np.stack([finite(_series(r, kind)[:, i]) for r in runs])
     if np.isnan(stack).all():
         return None
     lo, hi = np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
@@ -156,12 +156,12 @@ def _median_band(side: dict, kind: str, i: int):
     runs = side["ok"]
     if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
         return None
-    stack = np.stack([_finite(_series(r, kind)[:, i]) for r in runs])
+    stack = np.stack([finite(_series(r, kind)[:, i]) for r in runs])
     lo, hi = np.nanpercentile(stack, BAND, axis=0)
     return runs[0]["t"], np.nanmedian(stack, axis=0), lo, hi
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "case"
 
 
@@ -191,7 +191,7 @@ def _pair_figure(cells: Dict[str, dict], kind: str, case: Optional[int], title: 
         targets = [ax] + ([zooms[i]] if zoom else [])
         if kind == "outputs":
             rep = ref_cell["rep"]
-            ax.plot(rep["t"], _finite(rep["y_ref"][:, i]), label="reference", **STYLE["reference"])
+            ax.plot(rep["t"], finite(rep["y_ref"][:, i]), label="reference", **STYLE["reference"])
         if kind == "errors":
             ax.axhline(0.0, color="grey", linewidth=0.6)
         for side in SIDES:
@@ -212,15 +212,15 @@ def _pair_figure(cells: Dict[str, dict], kind: str, case: Optional[int], title: 
             rep = cell["rep"]
             label = LABEL[side] + ("" if cell["rep_ok"] else " (diverged)")
             for target in targets:
-                target.plot(rep["t"], _finite(_series(rep, kind)[:, i]), label=label, **STYLE[side])
+                target.plot(rep["t"], finite(_series(rep, kind)[:, i]), label=label, **STYLE[side])
                 env = None if classes.get(side) == STABLE else _envelope(cell, kind, i)
                 if env is not None:
                     target.fill_between(env[0], env[1], env[2], color=STYLE[side]["color"], alpha=0.15,
                                         linewidth=0, label=f"{side}: range over {len(cell['ok'])} runs")
         if kind == "errors":
-            ylabel = _label(f"e{i + 1} = {names[i]} - ref", units[i])
+            ylabel = axis_label(f"e{i + 1} = {names[i]} - ref", units[i])
         else:
-            ylabel = _label(names[i], units[i])
+            ylabel = axis_label(names[i], units[i])
         ax.set_ylabel(ylabel)
         ax.set_xlim(0.0, end)
         for target in targets:
@@ -251,7 +251,7 @@ def _zoom_first_second(ax, cells: Dict[str, dict], i: int, first: bool) -> None:
         if cell is None:
             continue
         for r in cell["ok"] or [cell["rep"]]:
-            u = _finite(r["u"][r["t"] <= 1.0 + 1e-9, i])
+            u = finite(r["u"][r["t"] <= 1.0 + 1e-9, i])
             if np.isfinite(u).any():
                 lo, hi = min(lo, np.nanmin(u)), max(hi, np.nanmax(u))
     ax.set_xlim(0.0, 1.0)
@@ -286,10 +286,10 @@ def pair_figures(frame: pd.DataFrame, out_dir, files: dict, reps: Optional[dict]
             caption = CAPTION[kind].format(syms=syms)
             head = f"Fig. {numbers[k]}" if numbers else "Figure"
             title = f"{head} ({case_name}): {caption}"
-            stem = (f"fig{numbers[k]:02d}_{_slug(case_name)}_{kind}" if numbers
-                    else f"fig_{_slug(case_name)}_{kind}")
+            stem = (f"fig{numbers[k]:02d}_{slug(case_name)}_{kind}" if numbers
+                    else f"fig_{slug(case_name)}_{kind}")
             fig = _pair_figure(cells, kind, case, title, zoom_first_second=(case == 1), classes=classes)
-            paths = _save(fig, out, stem, files)
+            paths = save(fig, out, stem, files)
             written.append({"number": numbers[k] if numbers else None, "title": title, "figure": fig, **paths})
     return written
 

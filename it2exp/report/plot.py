@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import ReportError, cfg_get
-from .figures import _finite, _label, _save, _slug
+from .figures import axis_label, finite, save, slug
 from .frame import find_traces, runs, traces_of
 from .output import Output
 
@@ -64,17 +64,17 @@ def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
     for (_, row), run in zip(rows.iterrows(), traces):
         label = f"seed {row['seed']}" + ("" if row["status"] == "ok" else f" (diverged at t = {row['diverged_time']:g} s)")
         for i in range(m):
-            axes[i][0].plot(run["t"], _finite(run["y"][:, i]), label=label)
-            axes[i][1].plot(run["t"], _finite(run["y"][:, i] - run["y_ref"][:, i]), label=label)
+            axes[i][0].plot(run["t"], finite(run["y"][:, i]), label=label)
+            axes[i][1].plot(run["t"], finite(run["y"][:, i] - run["y_ref"][:, i]), label=label)
         for j in range(r):
-            axes[j][2].plot(run["t"], _finite(run["u"][:, j]), label=label)
+            axes[j][2].plot(run["t"], finite(run["u"][:, j]), label=label)
     ref = traces[0]
     for i in range(m):
-        axes[i][0].plot(ref["t"], _finite(ref["y_ref"][:, i]), color="black", linestyle="--", label="reference")
-        axes[i][0].set_ylabel(_label(out_names[i], out_units[i]))
-        axes[i][1].set_ylabel(_label(f"e{i + 1} = {out_names[i]} - ref", out_units[i]))
+        axes[i][0].plot(ref["t"], finite(ref["y_ref"][:, i]), color="black", linestyle="--", label="reference")
+        axes[i][0].set_ylabel(axis_label(out_names[i], out_units[i]))
+        axes[i][1].set_ylabel(axis_label(f"e{i + 1} = {out_names[i]} - ref", out_units[i]))
     for j in range(r):
-        axes[j][2].set_ylabel(_label(in_names[j], in_units[j]))
+        axes[j][2].set_ylabel(axis_label(in_names[j], in_units[j]))
     for column, (count, what) in enumerate(((m, "outputs and reference"), (m, "tracking errors"), (r, "control signals"))):
         axes[0][column].set_title(what, fontsize=9)
         for k in range(n):
@@ -100,7 +100,7 @@ def build(run_dir, seeds=None):
     case, approximator, controller = rows.iloc[0][["case", "approximator", "controller"]]
     meta = frame.attrs["files"][str(found[0])]
     title = f"{case}: {approximator} + {controller}, plant {cfg_get(meta['config'], 'plant.name', '?')} ({found[0]})"
-    return figure(rows, traces_of(rows), meta, title), _slug(f"{case}_{approximator}-{controller}")
+    return figure(rows, traces_of(rows), meta, title), slug(f"{case}_{approximator}-{controller}")
 
 
 def write(run_dir, out, seeds=None) -> Dict[str, Path]:
@@ -108,7 +108,7 @@ def write(run_dir, out, seeds=None) -> Dict[str, Path]:
     with Output(dirs=[out]) as output:
         files: dict = {}
         fig, stem = build(run_dir, seeds)
-        paths = _save(fig, Path(out), stem, files)
+        paths = save(fig, Path(out), stem, files)
         output.publish(files)
     return paths
 
