@@ -24,7 +24,7 @@ from typing import Any, Callable, Dict, List, Optional
 
 from omegaconf import MISSING
 
-from .options import (AdaptSign, ApproximatorKind, ControllerKind, DelayKind, DisturbanceKind, DriftSign,
+from .options import (AdaptSign, ApproximatorKind, DelayKind, DisturbanceKind, DriftSign,
                       Feedback, KcReading, Layout, Method, MetricReading, NegativeDelay, Nominal, Reducer,
                       Regularization, SigmaConvention)
 
@@ -93,7 +93,9 @@ class ThetaConf:
 class PlantConf:
     # What is particular to a plant (its name, parameters, initial states, gains and
     # theta0) has no schema default: each conf/plant/<name>.yaml states it.
-    name: str = MISSING  # a key of it2exp.plants.PLANTS
+    name: str = MISSING  # a built-in plant (it2exp.plants.PLANTS), or the name of yours
+    # a plant of yours: the class (a subclass of it2exp.plants.Plant), e.g. my_study.duffing.Duffing
+    _target_: Optional[str] = None
     params: Dict[str, float] = field(default_factory=dict)  # over the plant class's DEFAULTS
     x0: List[float] = MISSING
     xhat0: List[float] = MISSING
@@ -166,7 +168,10 @@ class SlidingModeConf:
 @dataclass
 class ControllerConf:
     # Sec. 5.1's gains: R = 2 rho^2 I, rho = 0.04, gamma0 = 2, gamma1 = 5, gamma2 = 15.
-    kind: ControllerKind = ControllerKind.iait2f
+    kind: str = "iait2f"  # a built-in controller (it2exp.control.plugins.CONTROLLERS), or the name of yours
+    # a controller of yours: the class (a subclass of it2exp.control.plugins.ControllerPlugin)
+    _target_: Optional[str] = None
+    params: Dict[str, Any] = field(default_factory=dict)  # a controller plug-in's own Params
     rho: float = constrained(0.04, POSITIVE)
     R_scale: float = constrained(2.0, POSITIVE)  # R = R_scale * rho^2 * I
     gamma0: float = constrained(2.0, NONNEGATIVE)
@@ -281,6 +286,8 @@ def seed_list(seeds) -> List[int]:
         return list(range(seed_count(seeds)))
     if isinstance(seeds, (bool, str, bytes)) or seeds is None:
         raise _seed_error(seeds)
+    if _is_mapping(seeds):  # iterating a mapping would give its keys: `seeds={a:1}` is not ['a']
+        raise _seed_error(dict(seeds))
     try:
         values = list(seeds)
     except TypeError:
@@ -351,6 +358,33 @@ def _check_constraint(key: str, value, constraint: Constraint) -> None:
         raise ConfigError(key, f"must be {constraint.text}, got {elements if sequence else value}")
 
 
+def _leaves(value):
+    """The numbers of a (nested) list, or of a scalar."""
+    if hasattr(value, "__len__") and not isinstance(value, (str, bytes)) and not _is_mapping(value):
+        for element in value:
+            yield from _leaves(element)
+    elif value is not None:
+        yield value
+
+
+def _check_start_inside_bound(cfg) -> None:
+    """The initial states inside sim.divergence_bound: the loop checks every entry of its
+    state (x, x_hat, the consequents Theta) against it after each step, so one that starts
+    beyond it marks every run diverged at t = dt."""
+    bound = cfg.sim.divergence_bound
+    for key in ("plant.x0", "plant.xhat0", "plant.theta0.f", "plant.theta0.g"):
+        try:
+            values = [abs(float(v)) for v in _leaves(_get(cfg, key))]
+        except (TypeError, ValueError):
+            continue  # not numbers: it2exp.experiment names the key and the shape
+        if not all(map(math.isfinite, values)):
+            continue  # it2exp.experiment refuses them as not finite
+        largest = max(values, default=0.0)
+        if largest >= bound:
+            raise ConfigError(key, f"must lie inside sim.divergence_bound={bound} (a state that starts "
+                              f"beyond it diverges at t = dt), got max |{key.rsplit('.', 1)[-1]}| = {largest}")
+
+
 def validate(cfg) -> None:
     """Check every constraint of the schema that types cannot express; raise ConfigError.
 
@@ -368,6 +402,7 @@ def validate(cfg) -> None:
             raise ConfigError(key, f"must be one of {', '.join(options)}; got {value!r}")
     for key, constraint in constrained_fields().items():
         _check_constraint(key, _get(cfg, key), constraint)
+    _check_start_inside_bound(cfg)
     if cfg.plant.x0_noise_std >= cfg.sim.divergence_bound:
         raise ConfigError("plant.x0_noise_std", f"must be below sim.divergence_bound={cfg.sim.divergence_bound} "
                           f"(a larger draw starts the run diverged), got {cfg.plant.x0_noise_std}")

@@ -33,6 +33,7 @@ from it2exp.experiment import draw_scenario, batch_results, design
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
 from it2exp.hysteresis import step_unchecked
 from it2exp.plants import PLANTS, Robot2Dof
+from it2exp.plants.robot2dof import arm_forces
 from it2exp.sim import Result
 from reference_loop import simulate as reference_simulate
 
@@ -188,8 +189,15 @@ def test_a_batch_gives_every_run_the_bits_it_gets_alone():
 
 
 # ----------------------------------------------------------------------------- unsupported parts
-class CustomArm(Robot2Dof):
-    """A plant class the loop has no F, G for (a subclass may change the model)."""
+class StifferArm(Robot2Dof):
+    """A plant of the user's: the arm with G doubled, its own definition (a plug-in)."""
+
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        arm_forces(x, k, 0.0, 0.0, F, G)  # the parent's jitable helper (a class is no numba value)
+        for i in range(2):
+            for j in range(2):
+                G[i, j] = 2.0 * G[i, j]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,18 +205,25 @@ class CustomDelay(NoDelay):
     pass
 
 
+def test_a_plant_subclass_runs_its_own_definition():
+    """A subclass that redefines drift_and_gain gets a kernel of its own: its run follows
+    its F, G (checked through the closed loop's one-step response against the reference
+    loop of the numpy blocks), not the parent's."""
+    plant, controller, scenario, settings, x0, x_hat0, Theta0 = prepared(["experiment=case1", "sim.horizon=0.2"])
+    ours = simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
+    parent = simulate(plant, controller, scenario, settings, x0, x_hat0, Theta0)
+    oracle = reference_simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
+    np.testing.assert_allclose(ours.x, oracle.x, rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(ours.x - parent.x)) > 1e-3
+
+
 def test_parts_the_loop_does_not_implement_are_refused_naming_them():
     plant, controller, scenario, settings, x0, x_hat0, Theta0 = prepared(["experiment=case2"])
     rest = (settings, x0, x_hat0, Theta0)
-    with pytest.raises(UnsupportedError, match="CustomArm") as info:
-        simulate(CustomArm(), controller, scenario, *rest)
-    assert info.value.key == "plant"
     with pytest.raises(UnsupportedError, match="CustomDelay"):
         simulate(plant, controller, dataclasses.replace(scenario, delay=CustomDelay()), *rest)
     with pytest.raises(UnsupportedError, match="approximator"):
         simulate(plant, dataclasses.replace(controller, approximator=object()), scenario, *rest)
-    with pytest.raises(UnsupportedError, match="nominal model"):
-        simulate(plant, dataclasses.replace(controller, nominal_drift=lambda x: 0 * x[:, :2]), scenario, *rest)
 
 
 def test_arrays_that_do_not_fit_the_plant_raise_value_error():
@@ -284,14 +299,18 @@ def test_the_exact_switch_point_search_finds_the_enumerated_optimum():
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_the_loops_plants_are_the_plants_drift_and_gain(name):
-    from it2exp.compiled.plants import pack_parameters, plant_kernel
+    """The compiled lanes of a plant's definition (records of its coefficients, views of
+    each lane) give what its numpy evaluation gives; the definition itself is checked
+    against independent oracles in tests/test_plants.py."""
+    from it2exp.compiled.engine import coefficient_records
+    from it2exp.compiled.kernel import _COPY, _rebind
 
     plant = PLANTS[name]()
+    lanes = _rebind(loop.plant_lanes, {"plant_definition": _COPY(type(plant).drift_and_gain)}, {})
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.5, (300, plant.n))
     F, G = np.empty((plant.m, len(x))), np.empty((plant.m, plant.m, len(x)))
-    loop.drift_and_gain(plant_kernel(plant), np.ascontiguousarray(pack_parameters(plant, len(x)).T),
-                        np.ascontiguousarray(x.T), 0, F, G)
+    lanes(coefficient_records(plant, len(x)), np.ascontiguousarray(x.T), 0, F, G)
     np.testing.assert_allclose(F.T, plant.drift(x), rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(G.transpose(2, 0, 1), plant.input_gain(x), rtol=1e-13, atol=1e-13)
 
@@ -385,9 +404,14 @@ def test_evaluate_validates_as_the_approximators_evaluate_does():
 
 
 def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
-    """NUMBA_DISABLE_JIT=1 (for a debugger) runs loop.py's functions as the Python they are
-    written in: the same numbers to 1e-12 (interpreted arithmetic is not the compiled path,
-    so no bit-equality is asserted), three steps of case 3 with delay and backlash."""
+    """Guards the debugging path, not the loop's correctness: NUMBA_DISABLE_JIT=1 (documented
+    in it2exp/compiled/__init__.py, for pdb and coverage) must run loop.py's functions as the
+    Python they are written in, and give the compiled numbers. It compares loop.py with itself,
+    so it is no oracle (that is tests/reference_loop.py, above); it fails when loop.py uses a
+    construct that numba compiles but plain Python rejects or computes otherwise (numba-only
+    intrinsics or typed containers, array semantics numba changes), which would leave the
+    debugger nothing to step through. Three steps of case 3 (delay and backlash), to 1e-12:
+    interpreted arithmetic is not the compiled path, so no bit-equality is asserted."""
     import os
     import subprocess
     import sys
@@ -401,19 +425,6 @@ def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
     subprocess.run([sys.executable, "-c", script, str(out)], env=env, check=True, timeout=300)
     compiled = simulate(*prepared(["experiment=case3"], seeds=(0, 1), horizon=0.03)).y
     np.testing.assert_allclose(np.load(out), compiled, rtol=1e-12, atol=1e-12)
-
-
-def test_preflight_refuses_a_plant_the_loop_has_no_code_for(monkeypatch, tmp_path):
-    """A plant registered without F, G in the loop (here the arm's name mapped to a subclass)
-    is refused by experiment.check, before anything is simulated, naming `plant`; the CLI
-    turns that ConfigError into one line and exit code 2 (tests/test_cli_bad_input.py)."""
-    from it2exp import experiment
-    from it2exp.config import ConfigError
-
-    monkeypatch.setitem(PLANTS, "robot2dof", CustomArm)
-    with pytest.raises(ConfigError, match="CustomArm.*not supported by the engine") as info:
-        experiment.check(compose(["experiment=case1"]))
-    assert info.value.key == "plant"
 
 
 def test_progress_comes_in_fractions_of_a_batch_and_chunks_change_no_bit(monkeypatch):

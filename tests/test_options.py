@@ -9,16 +9,20 @@ one-line shape; every table keyed by an option set covers exactly that set.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
+import h5py
 import pytest
+import yaml
 from omegaconf import OmegaConf
 from hydra.errors import ConfigCompositionException
 
-from it2exp import options
+from it2exp import options, traces
 from it2exp.compiled import engine
+from it2exp.control.plugins import CONTROLLERS
 from it2exp.compose import compose
-from it2exp.config import (AT_LEAST_ONE, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
+from it2exp.config import (AT_LEAST_ONE, AppConfig, FINITE, NONNEGATIVE, POSITIVE, ConfigError, constrained_fields,
                            option_fields, validate)
-from it2exp.control.iait2f import Controller
 from it2exp.experiment import check
 from it2exp.fuzzy.typereduce import EXACT_METHODS, REDUCERS
 from it2exp.plants import Robot2Dof
@@ -26,17 +30,30 @@ from it2exp.plants import Robot2Dof
 OPTION_SETS = [value for value in vars(options).values()
                if isinstance(value, type) and issubclass(value, options.Option) and value is not options.Option]
 EVERY_OPTION = [(key, member) for key, kind in option_fields().items() for member in kind]
+DEFAULT = compose()
 
 
 def test_every_option_set_is_a_field_of_the_schema():
     assert sorted(kind.__name__ for kind in set(option_fields().values())) == sorted(k.__name__ for k in OPTION_SETS)
 
 
-@pytest.mark.parametrize("kind", OPTION_SETS, ids=lambda kind: kind.__name__)
-def test_an_option_is_its_name_and_its_string(kind):
-    for member in kind:
-        assert member.value == member.name == str(member) == f"{member}"
-        assert kind(member.name) is member and hash(member) == hash(member.name)
+@pytest.mark.parametrize("key,member", EVERY_OPTION, ids=[f"{k}={m}" for k, m in EVERY_OPTION])
+def test_an_option_reads_back_the_same_from_every_place_a_run_stores_it(key, member, tmp_path):
+    """A run stores its config as YAML (OmegaConf writes an enum by its name) in traces.h5 and
+    .hydra/, and hashes the resolved container (json sees the str value) to resume; the report
+    labels cells with str(). All four must give the string the config was written with: an
+    option whose value or str() is not its name would make a resumed run's stored config hash
+    differently from the one it is compared with, and would fail to compose again."""
+    cfg = DEFAULT.copy()
+    OmegaConf.update(cfg, key, member.name, merge=False)  # as an override sets it (composition: below)
+    with h5py.File(tmp_path / "t.h5", "w") as h5:
+        h5.attrs["config"] = OmegaConf.to_yaml(cfg, resolve=True)
+    with h5py.File(tmp_path / "t.h5", "r") as h5:
+        stored = yaml.safe_load(h5.attrs["config"])
+    assert OmegaConf.select(OmegaConf.create(stored), key) == member.name == f"{member}"
+    assert traces.config_hash(OmegaConf.to_container(cfg, resolve=True)) == traces.config_hash(stored)
+    again = OmegaConf.merge(OmegaConf.structured(AppConfig), stored)  # the stored config composes again
+    assert OmegaConf.select(again, key) is member
 
 
 # Options that only a comparator takes.
@@ -50,8 +67,8 @@ def test_every_option_composes_and_is_built(key, member):
     extra = {"delay.kind": [], "approximator.layout": ["plant=inverted_pendulum", "plant.theta0.f=null",
                                                       "plant.theta0.g=null"]}.get(key, ["experiment=case2"])
     # a comparator takes no fuzzy system (and only a comparator feeds the state back)
-    fuzzy = (key, member) not in COMPARATOR_OPTIONS and not (key == "controller.kind" and member not in Controller.FUZZY)
-    extra = extra + ([] if fuzzy else ["approximator=none"] if key == "controller.kind" else ["controller=pd"])
+    fuzzy = (key, member) not in COMPARATOR_OPTIONS
+    extra = extra + ([] if fuzzy else ["controller=pd"])
     cfg = compose([*extra, f"{key}={member}", "sim.horizon=0.1"])
     assert OmegaConf.select(cfg, key) is member
     check(cfg)  # design + the engine's constants: raises for an option without an implementation
@@ -98,8 +115,20 @@ def test_the_default_config_meets_every_declared_constraint():
 def test_tables_keyed_by_an_option_set_cover_it():
     assert set(REDUCERS) == set(options.Reducer)
     assert set(EXACT_METHODS) == set(options.Reducer) - {options.Reducer.nie_tan}
-    assert set(engine.LAWS) == set(options.ControllerKind)
     assert set(engine.SINUSOIDAL_KERNELS) == set(options.NegativeDelay)
     assert set(engine.LOOP_METHODS) == set(options.Method)
     assert set(Robot2Dof.DRIFT_SIGNS) == set(options.DriftSign)
 
+
+
+def test_every_controller_file_names_a_built_in_plug_in():
+    """conf/controller/*.yaml and the plug-in table agree: each file's kind is a plug-in,
+    each plug-in has a file (a plug-in without one could not be chosen by name)."""
+    files = {compose([f"controller={path.stem}"]).controller.kind
+             for path in (Path(__file__).parents[1] / "conf" / "controller").glob("*.yaml")}
+    assert files == set(CONTROLLERS)
+
+
+def test_an_unknown_controller_kind_names_the_choices():
+    with pytest.raises(ConfigError, match="controller.kind: must be one of iait2f, baseline.*_target_"):
+        check(compose(["controller.kind=foo", "approximator=none"]))

@@ -127,6 +127,7 @@ def test_arm_satisfies_lagrange_equation(name):
     np.testing.assert_allclose(np.einsum("nij,njk->nik", arm.input_gain(x), arm.mass_matrix(x)), np.broadcast_to(np.eye(2), (25, 2, 2)), atol=1e-13)
 
 
+@pytest.mark.slow
 def test_kinetic_energy_conserved_by_rk4_horizontal_arm():
     """u = 0, 10 s at dt = 1e-3 with RK4: measured relative drift ≈ 1.5e-11 (bound 1e-6)."""
     arm = make_plant("robot2dof")
@@ -139,6 +140,7 @@ def test_kinetic_energy_conserved_by_rk4_horizontal_arm():
     assert np.abs(x1 - x0).max() > 0.5  # the arm actually moved
 
 
+@pytest.mark.slow
 def test_total_energy_conserved_by_rk4_vertical_arm():
     """u = 0, 10 s at dt = 1e-3: drift of KE + P relative to the energy scale KE(0) + |P(0)| + 1 J measured ≈ 2.1e-8 (bound 1e-6)."""
     arm = make_plant("robot2dof_vertical")
@@ -399,11 +401,32 @@ class _BrokenPlant(Plant):
     input_units = ("N",)
     DEFAULTS = {"k": 1.0}
 
-    def _drift(self, x, p):
-        return np.zeros(x.shape[:-1] + (1,))
+    @staticmethod
+    def drift_and_gain(x, k, F, G):
+        F[0] = 0.0 * x[0]
+        G[0, 0] = k.k
 
-    def _input_gain(self, x, p):
-        return np.full(x.shape[:-1] + (1, 1), p.k)
+
+def _writes(F=None, G=None):
+    """A drift_and_gain of the broken plant that sets F[0] and G[0, 0] by the given rules."""
+    def drift_and_gain(x, k, F_out, G_out):
+        F_out[0] = 0.0 * x[0] if F is None else F(x)
+        G_out[0, 0] = k.k if G is None else G(x)
+    return staticmethod(drift_and_gain)
+
+
+def _second_output(x, k, F, G):
+    F[0], F[1] = 0.0, 0.0  # m = 1: F has one entry
+    G[0, 0] = 1.0
+
+
+def _third_state(x, k, F, G):
+    F[0] = x[2]  # n = 2: no x[2]
+    G[0, 0] = 1.0
+
+
+def _unassigned_gain(x, k, F, G):
+    F[0] = 0.0
 
 
 @pytest.mark.parametrize(
@@ -412,9 +435,11 @@ class _BrokenPlant(Plant):
         ({"state_names": ("a",)}, "state_names"),
         ({"input_units": ()}, "input_units"),
         ({"relative_degrees": (0, 2)}, "relative_degrees"),
-        ({"_input_gain": lambda self, x, p: np.ones(x.shape[:-1] + (1, 2))}, "input_gain"),
-        ({"_input_gain": lambda self, x, p: np.full(x.shape[:-1] + (1, 1), np.inf)}, "input_gain"),
-        ({"_drift": lambda self, x, p: np.zeros(x.shape[:-1] + (2,))}, "drift"),
+        ({"drift_and_gain": staticmethod(_second_output)}, "drift_and_gain fails .*IndexError"),
+        ({"drift_and_gain": staticmethod(_third_state)}, "drift_and_gain fails .*IndexError"),
+        ({"drift_and_gain": staticmethod(_unassigned_gain)}, r"drift_and_gain leaves G\[0, 0\]"),
+        ({"drift_and_gain": _writes(G=lambda x: np.inf)}, r"drift_and_gain leaves G\[0, 0\] non-finite"),
+        ({"drift_and_gain": _writes(F=lambda x: np.nan * x[0])}, r"drift_and_gain leaves F\[0\] non-finite"),
     ],
 )
 def test_validate_catches_inconsistent_plants(attrs, field):
@@ -424,5 +449,5 @@ def test_validate_catches_inconsistent_plants(attrs, field):
 
 
 def test_validate_catches_singular_gain():
-    with pytest.raises(ValueError, match="broken.*input_gain.*invertible"):
+    with pytest.raises(ValueError, match="broken.*drift_and_gain.*singular G"):
         _BrokenPlant(k=0.0)
