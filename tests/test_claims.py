@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
+from it2exp import traces
 from it2exp.report.frame import load
 from it2exp.report.output import Output
 from it2exp.report import claims as C
@@ -34,24 +35,14 @@ def _write(path, case, side, e, u, status):
     cfg = {"name": f"case{case}", "approximator": {"kind": approx}, "controller": {"kind": ctrl},
            "sim": {"dt": DT, "horizon": H}, "errata": {"metric": "integral"}}
     path.parent.mkdir(parents=True, exist_ok=True)
-    s = h5py.string_dtype()
-    with h5py.File(path, "w") as f:
-        f.attrs["config"] = yaml.safe_dump(cfg)
-        for key, val in (("output_names", ["q1", "q2"]), ("output_units", ["rad"] * 2),
-                         ("input_names", ["u1", "u2"]), ("input_units", ["N m"] * 2)):
-            f.attrs.create(key, val, dtype=s)
-        g = f.create_group("runs/seed_000000")
-        g.create_dataset("t", data=t)
-        g.create_dataset("y", data=y_ref + e)
-        g.create_dataset("y_ref", data=y_ref)
-        g.create_dataset("u", data=np.ones((t.size, 2)) * u)
-        g.create_dataset("u_applied", data=np.ones((t.size, 2)) * u)
-        g.attrs["seed"] = 0
-        g.attrs["status"] = status
-        g.attrs["IAE"] = np.abs(e) * H
-        g.attrs["IAU"] = np.abs(u) * H
-        g.attrs.create("metric_names", ["IAE", "IAU"], dtype=s)
-        g.attrs["complete"] = True
+    with h5py.File(path, "w") as f:  # the runner's writer, so that the report's traces.verify accepts the file
+        traces.write_meta(f, config=yaml.safe_dump(cfg), config_hash=traces.config_hash(cfg), seeds=[0],
+                          meta={"output_names": ["q1", "q2"], "output_units": ["rad"] * 2,
+                                "input_names": ["u1", "u2"], "input_units": ["N m"] * 2})
+        uu = np.ones((t.size, 2)) * u
+        traces.write_run(f, {"seed": 0, "status": status, "diverged_time": np.nan if status == "ok" else 1.0,
+                             "datasets": {"t": t, "y": y_ref + e, "y_ref": y_ref, "u": uu, "u_applied": uu},
+                             "metrics": {"IAE": np.abs(e) * H, "IAU": np.abs(u) * H}})
 
 
 def paper_like():

@@ -47,7 +47,7 @@ def test_fuzzy_loops_run_to_the_end_and_the_report_draws_them(name, tmp_path):
         path = tmp_path / f"{approximator}-{controller}" / "traces.h5"
         path.parent.mkdir()
         with h5py.File(path, "w") as h5:
-            write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=describe(cfg))
+            write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=describe(cfg), seeds=[0])
             write_run(h5, result)
     written = report_cli.run([tmp_path], tmp_path / "report", errata_path=tmp_path / "ERRATA.md")
     m = design(cfg).plant.m

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
+from it2exp import traces
 from it2exp.report import cli, figures, reproduce
 from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
@@ -38,13 +39,14 @@ CELLS = [(a, c) for a in ("it2", "type1") for c in ("iait2f", "baseline")]
 
 
 def write_traces(path, *, name, approximator, controller, e, u, horizon=H, dt=DT, seeds=(0,),
-                 status=None, metric="integral", names=None):
-    """One traces.h5: constant error e (m,) and control u (m,) in every run."""
+                 status=None, metric="integral", names=None, offsets=None, fingerprint=None, iae=None):
+    """One traces.h5 through the runner's writer (traces.write_meta, write_run): constant
+    error e (m,) and control u (m,) in every run; `offsets[k]` added to run k's y; `iae`
+    stored instead of |e| H (a writer whose metrics disagree with its traces)."""
     e, u = np.atleast_1d(np.asarray(e, float)), np.atleast_1d(np.asarray(u, float))
     m = e.size
     t = np.linspace(0.0, horizon, int(round(horizon / dt)) + 1)
     y_ref = np.sin(t)[:, None] * np.ones(m)
-    y = y_ref + e
     uu = np.ones((t.size, m)) * u
     number = {"case1": 1, "case2": 2, "case3": 3}.get(name, 1)  # the paper's switches (Sec. 5.1-5.3)
     config = {"name": name, "approximator": {"kind": approximator}, "controller": {"kind": controller},
@@ -52,33 +54,25 @@ def write_traces(path, *, name, approximator, controller, e, u, horizon=H, dt=DT
               "sim": {"dt": dt, "horizon": horizon}, "errata": {"metric": metric}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    s = h5py.string_dtype()
     names = names or [f"q{i + 1}" for i in range(m)]
+    meta = {"output_names": names, "output_units": ["rad"] * m, "input_names": [f"tau{i + 1}" for i in range(m)],
+            "input_units": ["N m"] * m, "state_names": [f"x{i + 1}" for i in range(2 * m)],
+            "state_units": ["-"] * (2 * m)}
+    same_code = {} if fingerprint is None else {"code_fingerprint": fingerprint}
     with h5py.File(path, "w") as f:
-        f.attrs["config"] = yaml.safe_dump(config)
-        f.attrs["config_hash"] = "synthetic"
-        f.attrs.create("output_names", names, dtype=s)
-        f.attrs.create("output_units", ["rad"] * m, dtype=s)
-        f.attrs.create("input_names", [f"tau{i + 1}" for i in range(m)], dtype=s)
-        f.attrs.create("input_units", ["N m"] * m, dtype=s)
-        f.attrs.create("state_names", [f"x{i + 1}" for i in range(2 * m)], dtype=s)
-        f.attrs.create("state_units", ["-"] * (2 * m), dtype=s)
+        traces.write_meta(f, config=yaml.safe_dump(config), config_hash=traces.config_hash(config), meta=meta,
+                          seeds=list(seeds), **same_code)
         for k, seed in enumerate(seeds):
-            g = f.create_group(f"runs/seed_{seed:06d}")
-            for key, data in {"t": t, "y": y, "y_ref": y_ref, "u": uu, "u_applied": uu,
-                              "x": np.zeros((t.size, 2 * m)), "x_hat": np.zeros((t.size, 2 * m))}.items():
-                g.create_dataset(key, data=data)
             st = status[k] if status else "ok"
-            iae, iau = np.abs(e) * horizon, np.abs(u) * horizon
-            metrics = {"IAE": iae, "IAU": iau, "IAE_mean": iae / horizon, "IAU_mean": iau / horizon,
-                       "RMSE": np.abs(e), "max_err_last5": np.abs(e)}
-            g.attrs["seed"] = seed
-            g.attrs["status"] = st
-            g.attrs["diverged_time"] = np.nan if st == "ok" else 1.0
-            for key, v in metrics.items():
-                g.attrs[key] = v
-            g.attrs.create("metric_names", list(metrics), dtype=s)
-            g.attrs["complete"] = True
+            iau = np.abs(u) * horizon
+            iae = np.abs(e) * horizon if iae is None else np.asarray(iae, float)
+            y = y_ref + e + (offsets[k] if offsets else 0.0)
+            traces.write_run(f, {"seed": seed, "status": st, "diverged_time": np.nan if st == "ok" else 1.0,
+                                 "datasets": {"t": t, "y": y, "y_ref": y_ref, "u": uu, "u_applied": uu,
+                                              "x": np.zeros((t.size, 2 * m)), "x_hat": np.zeros((t.size, 2 * m))},
+                                 "metrics": {"IAE": iae, "IAU": iau, "IAE_mean": iae / horizon,
+                                             "IAU_mean": iau / horizon, "RMSE": np.abs(e),
+                                             "max_err_last5": np.abs(e)}}, same_code)
     return path
 
 
@@ -260,9 +254,7 @@ def test_figures_for_other_numbers_of_outputs(tmp_path, m):
 
 def test_figures_with_one_side_only_and_several_seeds(tmp_path):
     write_traces(tmp_path / "a/traces.h5", name="case2", approximator="it2", controller="iait2f",
-                 e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1, 2))
-    with h5py.File(tmp_path / "a/traces.h5", "a") as f:  # seeds differ, so a range band is drawn
-        f["runs/seed_000001/y"][...] += 0.05
+                 e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1, 2), offsets=[0.0, 0.05, 0.0])  # a range band
     out = tmp_path / "r"
     frame = load([tmp_path / "a"])
     side = figures._side(frame, cell_runs(frame, 2, ("it2", "iait2f")))
@@ -333,10 +325,31 @@ def test_unreadable_file_is_a_one_line_error(tmp_path, capsys):
 
 
 def test_stored_iae_that_disagrees_with_the_trace_is_noted(tmp_path):
-    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                        e=[0.1, 0.2], u=[3.0, 4.0])
-    with h5py.File(path, "a") as f:
-        f["runs/seed_000000"].attrs["IAE"] = np.array([5.0, 5.0])
+    write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                 e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
     out = tmp_path / "r"
     assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
     assert "matches neither the trapezoid integral" in (out / "REPRODUCTION.md").read_text()
+
+
+@pytest.mark.parametrize("edit", ["IAE", "status", "seed", "delete"])
+def test_a_file_edited_after_the_run_is_refused(tmp_path, capsys, edit):
+    """27.9: an IAE, status or seed attribute changed with h5py, or a run group deleted:
+    `it2exp-report` exits 2 with one line naming the file and the run, and writes nothing."""
+    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1))
+    with h5py.File(path, "a") as f:
+        group = f["runs/seed_000001"]
+        if edit == "IAE":
+            group.attrs["IAE"] = np.array([0.01, 0.01])
+        elif edit == "status":
+            group.attrs["status"] = "diverged"
+            group.attrs["diverged_time"] = 1.0
+        elif edit == "seed":
+            group.attrs["seed"] = 7
+        else:
+            del f["runs/seed_000001"]
+    assert cli.main([str(tmp_path / "a"), "--out", str(tmp_path / "r")]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "\n" not in line and str(path) in line and "rerun it2exp-run" in line
+    assert ("seed" in line or "run seed_000001" in line) and not (tmp_path / "r").exists()

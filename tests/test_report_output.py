@@ -194,10 +194,8 @@ def test_a_name_that_contradicts_the_config_is_refused(tmp_path, capsys):
 def test_a_cell_of_two_code_versions_is_refused(tmp_path, capsys):
     """Two seed batches of one cell whose code_fingerprints differ: exit 2, naming both files."""
     for k, fp in enumerate(("aaaa", "bbbb")):
-        p = write_traces(tmp_path / f"runs/b{k}/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                         e=[0.1 * (k + 1)] * 2, u=[1.0, 1.0], seeds=(k,))
-        with h5py.File(p, "a") as f:
-            f.attrs["code_fingerprint"] = fp
+        write_traces(tmp_path / f"runs/b{k}/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                     e=[0.1 * (k + 1)] * 2, u=[1.0, 1.0], seeds=(k,), fingerprint=fp)
     assert cli.main([str(tmp_path / "runs"), "--out", str(tmp_path / "r")]) == 2
     line = _one_error(capsys)
     assert "b0/traces.h5 and" in line and "b1/traces.h5" in line and "2 code versions" in line

@@ -85,7 +85,8 @@ def simulate(root: Path, first_seed: int, change=None, cells=CELLS) -> Path:
             path.parent.mkdir(parents=True)
             cfg = OmegaConf.create(container)
             with h5py.File(path, "w") as h5:
-                write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=meta)
+                write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=meta,
+                           seeds=[r["seed"] for r in results])
                 for result in results:
                     write_run(h5, result)
     return root
@@ -178,7 +179,7 @@ def write_fake_cell(root, cell, rows):
     with h5py.File(path, "w") as h5:
         write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg),
                    meta={"output_names": ["q1", "q2"], "output_units": ["rad", "rad"],
-                         "input_names": ["tau1", "tau2"], "input_units": ["N m", "N m"]})
+                         "input_names": ["tau1", "tau2"], "input_units": ["N m", "N m"]}, seeds=list(range(len(rows))))
         for seed, (iae, iau, status) in enumerate(rows):
             write_run(h5, fake_result(seed, iae, iau, status))
 

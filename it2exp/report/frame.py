@@ -105,12 +105,14 @@ def _read_file(path: Path, check_datasets: bool) -> tuple[dict, pd.DataFrame]:
         if "config" not in meta:
             raise ReportError(f"{path}: no root attribute 'config'")
         meta["config"] = yaml.safe_load(str(meta["config"])) or {}
-        damaged = traces.damaged_runs(path) if check_datasets else {}
-        if damaged:
-            raise traces.CorruptRun(next(iter(damaged.values())))
+        if check_datasets:  # the metrics, statuses and seeds are a cache of the data: believed once checked
+            traces.verify(path)
         return meta, traces.metrics_frame(path)
-    except traces.CorruptRun as exc:
-        raise ReportError(f"{exc}; the file is damaged: rerun it2exp-run into {path.parent} to redo the run") from None
+    except traces.TracesInvalid as exc:
+        first = exc.problems[0] if exc.problems[0].startswith(str(path)) else f"{path}: {exc.problems[0]}"
+        more = f" (and {len(exc.problems) - 1} more)" if len(exc.problems) > 1 else ""
+        raise ReportError(f"{first}{more}; the file is damaged or was edited: rerun it2exp-run into "
+                          f"{path.parent} to redo the runs") from None
     except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
         raise ReportError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
 
@@ -123,8 +125,9 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
     paths : sequence of path-like
         Run or sweep directories, or `traces.h5` files.
     check_datasets : bool
-        Also verify every dataset's checksum (what a page that reads the traces wants to
-        refuse up front, naming the damaged run).
+        Also verify each file (`traces.verify`: every dataset's checksum, each run's digest,
+        its metrics against its traces, the root seeds against the runs), what a page of
+        the paper's numbers wants to refuse up front, naming the run.
 
     Returns
     -------
