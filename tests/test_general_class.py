@@ -14,7 +14,7 @@ from it2exp.compose import compose
 from it2exp.config import ConfigError
 from it2exp.experiment import describe, design, run_batch
 from it2exp.plants import PLANTS
-from it2exp.report import cli as report_cli
+from it2exp.report import reproduce as report_cli
 from it2exp.traces import config_hash, write_meta, write_run
 
 EXACT = ["controller.nominal=exact", "controller.regularization=none",
@@ -47,7 +47,7 @@ def test_fuzzy_loops_run_to_the_end_and_the_report_draws_them(name, tmp_path):
         path = tmp_path / f"{approximator}-{controller}" / "traces.h5"
         path.parent.mkdir()
         with h5py.File(path, "w") as h5:
-            write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=describe(cfg))
+            write_meta(h5, config=OmegaConf.to_yaml(cfg), config_hash=config_hash(cfg), meta=describe(cfg), seeds=[0])
             write_run(h5, result)
     written = report_cli.run([tmp_path], tmp_path / "report", errata_path=tmp_path / "ERRATA.md")
     m = design(cfg).plant.m

@@ -17,9 +17,11 @@ import numpy as np
 import pytest
 import yaml
 
-from it2exp.report import cli, figures
-from it2exp.report.cli import load
+from it2exp import traces
+from it2exp.report import cli, figures, reproduce
+from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
+from it2exp.report.output import Output
 
 H = 2.0   # horizon [s]
 DT = 0.05
@@ -37,46 +39,40 @@ CELLS = [(a, c) for a in ("it2", "type1") for c in ("iait2f", "baseline")]
 
 
 def write_traces(path, *, name, approximator, controller, e, u, horizon=H, dt=DT, seeds=(0,),
-                 status=None, metric="integral", names=None):
-    """One traces.h5: constant error e (m,) and control u (m,) in every run."""
+                 status=None, metric="integral", names=None, offsets=None, fingerprint=None, iae=None):
+    """One traces.h5 through the runner's writer (traces.write_meta, write_run): constant
+    error e (m,) and control u (m,) in every run; `offsets[k]` added to run k's y; `iae`
+    stored instead of |e| H (a writer whose metrics disagree with its traces)."""
     e, u = np.atleast_1d(np.asarray(e, float)), np.atleast_1d(np.asarray(u, float))
     m = e.size
     t = np.linspace(0.0, horizon, int(round(horizon / dt)) + 1)
     y_ref = np.sin(t)[:, None] * np.ones(m)
-    y = y_ref + e
     uu = np.ones((t.size, m)) * u
+    number = {"case1": 1, "case2": 2, "case3": 3}.get(name, 1)  # the paper's switches (Sec. 5.1-5.3)
     config = {"name": name, "approximator": {"kind": approximator}, "controller": {"kind": controller},
-              "delay": {"kind": "none"}, "hysteresis": {"enabled": False},
+              "delay": {"kind": "sinusoidal" if number >= 2 else "none"}, "hysteresis": {"enabled": number == 3},
               "sim": {"dt": dt, "horizon": horizon}, "errata": {"metric": metric}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    s = h5py.string_dtype()
     names = names or [f"q{i + 1}" for i in range(m)]
+    meta = {"output_names": names, "output_units": ["rad"] * m, "input_names": [f"tau{i + 1}" for i in range(m)],
+            "input_units": ["N m"] * m, "state_names": [f"x{i + 1}" for i in range(2 * m)],
+            "state_units": ["-"] * (2 * m)}
+    same_code = {} if fingerprint is None else {"code_fingerprint": fingerprint}
     with h5py.File(path, "w") as f:
-        f.attrs["config"] = yaml.safe_dump(config)
-        f.attrs["config_hash"] = "synthetic"
-        f.attrs.create("output_names", names, dtype=s)
-        f.attrs.create("output_units", ["rad"] * m, dtype=s)
-        f.attrs.create("input_names", [f"tau{i + 1}" for i in range(m)], dtype=s)
-        f.attrs.create("input_units", ["N m"] * m, dtype=s)
-        f.attrs.create("state_names", [f"x{i + 1}" for i in range(2 * m)], dtype=s)
-        f.attrs.create("state_units", ["-"] * (2 * m), dtype=s)
+        traces.write_meta(f, config=yaml.safe_dump(config), config_hash=traces.config_hash(config), meta=meta,
+                          seeds=list(seeds), **same_code)
         for k, seed in enumerate(seeds):
-            g = f.create_group(f"runs/seed_{seed:06d}")
-            for key, data in {"t": t, "y": y, "y_ref": y_ref, "u": uu, "u_applied": uu,
-                              "x": np.zeros((t.size, 2 * m)), "x_hat": np.zeros((t.size, 2 * m))}.items():
-                g.create_dataset(key, data=data)
             st = status[k] if status else "ok"
-            iae, iau = np.abs(e) * horizon, np.abs(u) * horizon
-            metrics = {"IAE": iae, "IAU": iau, "IAE_mean": iae / horizon, "IAU_mean": iau / horizon,
-                       "RMSE": np.abs(e), "max_err_last5": np.abs(e)}
-            g.attrs["seed"] = seed
-            g.attrs["status"] = st
-            g.attrs["diverged_time"] = np.nan if st == "ok" else 1.0
-            for key, v in metrics.items():
-                g.attrs[key] = v
-            g.attrs.create("metric_names", list(metrics), dtype=s)
-            g.attrs["complete"] = True
+            iau = np.abs(u) * horizon
+            iae = np.abs(e) * horizon if iae is None else np.asarray(iae, float)
+            y = y_ref + e + (offsets[k] if offsets else 0.0)
+            traces.write_run(f, {"seed": seed, "status": st, "diverged_time": np.nan if st == "ok" else 1.0,
+                                 "datasets": {"t": t, "y": y, "y_ref": y_ref, "u": uu, "u_applied": uu,
+                                              "x": np.zeros((t.size, 2 * m)), "x_hat": np.zeros((t.size, 2 * m))},
+                                 "metrics": {"IAE": iae, "IAU": iau, "IAE_mean": iae / horizon,
+                                             "IAU_mean": iau / horizon, "RMSE": np.abs(e),
+                                             "max_err_last5": np.abs(e)}}, same_code)
     return path
 
 
@@ -189,20 +185,55 @@ FIG_STEMS = {1: ["fig06_case1_outputs", "fig07_case1_errors", "fig08_case1_contr
              3: ["fig12_case3_outputs", "fig13_case3_errors", "fig14_case3_control"]}
 
 
+def _publish(out, files):
+    with Output(dirs=[out]) as output:
+        output.publish(files)
+
+
 def _assert_written(out, stems):
+    """Each figure is a PNG and a PDF (by their magic bytes), with no temporary file left."""
     for stem in stems:
-        for ext in ("png", "pdf"):
-            p = out / f"{stem}.{ext}"
-            assert p.is_file() and p.stat().st_size > 1000, p
-    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
+        assert (out / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", stem
+        assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-", stem
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name.startswith(".it2exp-report.stage")]
 
 
-def test_every_figure_written_and_non_empty_m2(tmp_path):
-    synthetic_sweep(tmp_path / "runs", m=2)
+def _line(ax, label):
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+
+
+PAIR_LABEL = {"type-1": "type-1 [24] (type1 + baseline)", "type-2": "type-2 IAIT2F (it2 + iait2f)"}
+PAIR_CELL = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}
+
+
+def test_every_figure_draws_the_traces_with_names_and_units_m2(tmp_path):
+    """Figs. 6-14: the lines are the synthetic traces (y = sin t + e, e, u constant, written
+    above), on axes labelled with the file's names and units; Fig. 1 and the page's links."""
+    values = synthetic_sweep(tmp_path / "runs", m=2)
     out = tmp_path / "reports"
-    result = cli.run([tmp_path / "runs"], out, tmp_path / "ERRATA.md", backlash_fn=_backlash())
+    result = reproduce.run([tmp_path / "runs"], out, tmp_path / "ERRATA.md", backlash_fn=_backlash())
     _assert_written(out, ["fig01_hysteresis"] + sum(FIG_STEMS.values(), []))
-    assert [f["number"] for f in result["figures"]] == list(range(1, 2)) + list(range(6, 15))
+    figs = {f["number"]: f for f in result["figures"]}
+    assert list(figs) == [1] + list(range(6, 15))
+    t = np.linspace(0.0, H, int(round(H / DT)) + 1)
+    for case in (1, 2, 3):
+        outputs, errors, control = (figs[n]["figure"] for n in range(6 + 3 * (case - 1), 9 + 3 * (case - 1)))
+        for i in range(2):
+            ax_y, ax_e, ax_u = outputs.axes[i], errors.axes[i], control.axes[i]
+            np.testing.assert_allclose(_line(ax_y, "reference")[1], np.sin(t), rtol=0, atol=1e-15)
+            for side, label in PAIR_LABEL.items():
+                e, u = values[(case, *PAIR_CELL[side])]
+                x, y = _line(ax_y, label)
+                np.testing.assert_array_equal(x, t)
+                np.testing.assert_allclose(y, np.sin(t) + e[i], rtol=0, atol=1e-12)
+                np.testing.assert_allclose(_line(ax_e, label)[1], e[i], rtol=0, atol=1e-12)
+                np.testing.assert_array_equal(_line(ax_u, label)[1], np.full(t.size, u[i]))
+            assert ax_y.get_ylabel() == f"q{i + 1} [rad]"
+            assert ax_e.get_ylabel() == f"e{i + 1} = q{i + 1} - ref [rad]"
+            assert ax_u.get_ylabel() == f"tau{i + 1} [N m]"
+            assert not ax_y.collections  # one run per cell: no band
+        assert outputs.axes[1].get_xlabel() == "t [s]"
     text = (out / "REPRODUCTION.md").read_text()
     assert "(fig06_case1_outputs.png)" in text and "(fig14_case3_control.png)" in text
     assert "make reproduce" in text and "](../ERRATA.md)" in text
@@ -214,21 +245,23 @@ def test_figures_for_other_numbers_of_outputs(tmp_path, m):
         write_traces(tmp_path / "runs" / approx / "traces.h5", name="case1", approximator=approx,
                      controller=ctrl, e=[0.1 * (i + 1) for i in range(m)], u=[1.0 + i for i in range(m)])
     out = tmp_path / "reports"
-    figs = figures.pair_figures(load([tmp_path / "runs"]), out)
+    files = {}
+    figs = figures.pair_figures(load([tmp_path / "runs"]), out, files)
+    _publish(out, files)
     assert [f["number"] for f in figs] == [6, 7, 8]
     _assert_written(out, FIG_STEMS[1])
 
 
 def test_figures_with_one_side_only_and_several_seeds(tmp_path):
     write_traces(tmp_path / "a/traces.h5", name="case2", approximator="it2", controller="iait2f",
-                 e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1, 2))
-    with h5py.File(tmp_path / "a/traces.h5", "a") as f:  # seeds differ, so a range band is drawn
-        f["runs/seed_000001/y"][...] += 0.05
+                 e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1, 2), offsets=[0.0, 0.05, 0.0])  # a range band
     out = tmp_path / "r"
     frame = load([tmp_path / "a"])
     side = figures._side(frame, cell_runs(frame, 2, ("it2", "iait2f")))
     assert figures._envelope(side, "errors", 0)[2][0] == pytest.approx(0.15)
-    figs = figures.pair_figures(frame, out)
+    files = {}
+    figs = figures.pair_figures(frame, out, files)
+    _publish(out, files)
     assert [f["number"] for f in figs] == [9, 10, 11]
     _assert_written(out, FIG_STEMS[2])
     assert not (out / "fig06_case1_outputs.png").exists()
@@ -239,7 +272,7 @@ def test_fig1_skipped_with_a_note_without_a_backlash_operator(tmp_path, monkeypa
     write_traces(tmp_path / "a/traces.h5", name="other", approximator="it2", controller="baseline",
                  e=[0.1], u=[1.0])
     out = tmp_path / "r"
-    result = cli.run([tmp_path / "a"], out, tmp_path / "ERRATA.md")
+    result = reproduce.run([tmp_path / "a"], out, tmp_path / "ERRATA.md")
     assert result["figures"] == [] and not (out / "fig01_hysteresis.png").exists()
     assert "Fig. 1 not drawn" in (out / "REPRODUCTION.md").read_text()
     rows = _csv(out / "table_2x2.csv")  # a non-paper case still gets its 2x2 rows
@@ -292,10 +325,31 @@ def test_unreadable_file_is_a_one_line_error(tmp_path, capsys):
 
 
 def test_stored_iae_that_disagrees_with_the_trace_is_noted(tmp_path):
-    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                        e=[0.1, 0.2], u=[3.0, 4.0])
-    with h5py.File(path, "a") as f:
-        f["runs/seed_000000"].attrs["IAE"] = np.array([5.0, 5.0])
+    write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                 e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
     out = tmp_path / "r"
     assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
     assert "matches neither the trapezoid integral" in (out / "REPRODUCTION.md").read_text()
+
+
+@pytest.mark.parametrize("edit", ["IAE", "status", "seed", "delete"])
+def test_a_file_edited_after_the_run_is_refused(tmp_path, capsys, edit):
+    """27.9: an IAE, status or seed attribute changed with h5py, or a run group deleted:
+    `it2exp-report` exits 2 with one line naming the file and the run, and writes nothing."""
+    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.2], u=[3.0, 4.0], seeds=(0, 1))
+    with h5py.File(path, "a") as f:
+        group = f["runs/seed_000001"]
+        if edit == "IAE":
+            group.attrs["IAE"] = np.array([0.01, 0.01])
+        elif edit == "status":
+            group.attrs["status"] = "diverged"
+            group.attrs["diverged_time"] = 1.0
+        elif edit == "seed":
+            group.attrs["seed"] = 7
+        else:
+            del f["runs/seed_000001"]
+    assert cli.main([str(tmp_path / "a"), "--out", str(tmp_path / "r")]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "\n" not in line and str(path) in line and "rerun it2exp-run" in line
+    assert ("seed" in line or "run seed_000001" in line) and not (tmp_path / "r").exists()
