@@ -100,3 +100,18 @@ def test_a_comparator_runs_through_an_ablation_sweep_and_its_page(tmp_path):
     assert report_cli.main(["ablation", "dt", "--dir", str(sweep), "--out", str(tmp_path / "page"), "--no-figures"]) == 0
     page = (tmp_path / "page" / "dt.md").read_text()
     assert page.count("| none+pd | 1/1 |") == 5  # one point per dt of the sweep, each finished
+
+
+def test_a_controller_of_the_users_gets_a_row_without_a_list_to_edit():
+    """A kind no built-in plug-in has (a user's controller) is summarised, named by its kind
+    and ordered after the built-in ones; the built-in ones by their plug-in's label."""
+    rng = np.random.default_rng(1)
+    iae, iau = rng.uniform(1, 2, SEEDS.size), rng.uniform(100, 200, SEEDS.size)
+    frame = pd.concat([_runs(("case1", "it2", "iait2f"), iae, iau),
+                       _runs(("case1", "none", "pd_feedforward"), iae + 0.25, iau + 1.0),
+                       _runs(("case1", "none", "pd"), iae + 0.5, iau - 3.0)], ignore_index=True)
+    frame = frame.assign(IAE=frame.IAE_1 + frame.IAE_2, IAU=frame.IAU_1 + frame.IAU_2)
+    table = comparators.summarise(frame)  # in the table's order
+    assert list(table.controller) == ["iait2f", "pd", "pd_feedforward"]
+    assert table.set_index("controller").loc["pd_feedforward"].dIAE == pytest.approx(0.25)
+    assert [comparators.label(k) for k in table.controller] == ["IAIT2F (40)–(47)", "PD (K_C gains)", "pd_feedforward"]

@@ -184,3 +184,14 @@ def test_keys_added_for_plug_ins_keep_the_config_hash_at_their_neutral_value():
     assert traces.config_hash(moved) != traces.config_hash(container)
     targeted = {**container, "plant": {**container["plant"], "_target_": "it2exp.plants.Robot2Dof"}}
     assert traces.config_hash(targeted) != traces.config_hash(container)
+
+
+def test_theorem_one_is_checked_on_the_users_plant(study):
+    """it2exp-report theory --config-dir: the conditions of Sect. 4 for the Duffing plant,
+    where A − B K_Cᵀ has the poles plant/duffing.yaml asks for (−4, −5)."""
+    env = dict(cli_environment(), PYTHONPATH=str(study))
+    proc = subprocess.run([str(CLI.with_name("it2exp-report")), "theory", "--config-dir", str(study), "plant=duffing"],
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "| A − B K_Cᵀ is Hurwitz | (13) | holds | 4 | eigenvalues -4+0j, -5+0j" in proc.stdout
+    assert "| P₂B = C | (14) | **fails**" in proc.stdout  # relative degree 2, as the arm (errata 4)

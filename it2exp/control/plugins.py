@@ -39,6 +39,7 @@ class ControllerPlugin:
     without a model, without K_C and without an adaptive state."""
 
     law: ClassVar = None
+    label: ClassVar[Optional[str]] = None  # its name in a report's table (None: controller.kind)
     fuzzy: ClassVar[bool] = False
     reads_K_C: ClassVar[bool] = False
     nominal: ClassVar[bool] = False
@@ -116,6 +117,8 @@ class FuzzyController(ControllerPlugin):
 class IAIT2F(FuzzyController):
     """The paper's controller, (40) with u_inf, u_a, u_s and the adaptive θ̂₀ (31)."""
 
+    label = "IAIT2F (40)–(47)"
+
     compensators = True
 
 
@@ -123,9 +126,13 @@ class Baseline(FuzzyController):
     """Our reading of the method of [24] (errata 9): the same observer and indirect adaptive
     law without u_a, u_s and θ̂₀ (held at 0)."""
 
+    label = "[24], first reading (errata 9)"
+
 
 class PD(ControllerPlugin):
     """Decentralised PD without a model, u = K_Cᵀ(x_d − x̂)."""
+
+    label = "PD (K_C gains)"
 
     law = staticmethod(laws.pd_law)
     reads_K_C = True
@@ -133,6 +140,8 @@ class PD(ControllerPlugin):
 
 class ComputedTorque(ControllerPlugin):
     """Exact feedback linearisation with the nominal plant, u = G(x̂)⁻¹(y_m^(r) + K_Cᵀê − F(x̂))."""
+
+    label = "computed torque (nominal model)"
 
     law = staticmethod(laws.computed_torque_law)
     reads_K_C = True
@@ -146,6 +155,8 @@ class SlotineLi(ControllerPlugin):
     ----------
     J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, Prentice Hall, 1991, Sect. 9.2.
     """
+
+    label = "Slotine–Li adaptive"
 
     law = staticmethod(laws.slotine_li_law)
     gains_key = "slotine_li"
@@ -167,6 +178,8 @@ class SlotineLi(ControllerPlugin):
 
 class SlidingMode(ControllerPlugin):
     """Sliding mode with a boundary layer and no model, on channels of relative degree 2."""
+
+    label = "sliding mode (boundary layer)"
 
     law = staticmethod(laws.sliding_mode_law)
     gains_key = "sliding_mode"

@@ -524,11 +524,11 @@ def cases_page(frames: Mapping[str, pd.DataFrame], command: str, preamble: str =
     return "\n".join(lines)
 
 
-def paper_cases_page(overrides: Sequence[str] = ()) -> str:
+def paper_cases_page(overrides: Sequence[str] = (), config_dirs: Sequence = ()) -> str:
     """reports/THEORY.md: the paper's three cases (default approximator and controller)."""
     from ..compose import compose
 
-    cfgs = {name: compose([*case, *overrides]) for name, case in PAPER_CASES.items()}
+    cfgs = {name: compose([*case, *overrides], config_dirs) for name, case in PAPER_CASES.items()}
     frames = {name: evaluate(cfg) for name, cfg in cfgs.items()}
     command = "it2exp-report theory --paper-cases --out reports/THEORY.md" + "".join(f" {o}" for o in overrides)
     c = {name: cfg.controller for name, cfg in cfgs.items()}

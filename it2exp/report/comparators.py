@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
+from ..control.plugins import CONTROLLERS as PLUGINS
 from . import ReportError, paper_values
 from .cells import TYPE2
 from .frame import config_value, one_config_per_cell
@@ -42,16 +43,23 @@ from .render import MISSING, interval, md_table, png, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
 
 REFERENCE = TYPE2  # it2 + iait2f: the cell every other one is paired with
-# (option, label) in the order of the table: the controller option chosen (conf/controller/).
-CONTROLLERS = {
-    "iait2f": "IAIT2F (40)–(47)",
-    "baseline": "[24], first reading (errata 9)",
-    "baseline_projected": "[24] with Ĝ projected (errata 9b)",
-    "pd": "PD (K_C gains)",
-    "computed_torque": "computed torque (nominal model)",
-    "slotine_li": "Slotine–Li adaptive",
-    "sliding_mode": "sliding mode (boundary layer)",
-}
+# The baseline whose file sets a Ĝ floor (controller.g_min): a reading of [24], not a plug-in.
+PROJECTED = "baseline_projected"
+
+
+def label(kind: str) -> str:
+    """The table's name of a controller: its plug-in's `label` (it2exp.control.plugins), the
+    projected baseline's reading, or, for a controller of the user's, its kind."""
+    if kind == PROJECTED:
+        return "[24] with Ĝ projected (errata 9b)"
+    return (PLUGINS[kind].label if kind in PLUGINS else None) or kind
+
+
+def order(kinds) -> list[str]:
+    """The controllers in the table's order: the built-in plug-ins as registered (the projected
+    baseline after the baseline), then the user's by name."""
+    builtin = [k for kind in PLUGINS for k in ((kind, PROJECTED) if kind == "baseline" else (kind,))]
+    return [k for k in builtin if k in set(kinds)] + sorted(set(kinds) - set(builtin))
 METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
 CELL = ["case", "controller", "approximator"]
 
@@ -61,13 +69,10 @@ def load(paths) -> pd.DataFrame:
     (a baseline whose file sets a Ĝ floor, controller.g_min, is `baseline_projected`), one
     config per cell (frame.one_config_per_cell), and IAE = IAE₁ + IAE₂, IAU likewise."""
     frame = load_runs(list(paths))
-    unknown = sorted(set(frame.controller) - set(CONTROLLERS))
-    if unknown:
-        raise ReportError(f"controllers {', '.join(unknown)} have no row in the extended table")
     if "IAE_2" not in frame or "IAE_3" in frame:
         raise ReportError("the extended table is for the two-output arm (IAE = IAE_1 + IAE_2)")
     projected = (frame.controller == "baseline") & config_value(frame, "controller.g_min").notna()
-    frame.loc[projected, "controller"] = "baseline_projected"
+    frame.loc[projected, "controller"] = PROJECTED
     frame = one_config_per_cell(frame)
     frame.attrs = {}  # the files' metadata (numpy arrays) would break pandas' attrs checks in merge
     return frame.assign(IAE=frame.IAE_1 + frame.IAE_2, IAU=frame.IAU_1 + frame.IAU_2)
@@ -90,7 +95,7 @@ def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per cell (case, controller, approximator): see the module docstring."""
     rows = []
-    order = {name: k for k, name in enumerate(CONTROLLERS)}
+    rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
     for (case, controller, approximator), cell in runs.groupby(CELL):
         cell = cell.sort_values("seed")
         diverged = int((cell.status != "ok").sum())
@@ -111,7 +116,7 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
                 d = stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float))
             row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"] = d["diff"], d["diff_low"], d["diff_high"]
             row["paired_seeds"] = d["n"]
-        row["order"] = order[controller]
+        row["order"] = rank[controller]
         rows.append(row)
     table = pd.DataFrame(rows).sort_values(["case", "order", "approximator"])
     return table.drop(columns="order").reset_index(drop=True)
@@ -127,9 +132,9 @@ def findings(table: pd.DataFrame) -> list[str]:
     out = []
     for case, rows in table.groupby("case"):
         reference = rows[(rows.controller == REFERENCE[1]) & (rows.approximator == REFERENCE[0])].iloc[0]
-        better = [f"{CONTROLLERS[r.controller]} ({r.approximator})" for r in rows.itertuples()
+        better = [f"{label(r.controller)} ({r.approximator})" for r in rows.itertuples()
                   if (r.controller, r.approximator) != REFERENCE and r.dIAE_high < 0 and r.dIAU_high < 0]
-        worse = [f"{CONTROLLERS[r.controller]} ({r.approximator})" for r in rows.itertuples()
+        worse = [f"{label(r.controller)} ({r.approximator})" for r in rows.itertuples()
                  if (r.controller, r.approximator) != REFERENCE and r.dIAE_low > 0 and r.dIAU_low > 0]
         out.append(f"- **{case}.** IAIT2F (it2): IAE {sig(reference.IAE)}, IAU {sig(reference.IAU)}, "
                    f"{reference.diverged} of {reference.runs} diverged. Lower on both (paired 95 % intervals below 0): "
@@ -172,7 +177,7 @@ def markdown(table: pd.DataFrame, figure: str | None) -> str:
     ]
     headers = ["case", "controller", "approximator", "diverged", "IAE₁", "IAE₂", "IAU₁", "IAU₂", "ΔIAE", "ΔIAU",
                "replicas"]
-    body = [[r.case, CONTROLLERS[r.controller], r.approximator,
+    body = [[r.case, label(r.controller), r.approximator,
              f"{r.diverged}/{r.runs} {interval(r.diverged_low, r.diverged_high, sig, 2)}",
              *(_with_interval(table.loc[r.Index], m) for m in METRICS + ("dIAE", "dIAU")), _replica_mark(table.loc[r.Index])]
             for r in table.itertuples()]
@@ -191,7 +196,7 @@ def plot(table: pd.DataFrame) -> bytes:
 
     cases = sorted(table.case.unique())
     fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.6), squeeze=False)
-    style = {name: (f"C{k}", marker) for k, (name, marker) in enumerate(zip(CONTROLLERS, "osDv^PX"))}
+    style = {name: (f"C{k % 10}", "osDv^PX<>*h"[k % 11]) for k, name in enumerate(order(table.controller.unique()))}
     for ax, case in zip(axes[0], cases):
         for r in table[table.case == case].itertuples():
             if not np.isfinite(r.IAE):
@@ -200,7 +205,7 @@ def plot(table: pd.DataFrame) -> bytes:
             ax.errorbar(r.IAE, r.IAU, xerr=[[r.IAE - r.IAE_low], [r.IAE_high - r.IAE]],
                         yerr=[[r.IAU - r.IAU_low], [r.IAU_high - r.IAU]], marker=marker, color=colour,
                         linestyle="none", capsize=3, fillstyle="none" if r.approximator == "type1" else "full",
-                        label=f"{CONTROLLERS[r.controller]} ({r.approximator})")
+                        label=f"{label(r.controller)} ({r.approximator})")
         ax.set(xscale="log", yscale="log", xlabel="IAE = IAE₁ + IAE₂", ylabel="IAU = IAU₁ + IAU₂", title=case)
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))

@@ -1,4 +1,4 @@
-"""`it2exp-report theory [--paper-cases] [--out FILE] [OVERRIDE ...]`: Theorem 1's conditions.
+"""`it2exp-report theory [--paper-cases] [--out FILE] [--config-dir DIR] [OVERRIDE ...]`: Theorem 1's conditions.
 
 The sufficient conditions of Theorem 1 (it2exp.control.theory) for the config the Hydra
 overrides compose, or for the paper's cases 1-3 in one page (reports/THEORY.md); no runs
@@ -20,6 +20,8 @@ def arguments(p) -> None:
     p.add_argument("overrides", nargs="*", metavar="OVERRIDE", help="Hydra overrides of it2exp-run, e.g. experiment=case2")
     p.add_argument("--paper-cases", action="store_true", help="cases 1-3 in one page (reports/THEORY.md)")
     p.add_argument("--out", help="write the page here (default: print it)")
+    p.add_argument("--config-dir", action="append", default=[], metavar="DIR",
+                   help="a config directory of yours, added to conf/ (as it2exp-run --config-dir adds it)")
 
 
 def _page(args) -> str:
@@ -30,8 +32,8 @@ def _page(args) -> str:
     from ..control import theory
 
     try:
-        return (theory.paper_cases_page(args.overrides) if args.paper_cases
-                else theory.theory_page(compose(args.overrides)))
+        return (theory.paper_cases_page(args.overrides, args.config_dir) if args.paper_cases
+                else theory.theory_page(compose(args.overrides, args.config_dir)))
     except ConfigError as exc:
         raise ReportError(str(exc)) from None
     except HydraException as exc:  # an unknown option or key, a wrong type: Hydra's message and its cause
