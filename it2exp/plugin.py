@@ -16,7 +16,7 @@ from numba.extending import register_jitable
 
 # IEEE division (inf/NaN, not ZeroDivisionError), as everywhere in the loop: a diverging
 # run must not stop its block.
-jitable = register_jitable(error_model="numpy")
+jitable = register_jitable(error_model="numpy", _nrt=False)
 
 
 

@@ -22,6 +22,9 @@ Bit-equality is asserted only where the path is the same: a run in a batch again
 same run alone, on this machine.
 """
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -306,7 +309,7 @@ def test_the_loops_plants_are_the_plants_drift_and_gain(name):
     from it2exp.compiled.kernel import _COPY, _rebind
 
     plant = PLANTS[name]()
-    lanes = _rebind(loop.plant_lanes, {"plant_definition": _COPY(type(plant).drift_and_gain)}, {})
+    lanes = _rebind(loop.plant_lanes, {"plant_definition": _COPY(type(plant).drift_and_gain)}, {}, "test")
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.5, (300, plant.n))
     F, G = np.empty((plant.m, len(x))), np.empty((plant.m, plant.m, len(x)))
@@ -412,10 +415,6 @@ def test_the_loop_runs_as_plain_python_under_numba_disable_jit(tmp_path):
     intrinsics or typed containers, array semantics numba changes), which would leave the
     debugger nothing to step through. Three steps of case 3 (delay and backlash), to 1e-12:
     interpreted arithmetic is not the compiled path, so no bit-equality is asserted."""
-    import os
-    import subprocess
-    import sys
-
     script = ("import sys, numpy as np\nfrom it2exp.compiled import simulate\nfrom it2exp.compose import compose\n"
               "from it2exp.experiment import batch_inputs, design\n"
               "cfg = compose(['experiment=case3', 'sim.horizon=0.03'])\n"
@@ -447,3 +446,33 @@ def test_progress_comes_in_fractions_of_a_batch_and_chunks_change_no_bit(monkeyp
     whole = simulate(*prepared(["experiment=case3", "plant.x0_noise_std=0.05"], seeds=(0, 1), horizon=0.5))
     for field in dataclasses.fields(Result):
         assert np.array_equal(getattr(chunked, field.name), getattr(whole, field.name), equal_nan=True), field.name
+
+
+KERNEL_ORDER_SCRIPT = """
+import sys, numpy as np
+from it2exp.compose import compose
+from it2exp.experiment import run_batch
+out = {}
+for kind in sys.argv[2:]:
+    out[kind] = run_batch(compose([f"controller={kind}", "sim.horizon=2"]), [0, 1])[0]["datasets"]["x"]
+np.savez(sys.argv[1], **out)
+"""
+
+
+@pytest.mark.slow
+def test_kernels_compiled_by_two_processes_run_as_alone_in_a_third(tmp_path):
+    """Two kernels whose cached entries two processes compiled, loaded into one process in
+    either order, give the runs each gives alone, bit for bit: their copies of the loop's
+    kernel functions carry names of their own (kernel._copy), so a call of one kernel never
+    resolves to the other's copy (the symptom, before: a heap corruption or other numbers)."""
+    env = dict(os.environ, IT2EXP_KERNEL_DIR=str(tmp_path / "kernels"))
+    alone = {}
+    for kind in ("slotine_li", "pd"):
+        subprocess.run([sys.executable, "-c", KERNEL_ORDER_SCRIPT, str(tmp_path / f"{kind}.npz"), kind], env=env,
+                       check=True, timeout=900)
+        alone[kind] = np.load(tmp_path / f"{kind}.npz")[kind]
+    for order in (("slotine_li", "pd"), ("pd", "slotine_li")):
+        both = tmp_path / f"{'-'.join(order)}.npz"
+        subprocess.run([sys.executable, "-c", KERNEL_ORDER_SCRIPT, str(both), *order], env=env, check=True, timeout=900)
+        for kind in order:
+            assert np.array_equal(np.load(both)[kind], alone[kind]), (order, kind)

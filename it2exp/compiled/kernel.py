@@ -75,21 +75,33 @@ def resolve(path: str):
     return obj
 
 
-def _rebind(fn, hooks: dict, done: dict):
+def _copy(fn, tag: str, scope: dict | None = None):
+    """`fn` as a new function object named for one kernel (`tag`), with its own globals.
+
+    The name matters: numba names a compiled function by its qualified name (and a counter
+    of the compiling process), and the cached entries of two kernels, compiled by two
+    processes, are linked into one process. Two copies of one kernel function bound to
+    other plug-ins must not share a name there, or one kernel's call resolves to the
+    other's copy."""
+    copy = types.FunctionType(fn.__code__, fn.__globals__ if scope is None else scope, fn.__name__,
+                              fn.__defaults__, fn.__closure__)
+    copy.__qualname__, copy.__module__ = f"{fn.__qualname__}_{tag}", fn.__module__
+    return copy
+
+
+def _rebind(fn, hooks: dict, done: dict, tag: str):
     """A compiled copy of kernel function `fn` whose hook names and kernel functions are
     bound to `hooks` and to compiled copies of their own (memoised in `done`)."""
     if fn in done:
         return done[fn]
     scope = dict(fn.__globals__)
-    copy = types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__)
-    copy.__qualname__, copy.__module__ = fn.__qualname__, fn.__module__
-    done[fn] = compiled = _COPY(copy)
+    done[fn] = compiled = _COPY(_copy(fn, tag, scope))
     for name in fn.__code__.co_names:
         value = scope.get(name)
         if getattr(value, "hook", False):
             scope[name] = hooks[name]
         elif getattr(value, "kernel_function", False):
-            scope[name] = _rebind(value, hooks, done)
+            scope[name] = _rebind(value, hooks, done, tag)
     return compiled
 
 
@@ -105,12 +117,13 @@ def assemble(plant: str, law: str):
     key = (plant, law)
     if key not in _ASSEMBLED:
         plant_class, law_fn = resolve(plant), resolve(law)
+        tag = digest(plant_class, law_fn)
         regressor = plant_class.regressor or _no_regressor
-        hooks = {"plant_definition": _COPY(plant_class.drift_and_gain), "plant_regressor": _COPY(regressor),
-                 "controller_law": None}
+        hooks = {"plant_definition": _COPY(_copy(plant_class.drift_and_gain, tag)),
+                 "plant_regressor": _COPY(_copy(regressor, tag))}
         done: dict = {}
-        hooks["controller_law"] = _rebind(law_fn, hooks, done)
-        _ASSEMBLED[key] = _rebind(loop.run_block, hooks, done)
+        hooks["controller_law"] = _rebind(law_fn, hooks, done, tag)
+        _ASSEMBLED[key] = _rebind(loop.run_block, hooks, done, tag)
     return _ASSEMBLED[key]
 
 
