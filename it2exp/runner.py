@@ -460,8 +460,9 @@ def check_sweep(config: DictConfig, sweep_dir: Path) -> None:
         seen[path] = job
         try:
             preflight(task, path, key)
-        except ConfigError as exc:
-            raise ConfigError(exc.key, f"{exc.constraint} (job #{num} [{' '.join(job)}])") from None
+        except Exception as exc:  # noqa: BLE001 - any failure of a check is bad input (`as_config_error`)
+            error = as_config_error(exc)
+            raise ConfigError(error.key, f"{error.constraint} (job #{num} [{' '.join(job)}])") from None
         overwrite = overwrite or bool(task.overwrite)
     if not sweep_dir.is_dir():
         return

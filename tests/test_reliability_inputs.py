@@ -96,7 +96,7 @@ def test_a_multirun_job_error_refuses_the_sweep_before_any_job(tmp_path):
     assert proc.returncode == 2, proc.stderr
     line, = proc.stderr.strip().splitlines()
     assert line.startswith("error: config: checking the config failed (OverflowError: "), line
-    assert line.endswith(f"(job #1 [{' '.join(FAST)} reference.omega=[1e308,1]])"), line
+    assert line.endswith(f"(job #1 [{' '.join(FAST)} reference.omega=[1e+308,1]])"), line  # as Hydra parses it
     assert not (tmp_path / "sw").exists()
 
 
