@@ -3,32 +3,39 @@
 Flow of one job (`execute`):
 
 1. `preflight`: `it2exp.experiment.check(cfg)` (every check that needs no simulation),
-   the memory and disk the job needs (`job_size`) fit the machine, every seed's per-run
-   draws are valid, the output directory is writable, no other `it2exp-run` is writing
-   it, and no `traces.h5` / `traces.h5.tmp` of a *different* config is in it (refused
-   unless `overwrite=true`). A `ConfigError` prints one line,
-   ``error: <key>: <constraint>``, and exits with code 2. For a single run this happens
-   in the `Preflight` callback, before Hydra creates the directory; for a multirun the
-   callback refuses two jobs that resolve to one directory before any job starts.
-   The job then holds the directory's writer lock (`writer_lock`, an flock that dies
-   with the process) until it ends.
-2. Resume: the complete runs of a leftover `traces.h5.tmp` (an interrupted writer) and of
-   an existing `traces.h5` (same config, e.g. fewer seeds) are copied into a fresh
-   `traces.h5.tmp`; a half-written run group (no ``complete`` attribute) is dropped, and
-   so is a run computed by other code (its ``code_fingerprint`` differs).
+   the memory and disk the job needs (`job_size`, the delay's history and a disturbance
+   bank among them) fit the machine, every seed's per-run draws are valid, the output
+   directory takes a file, no other `it2exp-run` is writing it, it holds only files
+   it2exp-run writes (`check_dir`), and no `traces.h5` / `traces.h5.tmp` / `.hydra/` of a
+   *different* config (refused unless `overwrite=true`). Any failure prints one line,
+   ``error: <key>: <constraint>``, and exits with code 2 (`as_config_error`: an exception
+   of a check that is not a ConfigError too). For a single run this happens in the
+   `Preflight` callback, before Hydra creates the directory; for a multirun the callback
+   checks every job (`check_sweep`) before any starts, and holds the sweep directory's
+   lock. Hydra writes no `.hydra/` (hydra.output_subdir=null): the job writes it once its
+   traces.h5 is complete (`write_provenance`), so it always describes the traces beside
+   it. A config Hydra cannot compose is one line too (`_run_and_report`). The job then
+   holds the directory's writer lock (`writer_lock`, an flock that dies with the
+   process) until it ends.
+2. Resume (`recover`): the complete runs of a leftover `traces.h5.tmp` (an interrupted
+   writer) and of an existing `traces.h5` (same config, e.g. fewer seeds; not with
+   overwrite=true) that verify (`traces.run_problems`) and were computed by this code
+   (`code_fingerprint` of COMPUTING_SOURCES) are copied into a fresh `traces.h5.tmp`; any
+   other complete run is set aside in `traces.set-aside.h5`, never deleted; a
+   half-written run group (no ``complete`` attribute) is dropped.
 3. The remaining seeds are cut into batches of `batch_size`, simulated by
    `experiment.run_batch` on min(`n_jobs`, number of batches) workers (in this process
    when that is 1): threads (the engine releases the GIL), after the engine is compiled
    or loaded once in this process. This process is the only HDF5 writer and flushes
    every run as it arrives.
-4. `traces.h5.tmp` is renamed to `traces.h5`; `metrics.csv` (one row per run) is written.
+4. `traces.h5.tmp` is renamed to `traces.h5` (with overwrite=true too: the old file is
+   replaced only now); `metrics.csv` (one row per run) and `.hydra/` are written.
 
 Faults: SIGTERM and Ctrl-C end the job with one line, the complete runs kept in
-`traces.h5.tmp` for the next run to resume (the worker threads die with the process);
-a full disk is one line too (`error: <dir>: no space left ...`): the
-space of each run is reserved before HDF5 writes it (`reserve`). Every run read back on
-resume is verified against its checksums (`traces.copy_complete_runs`) and a damaged one
-is simulated again.
+`traces.h5.tmp` for the next run to resume (the worker threads die with the process; a
+launcher's worker process is sent SIGTERM when its sweep dies, `_end_with_parent`); a
+full disk is one line too (`error: <dir>: no space left ...`): the space of each run is
+reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
 No module-level mutable state: joblib's launcher reuses worker processes between jobs.
 """
@@ -813,6 +820,8 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
                                 name = f"{rid}.damaged" if found else f"{rid}.{code}"
                                 if _set_aside(kept, group, why, name):
                                     aside.setdefault("damaged" if found else f"other code ({code})", []).append(seed)
+                                    if found:
+                                        log.warning("a damaged run: %s", why)
                     except OSError as exc:
                         if _is_disk_full(exc):
                             raise

@@ -28,8 +28,8 @@ Layout (a contract, docs/design.md "The traces.h5 contract")::
                             half-written run and is ignored.
 
 Functions: `write_meta`, `write_run` (used by the runner, the one writer), `read_traces`,
-`completed_seeds`, `metrics_frame` (used by the runner and the report), `copy_complete_runs`
-(used by the runner to recover a leftover file), `damaged_runs`, `config_hash`, `run_id`.
+`completed_seeds`, `metrics_frame` (used by the runner and the report), `damaged_runs`,
+`config_hash`, `run_id`, `run_digest`.
 A dataset whose bytes changed on disk raises `CorruptRun` naming the file, run and dataset.
 
 `verify(path)` (the runner's resume and the report call it) checks a file against itself:
@@ -43,6 +43,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zlib
 from typing import Iterable, Mapping
 
 import h5py
@@ -183,13 +184,16 @@ def write_run(h5: h5py.File, result: Mapping, attrs: Mapping | None = None) -> s
 
 def run_digest(seed, status, diverged_time, metrics: Mapping, datasets: Mapping) -> str:
     """sha256 (hex) of what a run says: its seed, status, diverged_time, metrics and datasets
-    (names, dtypes, shapes and bytes). HDF5's fletcher32 checksum catches damaged bytes but
-    not an edit made through h5py, which rewrites the checksum; this digest catches both."""
+    (names, dtypes, shapes, and the CRC-32 of their bytes: a third of sha256's cost on a
+    run's traces). HDF5's fletcher32 checksum catches damaged bytes but not an edit made
+    through h5py, which rewrites the checksum; this digest catches both (an edit, not an
+    attack: whoever recomputes it can forge it)."""
     h = hashlib.sha256(json.dumps([int(seed), str(status), repr(float(diverged_time))]).encode())
-    for kind, arrays in (("metric", metrics), ("dataset", datasets)):
-        for name in sorted(arrays):
-            a = np.ascontiguousarray(arrays[name], dtype=float if kind == "metric" else None)
-            h.update(f"\0{kind}\0{name}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+    for name in sorted(metrics):
+        h.update(f"\0metric\0{name}\0".encode() + np.ascontiguousarray(metrics[name], dtype=float).tobytes())
+    for name in sorted(datasets):
+        a = np.ascontiguousarray(datasets[name])
+        h.update(f"\0dataset\0{name}\0{a.dtype.str}\0{a.shape}\0{zlib.crc32(memoryview(a).cast('B'))}".encode())
     return h.hexdigest()
 
 
@@ -376,42 +380,6 @@ def completed_seeds(path, match: Mapping | None = None) -> list[int]:
         return sorted(int(g.attrs["seed"]) for g in h5[RUNS].values() if _is_complete(g, match))
 
 
-def copy_complete_runs(src_path, dst: h5py.File, skip: Iterable[int] = (), match: Mapping | None = None,
-                       damaged: dict | None = None) -> list[int]:
-    """Copy the complete runs of `src_path` (with `match`: only those whose attributes have
-    these values) into `dst`, except seeds in `skip`; returns their seeds. A run that cannot
-    be read (a damaged leftover, or a dataset failing its checksum: HDF5 copies chunks
-    without decoding them, so each is read first) is left out; with `damaged`, a dict, the
-    runs failing their checksum are recorded in it (run_id -> why)."""
-    skip = set(int(s) for s in skip)
-    copied = []
-    with h5py.File(src_path, "r") as src:
-        if RUNS not in src:
-            return copied
-        runs = dst.require_group(RUNS)
-        for rid, group in src[RUNS].items():
-            try:
-                if not _is_complete(group, match):
-                    continue
-                seed = int(group.attrs["seed"])
-                if seed in skip or rid in runs:
-                    continue
-                for name in group:
-                    _read_dataset(group, name)
-                src.copy(group, runs, name=rid)
-            except CorruptRun as exc:
-                if damaged is not None:
-                    damaged[rid] = str(exc)
-                continue
-            except (OSError, KeyError, RuntimeError, ValueError):
-                if rid in runs:
-                    del runs[rid]
-                continue
-            copied.append(seed)
-    dst.flush()
-    return sorted(copied)
-
-
 def metrics_frame(path):
     """One row per complete run: run_id, seed, status, diverged_time, then every metric,
     a metric of shape (m,) spread over columns <name>_1 … <name>_m (1-based channels)."""
@@ -446,6 +414,6 @@ def is_readable(path) -> bool:
 
 __all__ = [
     "SCHEMA_VERSION", "HASH_IGNORED_KEYS", "run_id", "config_hash", "write_meta", "write_run",
-    "read_meta", "read_traces", "completed_seeds", "copy_complete_runs", "metrics_frame", "is_readable",
+    "read_meta", "read_traces", "completed_seeds", "metrics_frame", "is_readable",
     "damaged_runs", "CorruptRun", "TracesInvalid", "run_digest", "run_problems", "problems", "verify",
 ]

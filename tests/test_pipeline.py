@@ -135,7 +135,7 @@ def test_bit_identical_across_invocations_n_jobs_and_batch_size(cli, tmp_path):
     assert "on 2 threads" in proc.stdout  # "c": two worker threads
 
 
-def test_rerun_resumes_extends_and_recomputes_runs_of_other_code(cli, tmp_path):
+def test_rerun_resumes_extends_and_sets_aside_runs_of_other_code(cli, tmp_path):
     out = tmp_path / "run"
     args = ["experiment=case3", "approximator=it2", *TINY, f"hydra.run.dir={out}"]
     proc = cli(*args, "seeds=2")
@@ -152,7 +152,10 @@ def test_rerun_resumes_extends_and_recomputes_runs_of_other_code(cli, tmp_path):
         h5["runs/seed_000001"].attrs["code_fingerprint"] = "0123456789abcdef"  # as if from another version
     proc = cli(*args, "seeds=3")
     assert proc.returncode == 0, proc.stderr
-    assert "computed by other code" in proc.stdout and "2 simulated now, 1 resumed" in proc.stdout
+    assert "set aside 1 complete runs (other code (0123456789abcdef); seeds 1)" in proc.stdout
+    assert "2 simulated now, 1 resumed" in proc.stdout
+    with h5py.File(out / runner.SET_ASIDE, "r") as h5:  # kept, not deleted
+        assert list(h5["runs"]) == ["seed_000001.0123456789abcdef"]
     after = _datasets(out / "traces.h5")
     assert list(after) == ["seed_000000", "seed_000001", "seed_000002"]
     _assert_identical(before, {k: after[k] for k in before})

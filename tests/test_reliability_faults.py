@@ -210,7 +210,8 @@ def test_a_corrupt_run_is_refused_by_the_report_and_redone_on_resume(tmp_path, r
     out = _refused_by_the_report(tmp_path, reference, "seed_000003", "y")
     resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
     assert resumed.returncode == 0, resumed.stderr
-    assert "recomputing a damaged run" in resumed.stdout and "seed_000003" in resumed.stdout
+    assert f"a damaged run: {out / 'traces.h5'}: run seed_000003: dataset y fails its checksum" in resumed.stdout
+    assert f"set aside 1 complete runs (damaged; seeds 3) in {out / 'traces.set-aside.h5'}" in resumed.stdout
     assert "1 simulated now, 5 resumed" in resumed.stdout
     _assert_same_runs(out / "traces.h5", reference)
 

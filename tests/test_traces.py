@@ -64,9 +64,6 @@ def test_half_written_run_is_ignored_and_replaced(tmp_path):
         g.attrs["seed"] = 1
     assert traces.completed_seeds(path) == [0]
     assert list(traces.read_traces(path)[1]) == ["seed_000000"]
-    with h5py.File(tmp_path / "copy.h5", "w") as dst:
-        assert traces.copy_complete_runs(path, dst) == [0]
-        assert list(dst["runs"]) == ["seed_000000"]
     with h5py.File(path, "a") as h5:
         traces.write_run(h5, _result(1))  # replaces the half-written group
     assert traces.completed_seeds(path) == [0, 1]
