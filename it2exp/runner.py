@@ -650,12 +650,30 @@ def code_fingerprint() -> str:
 
     Stored with every run: a resumed job reuses only runs computed by the same code, so a
     traces file never mixes results of two versions of the simulator; runs of other code
-    are set aside (`recover`), not deleted.
+    are set aside (`recover`), not deleted. Each file's code hash is cached beside the
+    package's bytecode, keyed by the file's bytes (parsing them all costs ~0.2 s a job).
     """
+    import json
+
     root = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
+    cache_path = root / "__pycache__" / f"code-fingerprint.{sys.implementation.cache_tag}.json"
+    try:
+        cache = json.loads(cache_path.read_text())
+    except (OSError, ValueError):
+        cache = {}
+    fresh, digest = {}, hashlib.sha256()
     for path in computing_sources(root):
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + _code_of(path.read_text()).encode() + b"\0")
+        rel, raw = path.relative_to(root).as_posix(), path.read_bytes()
+        key = hashlib.sha256(raw).hexdigest()
+        stored = cache.get(rel)
+        code = stored[1] if isinstance(stored, list) and stored[:1] == [key] else \
+            hashlib.sha256(_code_of(raw.decode()).encode()).hexdigest()
+        fresh[rel] = [key, code]
+        digest.update(f"{rel}\0{code}\0".encode())
+    if fresh != cache:
+        with contextlib.suppress(OSError):  # a read-only install recomputes each time
+            cache_path.parent.mkdir(exist_ok=True)
+            _replace_text(cache_path, lambda p: p.write_text(json.dumps(fresh)))
     return digest.hexdigest()[:16]
 
 
