@@ -244,11 +244,12 @@ def run_problems(group: h5py.Group, dt: float | None = None, digested: bool = Tr
     return found
 
 
-def problems(path) -> list[str]:
+def problems(path, recompute: bool = True) -> list[str]:
     """What in the traces file `path` does not agree with itself ([] for a sound file): the
     config attribute against config_hash, the schema version, each complete run
-    (`run_problems`), each run's code_fingerprint against the root one, and the root
-    `seeds` against the complete runs (a deleted run group, a run never listed)."""
+    (`run_problems`; `recompute` False: without recomputing its metrics), each run's
+    code_fingerprint against the root one, and the root `seeds` against the complete runs
+    (a deleted run group, a run never listed)."""
     from omegaconf import OmegaConf
 
     found = []
@@ -267,7 +268,7 @@ def problems(path) -> list[str]:
         runs = [g for g in (h5[RUNS].values() if RUNS in h5 else ()) if _is_complete(g)]
         dt = meta.get("dt")
         for group in runs:
-            found += run_problems(group, None if dt is None else float(dt), digested=version >= 2)
+            found += run_problems(group, float(dt) if recompute and dt is not None else None, digested=version >= 2)
             fingerprint = _attr(group.attrs.get("code_fingerprint"))
             if fingerprint != meta.get("code_fingerprint"):
                 found.append(f"run {group.name.rsplit('/', 1)[-1]}: computed by code {fingerprint}, "
@@ -287,10 +288,10 @@ def _seeds_text(seeds: list[int], limit: int = 8) -> str:
     return ", ".join(map(str, seeds[:limit])) + (f", ... ({len(seeds)})" if len(seeds) > limit else "")
 
 
-def verify(path) -> None:
+def verify(path, recompute: bool = True) -> None:
     """Raise `TracesInvalid` naming what in the traces file `path` does not hold (`problems`);
     the file's metrics, statuses and seeds can be believed when it returns."""
-    found = problems(path)
+    found = problems(path, recompute)
     if found:
         raise TracesInvalid(path, found)
 
