@@ -371,7 +371,8 @@ def batch_inputs(cfg, d: Design, seeds: list[int]) -> tuple:
 
 def batch_results(seeds: list[int], res: Result) -> list[dict]:
     """One result dict per seed (its traces, status and metrics) from the batch's Result."""
-    metrics = tracking_metrics(res.t, res.y, res.y_ref, res.u)
+    metrics = tracking_metrics(res.t, res.y, res.y_ref, res.u,
+                               integrals=None if res.iae is None else (res.iae, res.iau))  # (27.6)
     results = []
     for i, seed in enumerate(seeds):
         diverged = bool(res.diverged[i])

@@ -1,7 +1,8 @@
 """Performance criteria of Sec. 5.4, computed from traces.
 
-IAE_i = ∫₀ᵀ |y_i − y_mi| dt and IAU_i = ∫₀ᵀ |u_i| dt (trapezoid rule on the recorded
-grid), their time averages (÷T: the paper does not say which Table 1 reports, errata 8),
+IAE_i = ∫₀ᵀ |y_i − y_mi| dt and IAU_i = ∫₀ᵀ |u_i| dt (trapezoid rule on the simulation
+grid: the compiled loop integrates them at every step, whatever sim.record_every records;
+from the recorded traces only where no integrals are given), their time averages (÷T: the paper does not say which Table 1 reports, errata 8),
 the RMS error, and the largest |e_i| over the last 5 s (or the whole run if shorter).
 """
 from __future__ import annotations
@@ -15,12 +16,16 @@ def _integral(values: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def tracking_metrics(t: np.ndarray, y: np.ndarray, y_ref: np.ndarray, u: np.ndarray,
-                     window: float = 5.0) -> dict[str, np.ndarray]:
-    """Metrics of traces y, u (..., T, m) against y_ref (T, m) on the grid t (T,)."""
+                     window: float = 5.0, integrals=None) -> dict[str, np.ndarray]:
+    """Metrics of traces y, u (..., T, m) against y_ref (T, m) on the grid t (T,);
+    integrals: (IAE, IAU) (..., m) integrated at the simulation step (it2exp.sim.Result),
+    used instead of those of the recorded grid."""
     horizon = t[-1] - t[0]
     error = y - y_ref
-    iae = _integral(np.abs(error), t)
-    iau = _integral(np.abs(u), t)
+    if integrals is None:
+        iae, iau = _integral(np.abs(error), t), _integral(np.abs(u), t)
+    else:
+        iae, iau = (np.asarray(v, dtype=float) for v in integrals)
     last = t >= t[-1] - window
     return {
         "IAE": iae,

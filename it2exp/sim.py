@@ -109,3 +109,7 @@ class Result:
     diverged: np.ndarray  # (N,) bool
     diverged_time: np.ndarray  # (N,) nan when not diverged
     Theta_final: np.ndarray  # (N, K, p) adaptive parameters at the end (frozen at divergence)
+    # ∫|y − y_m| dt and ∫|u| dt (N, m) integrated by the loop at every step, whatever is
+    # recorded (trapezoid rule on the simulation grid); None from a loop that has none
+    iae: np.ndarray | None = None
+    iau: np.ndarray | None = None

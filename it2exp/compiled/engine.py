@@ -48,7 +48,7 @@ SINUSOIDAL_KERNELS = {NegativeDelay.abs: loop.SINUSOIDAL_ABS, NegativeDelay.clip
 LOOP_METHODS = (Method.rk4, Method.zoh)
 
 Model = namedtuple("Model", (
-    "dt", "n_steps", "record_every", "zoh", "divergence_bound", "block_ends", "delayed", "delayed_any", "delay_kind", "delay_amplitude", "delay_omega",
+    "dt", "n_steps", "record_every", "zoh", "divergence_bound", "block_ends", "outputs", "delayed", "delayed_any", "delay_kind", "delay_amplitude", "delay_omega",
     "hysteresis", "alpha", "c", "b1", "w0",
     "reference",  # [x_d, y_m^(r)] at t_k, t_k + dt/2, t_k + dt (rows 3k, 3k + 1, 3k + 2)
     "disturbance",  # d at the same rows, (rows, N, m), or (0, N, m)
@@ -62,7 +62,7 @@ Scratch = namedtuple("Scratch", (
     "lower", "upper", "ys", "scan", "switch", "values", "regressor", "F_hat", "G_hat", "e_y", "robust", "theta0_term", "v", "applied",
     "u", "u_hold", "w", "v_last", "w_last", "y", "y_measured", "solve", "F", "G", "F_delayed", "G_delayed",
     "x_delayed", "x0", "plant_P", "nominal_P", "Y", "history_x", "history_v", "history_count",
-    "stages", "X_stage", "X_new"))
+    "stages", "X_stage", "X_new", "integrals"))
 
 
 def _array(value) -> np.ndarray:
@@ -190,6 +190,7 @@ def build(plant, controller, scenario, settings, N: int, K: int, p: int) -> tupl
     md = Model(dt=float(settings.dt), n_steps=steps, record_every=int(settings.record_every),
                zoh=settings.method == Method.zoh, divergence_bound=float(settings.divergence_bound),
                block_ends=np.cumsum(plant.relative_degrees).astype(np.int64) - 1,
+               outputs=np.asarray(plant.output_indices, dtype=np.int64),
                **_delay_fields(plant, scenario), **_backlash_fields(scenario.backlash),
                reference=_reference_table(scenario.reference, times),
                disturbance=_disturbance_table(scenario.disturbance, times, N, plant.m), noise=noise)
@@ -205,7 +206,8 @@ def _scratch(md: Model, c: Controller, plant_P, nominal_P, x0, history_size: int
         w=z(m, L), v_last=z(m, L), w_last=z(m, L), y=z(m, L), y_measured=z(m, L), solve=z(m, m + 1),
         F=z(m, L), G=z(m, m, L), F_delayed=z(m, L), G_delayed=z(m, m, L), x_delayed=z(n, L), x0=x0,
         plant_P=plant_P, nominal_P=nominal_P, Y=z(m, c.K * c.p), history_x=z(history_size, n, L), history_v=z(history_size, n, L),
-        history_count=np.zeros(1, dtype=np.int64), stages=z(4, size, L), X_stage=z(size, L), X_new=z(size, L))
+        history_count=np.zeros(1, dtype=np.int64), stages=z(4, size, L), X_stage=z(size, L), X_new=z(size, L),
+        integrals=z(2 * m, L))
 
 
 def _check_shapes(plant, controller, scenario, settings, x0, x_hat0, Theta0):
@@ -255,6 +257,7 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
     diverged = np.zeros(N, dtype=np.bool_)
     diverged_time = np.full(N, np.nan)
     Theta_final = np.empty((N, K, p))
+    integrals = np.empty((N, 2 * m))
     for base in range(0, N, BLOCK):
         runs = np.arange(base, min(N, base + BLOCK))
         X = np.ascontiguousarray(X0[runs].T)
@@ -275,12 +278,13 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
             out[name][runs] = trace[:, ends[name] - width:ends[name]].transpose(2, 0, 1)
         diverged[runs], diverged_time[runs] = ~alive, block_time
         Theta_final[runs] = X[2 * n + 1:].T.reshape(runs.size, K, p)
+        integrals[runs] = ws.integrals.T
     for name in ("theta0_hat", "theta1_norm", "theta2_norm"):
         out[name] = out[name][:, :, 0]
     k = np.arange(T) * md.record_every
     y_ref = md.reference[3 * k][:, list(plant.output_indices)]  # Reference.output(t_k): y_i,m in x_d
     return Result(t=k * md.dt, y_ref=y_ref, diverged=diverged, diverged_time=diverged_time,
-                  Theta_final=Theta_final, **out)
+                  Theta_final=Theta_final, iae=integrals[:, :m], iau=integrals[:, m:], **out)
 
 
 def _is_user(obj) -> bool:

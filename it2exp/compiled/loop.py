@@ -531,6 +531,22 @@ def record(c, j, X, ws, trace):
         trace[j, 3 * m + 2 * n + 2, l] = math.sqrt(second)
 
 
+@jit
+def integrate_errors(md, c, k, alive, ws):
+    """IAE_i += w_k |y_i − y_m,i| and IAU_i += w_k |u_i| at step k in every running lane, the
+    trapezoid rule on the simulation grid (w = dt/2 at the ends, dt between), whatever is
+    recorded (metrics of Sec. 5.4; ws.integrals rows IAE_1 … IAE_m, IAU_1 … IAU_m)."""
+    m = c.m
+    L = ws.y.shape[1]
+    weight = 0.5 * md.dt if (k == 0 or k == md.n_steps) else md.dt
+    for i in range(m):
+        y_m = md.reference[3 * k, md.outputs[i]]  # y_m,i(t_k), the output's entry of x_d
+        for l in range(L):
+            if alive[l]:
+                ws.integrals[i, l] += weight * abs(ws.y[i, l] - y_m)
+                ws.integrals[m + i, l] += weight * abs(ws.u[i, l])
+
+
 @kernel_function
 def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
     """Steps k_start … k_end − 1 of the block's runs (X: their packed states (size, L), updated
@@ -558,6 +574,7 @@ def run_block(md, c, lanes, X, ws, trace, alive, diverged_time, k_start, k_end):
                     ws.history_x[slot, a, l] = X[a, l]
                     ws.history_v[slot, a, l] = F[0, a, l]
             ws.history_count[0] += 1
+        integrate_errors(md, c, k, alive, ws)
         if k % md.record_every == 0:
             j = k // md.record_every
             record(c, j, X, ws, trace)
