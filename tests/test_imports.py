@@ -142,8 +142,26 @@ def dynamic_imports(root: Path) -> list[str]:
     return calls
 
 
+# The two deliberate dynamic imports: a name from data, by design outside the static graph.
+# kernel.resolve imports the plug-ins a config names (a plant class, a law: built-in or the
+# user's), which import the loop's building blocks; a plug-in depends on the engine, the
+# engine on no plug-in. report.cli.pages imports the page modules of the report package.
+PLUG_IN_LOADERS = {"it2exp.compiled.kernel": "resolve", "it2exp.report.cli": "pages"}
+
+
+def _enclosing_function(path: Path, line: int) -> str:
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.FunctionDef) and node.lineno <= line <= node.end_lineno:
+            return node.name
+    return ""
+
+
 def test_the_package_has_no_import_cycle():
-    assert dynamic_imports(REPO / "it2exp") == []  # so the walk below sees every import
+    paths = modules(REPO / "it2exp")
+    unexpected = [call for call in dynamic_imports(REPO / "it2exp")
+                  if PLUG_IN_LOADERS.get(call.split(":")[0]) != _enclosing_function(paths[call.split(":")[0]],
+                                                                                    int(call.split(":")[1]))]
+    assert unexpected == []  # so the walk below sees every other import
     graph = import_graph(REPO / "it2exp")
     assert len(graph) > 40 and sum(map(len, graph.values())) > 80  # the walker did see the package
     found = [describe(graph, c) for c in cycles(graph)]
