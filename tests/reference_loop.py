@@ -6,6 +6,8 @@ tolerance (tests/test_engine.py); it shares no code with the engine's loop.
 """
 from __future__ import annotations
 
+import dataclasses
+
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -210,7 +212,12 @@ def simulate(plant, controller, scenario, settings,
             diverged_time[bad] = t + dt
             active &= ~bad
             X = np.where(active[:, None], X_new, X)
-    return rec.result(active, diverged_time, layout.Theta_of(X))
+    result = rec.result(active, diverged_time, layout.Theta_of(X))
+    if every == 1:  # ∫|e|, ∫|u| on the simulation grid, as the engine integrates them (27.6)
+        error = np.abs(result.y - result.y_ref)
+        result = dataclasses.replace(result, iae=np.trapezoid(error, result.t, axis=1),
+                                     iau=np.trapezoid(np.abs(result.u), result.t, axis=1))
+    return result
 
 
 class _Recorder:

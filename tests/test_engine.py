@@ -64,6 +64,8 @@ def relative_differences(reference, engine):
     """{dataset: max |Δ| / max |reference|}, after checking shapes, NaN patterns and flags."""
     out = {}
     for field in dataclasses.fields(Result):
+        if getattr(reference, field.name) is None:  # the reference integrates IAE/IAU only when it records every step
+            continue
         a, b = np.asarray(getattr(reference, field.name)), np.asarray(getattr(engine, field.name))
         assert a.shape == b.shape, field.name
         if a.dtype == bool:

@@ -278,7 +278,7 @@ def simulate(plant, controller, scenario, settings, x0: np.ndarray, x_hat0: np.n
             out[name][runs] = trace[:, ends[name] - width:ends[name]].transpose(2, 0, 1)
         diverged[runs], diverged_time[runs] = ~alive, block_time
         Theta_final[runs] = X[2 * n + 1:].T.reshape(runs.size, K, p)
-        integrals[runs] = ws.integrals.T
+        integrals[runs] = np.where(alive[:, None], ws.integrals.T, np.nan)  # a diverged run has none
     for name in ("theta0_hat", "theta1_norm", "theta2_norm"):
         out[name] = out[name][:, :, 0]
     k = np.arange(T) * md.record_every
