@@ -37,7 +37,7 @@ def _one_line(proc, code: int = 2) -> str:
 AS_OTHER_CODE = """
 import sys
 import it2exp.runner as runner
-runner.code_fingerprint = lambda: "0ther0c0de000000"
+runner.code_fingerprint = lambda cfg=None: "0ther0c0de000000"
 sys.argv = ["it2exp-run", *sys.argv[1:]]
 runner.main()
 """

@@ -21,6 +21,8 @@ from conftest import CLI, run_cli
 from flush_hook import FlushHook
 from it2exp.traces import completed_seeds as traces_completed
 
+pytestmark = pytest.mark.slow  # each test starts, kills or fills up a CLI run
+
 # A run of 300 s of the default loop takes about a second alone; one of 2,000 s several:
 # long enough to interrupt a job between two flushed runs. Every 100th step is recorded,
 # so their traces are as large as those of 3 s and 20 s runs at every step.
@@ -278,8 +280,6 @@ def test_a_disk_that_fills_up_midway_ends_in_one_line_and_resumes(tmpfs, cli_env
 FILL_AFTER_RESERVING = """
 import os, sys
 import it2exp.runner as runner
-
-pytestmark = pytest.mark.slow  # each test starts, kills or fills up a CLI run
 reserve, calls = runner.reserve, []
 
 def reserve_then_fill(path, nbytes):

@@ -254,19 +254,19 @@ def _read(path: Path) -> str:
 
 # --------------------------------------------------------------------------- a failing job
 def test_a_job_with_a_bad_config_fails_the_sweep_in_one_line(slurm, tmp_path):
-    """sigma = 0 passes Hydra's composition and is refused by the job on the node: the
-    sweep exits non-zero naming the job, its overrides, its SLURM id and the reason, in one
-    line, without a traceback; the other job of the sweep still completes."""
+    """sigma = 0 passes Hydra's composition and is refused by the sweep's check of every job,
+    before anything is submitted to the cluster (issue 27.3): one line naming the job, its
+    overrides and the reason, exit code 2, no traceback, no job run and no sweep directory."""
     sweep = tmp_path / "bad"
     proc = run_cli(*SLURM, "hydra.launcher.timeout_min=10", "experiment=case3", "approximator.sigma=0,1", "seeds=1",
                    "sim.horizon=0.5", f"hydra.sweep.dir={sweep}", timeout=180)
-    assert proc.returncode != 0
+    assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert len(lines) == 1, proc.stderr
     assert re.fullmatch(r"error: approximator\.sigma: must be finite and > 0, got 0\.0 "
-                        r"\(job #0 \[.*approximator\.sigma=0 .*\], SLURM job \d+_0\)", lines[0]), lines[0]
-    assert not (sweep / "0" / "traces.h5").exists() and (sweep / "1" / "traces.h5").exists()
+                        r"\(job #0 \[.*approximator\.sigma=0 .*\]\)", lines[0]), lines[0]
+    assert not sweep.exists()
 
 
 # --------------------------------------------------------------------------- without a cluster
