@@ -72,6 +72,7 @@ def simulate(config: DictConfig | Sequence[str] = (), seeds: int | Sequence[int]
     config's own ``seeds``). traces=False skips the long traces frame."""
     from .experiment import batch_results, batch_inputs, check, check_draws, design
     from .compiled import simulate as engine
+    from .runner import batches
 
     cfg = config if isinstance(config, DictConfig) else compose(list(config), config_dirs)
     validate(cfg)
@@ -81,8 +82,7 @@ def simulate(config: DictConfig | Sequence[str] = (), seeds: int | Sequence[int]
     check_draws(cfg, chosen)
     d = design(cfg)
     results = []
-    for start in range(0, len(chosen), int(cfg.batch_size)):
-        batch = chosen[start:start + int(cfg.batch_size)]
+    for batch in batches(chosen, int(cfg.batch_size)):  # the runner's batches: the same numbers
         results += batch_results(batch, engine(*batch_inputs(cfg, d, batch)))
     rows = []
     for r in results:
