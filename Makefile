@@ -4,6 +4,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 RUN := $(VENV)/bin/it2exp-run
 STAMP := $(VENV)/.installed
+TEST_STAMP := $(VENV)/.installed-test
+# --no-compile: pip would byte-compile every file of every package (about 30 s of CPU here,
+# most of a cold install); Python compiles what it imports, once, on first use. The venv's
+# own pip (23.2 with Python 3.11) installs a pyproject project in editable mode as it is.
+PIP_INSTALL = $(PY) -m pip install -q --no-compile
 
 # `make reproduce`: the paper's three cases x {it2, type1} x {iait2f, baseline}, one fixed
 # directory per cell, experiments/reproduce/<case>/<approximator>-<controller>/, so a rerun
@@ -23,22 +28,31 @@ SWEEP_ARGS ?=
 
 .PHONY: install reproduce reproduce-check check-replicas test bench sweep clean
 
+# `make install`: what `make reproduce` and the other runs need; `make test` adds the test
+# extra (pytest, the peer libraries of the oracles, the SLURM launcher).
 install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PIP_INSTALL) -e .
 	touch $(STAMP)
 
-test: $(STAMP)
-	$(PY) -m pytest -q
+$(TEST_STAMP): $(STAMP)
+	$(PIP_INSTALL) -e '.[test]'
+	touch $(TEST_STAMP)
+
+# Test files run in parallel, one worker per core (pytest-xdist; a file's tests stay on one
+# worker, so its module fixtures are built once).
+PYTEST = $(PY) -m pytest -q -n auto --dist loadfile
+
+test: $(TEST_STAMP)
+	$(PYTEST)
 
 # `make test-fast`: the edit-test loop, everything but the tests marked slow (CLI runs in
 # subprocesses, kills, sweeps); `make test` (CI) runs those too.
 .PHONY: test-fast
-test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+test-fast: $(TEST_STAMP)
+	$(PYTEST) -m "not slow"
 
 # Before anything runs (Hydra would report a bad `seeds` only once the jobs start).
 check-replicas:
@@ -68,7 +82,7 @@ reproduce-check: check-replicas $(STAMP)
 	$(VENV)/bin/it2exp-report guard $(REPRO_CHECK_DIR) --committed $(REPRO_OUT)/replicas.csv \
 	    --claims $(REPRO_OUT)/claims.json
 
-bench: $(STAMP)
+bench: $(TEST_STAMP)
 	$(PY) benchmarks/run_all.py
 
 sweep: $(STAMP)

@@ -310,7 +310,7 @@ def check_compiles(plant, controller, scenario, settings, x0, x_hat0, Theta0) ->
     try:
         k = coefficient_records(plant, 1)
         F, G = np.zeros((plant.m, 1)), np.zeros((plant.m, plant.m, 1))
-        kernel._COPY(definition)(np.ascontiguousarray(x0[:1].T)[:, 0], k[0], F[:, 0], G[:, :, 0])
+        kernel.STANDALONE(definition)(np.ascontiguousarray(x0[:1].T)[:, 0], k[0], F[:, 0], G[:, :, 0])
     except NumbaError as exc:
         raise UnsupportedError("plant._target_", f"{definition.__qualname__} (numba cannot compile it: "
                                f"{_numba_reason(exc)})") from None
