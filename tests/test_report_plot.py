@@ -17,18 +17,23 @@ import yaml
 
 from it2exp.report import cli, plot
 
-PLANTS = ("robot2dof", "robot2dof_vertical", "inverted_pendulum", "belt_mass")
+# The vertical arm runs the PD comparator: the picture does not depend on the controller,
+# and tests/test_comparators.py compiles that pair's loop already (one compile fewer).
+PLANTS = (("robot2dof", "iait2f"), ("robot2dof_vertical", "pd"), ("inverted_pendulum", "iait2f"),
+          ("belt_mass", "iait2f"))
 
 
-def _run(plant, d):
-    subprocess.run([sys.executable, "-m", "it2exp.runner", f"plant={plant}", "sim.horizon=1", "seeds=2",
-                    "perturbation=small", f"hydra.run.dir={d}"], check=True, capture_output=True)
+def _run(plant, d, controller="iait2f"):
+    subprocess.run([sys.executable, "-m", "it2exp.runner", f"plant={plant}", f"controller={controller}",
+                    "sim.horizon=1", "seeds=2", "perturbation=small", f"hydra.run.dir={d}"], check=True,
+                   capture_output=True)
     return d
 
 
-@pytest.fixture(scope="module", params=PLANTS)
+@pytest.fixture(scope="module", params=PLANTS, ids=[plant for plant, _ in PLANTS])
 def run_dir(request, tmp_path_factory):
-    return _run(request.param, tmp_path_factory.mktemp(request.param) / "run")
+    plant, controller = request.param
+    return _run(plant, tmp_path_factory.mktemp(plant) / "run", controller)
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +92,9 @@ def test_the_command_writes_png_and_pdf_outside_the_run_directory(run_dir, tmp_p
     (png,) = out.glob("*.png")
     (pdf,) = out.glob("*.pdf")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and pdf.read_bytes()[:5] == b"%PDF-"
-    assert png.stem == pdf.stem == "default_it2-iait2f"
+    cfg = yaml.safe_load((run_dir / ".hydra" / "config.yaml").read_text())
+    # the documented stem <case>_<approximator>-<controller>, read from the run's own config
+    assert png.stem == pdf.stem == f"{cfg['name']}_{cfg['approximator']['kind']}-{cfg['controller']['kind']}"
     assert sorted(p.name for p in run_dir.iterdir()) == before  # it2exp-run's directory untouched
 
 
