@@ -241,15 +241,15 @@ def run_problems(group: h5py.Group, dt: float | None = None, digested: bool = Tr
         datasets = {name: _read_dataset(group, name) for name in group}
     except CorruptRun as exc:
         return found + [str(exc)]
-    if digested and attrs.get("run_digest") != run_digest(seed, status, diverged_time, metrics, datasets):
-        found.append(f"run {rid}: its attributes or datasets were changed after it was written "
-                     "(run_digest does not match)")
     t = datasets.get("t")
     fine = dt is not None and t is not None and t.size > 1 and np.allclose(np.diff(t), dt, rtol=1e-9, atol=0)
-    if fine and {"y", "y_ref", "u"} <= set(datasets):
+    if fine and {"y", "y_ref", "u"} <= set(datasets):  # first: it names the metric
         for name, value in _recomputed_metrics(datasets, status == "diverged").items():
             if name in metrics and not np.allclose(metrics[name], value, rtol=1e-12, atol=0, equal_nan=True):
                 found.append(f"run {rid}: {name} is {metrics[name].tolist()}, its traces give {value.tolist()}")
+    if digested and attrs.get("run_digest") != run_digest(seed, status, diverged_time, metrics, datasets):
+        found.append(f"run {rid}: its attributes or datasets were changed after it was written "
+                     "(run_digest does not match)")
     return found
 
 

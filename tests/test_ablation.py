@@ -101,8 +101,8 @@ def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0, 
         (path / ".hydra").mkdir()
         (path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(overrides))
     with h5py.File(path / "traces.h5", "w") as h5:
-        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))
-        traces.write_run(h5, {"seed": 0, "status": status,
+        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config), seeds=[0])
+        traces.write_run(h5, {"seed": 0, "status": status, "diverged_time": np.nan if status == "ok" else 1.0,
                               "datasets": {"t": np.array([0.0, 1.0]), "y": np.zeros((2, 2)),
                                            "y_ref": np.zeros((2, 2)), "u": np.zeros((2, 2))},
                               "metrics": {"IAE": [iae, 2 * iae], "IAU": [10 * iae, 20 * iae]}})
@@ -204,7 +204,7 @@ def _write_grid_run(root: Path, case, side, spread, delta, scale):
     path = root / f"case{case}" / f"{approx}-{ctrl}" / f"s{spread}-d{delta}"
     path.mkdir(parents=True)
     with h5py.File(path / "traces.h5", "w") as h5:
-        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))
+        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config), seeds=[0])
         traces.write_run(h5, {"seed": 0, "status": "ok", "datasets": {"t": t, "y": e, "y_ref": np.zeros_like(e), "u": u},
                               "metrics": {"IAE": m["IAE"], "IAU": m["IAU"]}})
 

@@ -71,10 +71,11 @@ def _write_cell(path, case, approx, ctrl, seeds, iae, iau, status=None, extra=No
     path.parent.mkdir(parents=True, exist_ok=True)
     t = np.array([0.0, 0.5, 1.0])
     with h5py.File(path, "w") as h5:
-        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))
+        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config),
+                          seeds=list(seeds))
         for k, seed in enumerate(seeds):
             st = "ok" if status is None else status[k]
-            traces.write_run(h5, {"seed": seed, "status": st,
+            traces.write_run(h5, {"seed": seed, "status": st, "diverged_time": np.nan if st == "ok" else 0.5,
                                   "datasets": {"t": t, "y": np.zeros((3, 2)), "y_ref": np.zeros((3, 2)), "u": np.zeros((3, 2))},
                                   "metrics": {"IAE": iae[k] if st == "ok" else [np.nan] * 2,
                                               "IAU": iau[k] if st == "ok" else [np.nan] * 2}})

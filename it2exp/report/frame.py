@@ -8,6 +8,9 @@ docs/design.md), not the traces themselves, and returns one row per complete run
   <dotted config keys>                           those that differ between the loaded files
   IAE_1, ..., IAU_1, ..., RMSE_1, ...            every stored metric (`metrics_frame`'s columns)
 
+Every file is verified first (`traces.verify`: its datasets' checksums, each run's digest,
+its metrics against its traces, the root seeds against its runs): the stored metrics,
+statuses and seeds are a cache of the data, believed by no page before they are checked.
 Each file's config and root attributes are in `frame.attrs["files"][path]`. The traces are
 read only by the pages that draw or recompute from them, with `traces_of`.
 """
@@ -97,16 +100,16 @@ def _hashable(value):
     return tuple(_hashable(v) for v in value) if isinstance(value, list) else value
 
 
-def _read_file(path: Path, check_datasets: bool) -> tuple[dict, pd.DataFrame]:
-    """(root attributes with `config` parsed, metrics frame) of one file; ReportError if unreadable."""
+def _read_file(path: Path) -> tuple[dict, pd.DataFrame]:
+    """(root attributes with `config` parsed, metrics frame) of one verified file; ReportError
+    if it is unreadable, or damaged or edited (`traces.verify`)."""
     try:
         with h5py.File(path, "r") as h5:
             meta = traces.read_meta(h5)
         if "config" not in meta:
             raise ReportError(f"{path}: no root attribute 'config'")
         meta["config"] = yaml.safe_load(str(meta["config"])) or {}
-        if check_datasets:  # the metrics, statuses and seeds are a cache of the data: believed once checked
-            traces.verify(path)
+        traces.verify(path)  # the metrics, statuses and seeds are a cache of the data: believed once checked
         return meta, traces.metrics_frame(path)
     except traces.TracesInvalid as exc:
         first = exc.problems[0] if exc.problems[0].startswith(str(path)) else f"{path}: {exc.problems[0]}"
@@ -117,17 +120,13 @@ def _read_file(path: Path, check_datasets: bool) -> tuple[dict, pd.DataFrame]:
         raise ReportError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
 
 
-def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
-    """One row per complete run below `paths` (see the module docstring).
+def runs(paths: Sequence) -> pd.DataFrame:
+    """One row per complete run below `paths`, every file verified (see the module docstring).
 
     Parameters
     ----------
     paths : sequence of path-like
         Run or sweep directories, or `traces.h5` files.
-    check_datasets : bool
-        Also verify each file (`traces.verify`: every dataset's checksum, each run's digest,
-        its metrics against its traces, the root seeds against the runs), what a page of
-        the paper's numbers wants to refuse up front, naming the run.
 
     Returns
     -------
@@ -154,7 +153,7 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
         raise ReportError(f"no {TRACES_NAME} found under {shown}{why}")
     metas, frames, flat, raw = {}, [], {}, {}
     for f in files:
-        meta, frame = _read_file(f, check_datasets)
+        meta, frame = _read_file(f)
         cfg = meta["config"]
         metas[str(f)] = meta
         raw[str(f)] = flatten(cfg)
@@ -310,7 +309,6 @@ def representative(rows: pd.DataFrame) -> pd.DataFrame:
     return (ok if len(ok) else rows).sort_values(["seed", "run_id"]).iloc[:1]
 
 
-def load(paths, check_datasets: bool = True) -> pd.DataFrame:
-    """The runs below `paths` as the pages of one study read them: every dataset verified
-    (`check_datasets`), one config per cell."""
-    return one_config_per_cell(runs(paths, check_datasets=check_datasets))
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` as the pages of one study read them: one config per cell."""
+    return one_config_per_cell(runs(paths))

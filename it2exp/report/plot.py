@@ -95,7 +95,7 @@ def build(run_dir, seeds=None):
     if len(found) != 1:
         raise ReportError(f"{run_dir}: {'no traces.h5 found' if not found else f'{len(found)} traces.h5 files'}; "
                           "give the directory of one run")
-    frame = runs(found, check_datasets=True)
+    frame = runs(found)
     rows = frame.set_index("seed").loc[_seeds(seeds, sorted(frame["seed"].tolist()))].reset_index()
     case, approximator, controller = rows.iloc[0][["case", "approximator", "controller"]]
     meta = frame.attrs["files"][str(found[0])]
