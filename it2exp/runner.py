@@ -389,16 +389,75 @@ def probe_lock(out_dir: Path, key: str) -> None:
             pass
 
 
+NUMBA_CACHE_ENV = "NUMBA_CACHE_DIR"
+
+
+def check_numba_cache() -> None:
+    """NUMBA_CACHE_DIR, when set, takes files, checked before numba is imported: numba would
+    otherwise cache elsewhere without a word or, when nowhere is writable, fail as it
+    compiles the loop's functions (at import)."""
+    if os.environ.get(NUMBA_CACHE_ENV):
+        ensure_writable(Path(os.environ[NUMBA_CACHE_ENV]), NUMBA_CACHE_ENV)
+
+
+def _import_engine():
+    """it2exp.experiment's check, check_draws, design and batch_inputs; numba's failure to
+    find any writable cache directory for the loop (at import) is one ConfigError."""
+    try:
+        from .experiment import batch_inputs, check, check_draws, design
+    except RuntimeError as exc:
+        if "cannot cache function" not in str(exc):
+            raise
+        raise ConfigError(NUMBA_CACHE_ENV, f"numba finds no writable directory to cache the compiled loop in "
+                                           f"({_first_line(exc)}); set {NUMBA_CACHE_ENV} to a writable "
+                                           "directory") from None
+    return check, check_draws, design, batch_inputs
+
+
+def check_tabulated(cfg, design, batch_inputs) -> None:
+    """ConfigError naming the key whose value, accepted on its own, overflows float64 once
+    the engine tabulates it (a NaN or inf table would run on: an 'ok' run of NaN metrics):
+    the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t) at
+    the stage times, the measurement noise."""
+    import numpy as np
+
+    from .compiled.engine import stage_times
+
+    finite = lambda value: bool(np.all(np.isfinite(value)))  # noqa: E731
+    d = design(cfg)
+    horizon, dist = float(cfg.sim.horizon), cfg.disturbance
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i, r in enumerate(d.plant.relative_degrees):
+            a, w = np.float64(d.reference.amplitude[i]), np.float64(d.reference.omega[i])
+            if not (finite(w ** r) and finite(w * horizon)):
+                raise ConfigError("reference.omega", f"{w:g} (output {i + 1}) overflows float64 in the reference's "
+                                                     f"ω^{r} or ω t over sim.horizon={horizon:g}")
+            if not finite(a * w ** r):
+                raise ConfigError("reference.amplitude", f"{a:g} (output {i + 1}) overflows float64 in the "
+                                                         f"reference's a ω^{r} (omega {w:g})")
+        _, _, scenario, settings, _, _, _ = batch_inputs(cfg, d, [0])
+        if scenario.disturbance is not None and not finite(
+                [scenario.disturbance(t) for t in stage_times(float(settings.dt), int(settings.n_steps))]):
+            key, value = (("disturbance.bandwidth", dist.bandwidth) if not finite(dist.bandwidth * horizon)
+                          else ("disturbance.amplitude", dist.amplitude))
+            raise ConfigError(key, f"{value:g} overflows float64 in d(t) (kind {dist.kind.name}) over "
+                                   f"sim.horizon={horizon:g}")
+        if scenario.noise is not None and not finite(scenario.noise):
+            raise ConfigError("disturbance.noise_std", f"{dist.noise_std:g} overflows float64 in the measurement noise")
+
+
 def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> list[int]:
     """Every check before any work; raises ConfigError naming the key. Returns the seeds."""
     from .config import validate
-    from .experiment import check, check_draws
 
     validate(cfg)
     seeds = cfg.seeds
     seeds = OmegaConf.to_container(seeds) if isinstance(seeds, (ListConfig, DictConfig)) else seeds
     ensure_writable(out_dir, key)  # before the free space of a directory that cannot take a file is measured
+    check_numba_cache()
+    check, check_draws, design, batch_inputs = _import_engine()  # (check_size's describe imports it too)
     check_size(cfg, seed_count(seeds), out_dir, key)  # before any array (or seed list) is allocated
+    check_tabulated(cfg, design, batch_inputs)  # before the engine's build overflows (a traceback's key: config)
     check(cfg)
     seeds = seed_list(seeds)
     check_draws(cfg, seeds)

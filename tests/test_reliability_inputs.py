@@ -7,12 +7,15 @@ uncertainty draw makes m1 negative is found here from the documented stream cont
 """
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import CLI, REPO, run_cli
 
 pytestmark = pytest.mark.slow  # CLI runs in one module fixture
 
@@ -54,6 +57,12 @@ CASES = [
     (["plant.x0=[nan,1,0.5,0]"], "plant.x0", "must be finite, got [nan, 1.0, 0.5, 0.0]"),
     (["sim.horizon=1e7"], "sim.horizon", "of memory"),
     (["seeds=1000000000"], "seeds", "on disk"),
+    # values each check accepts that overflow float64 once the engine tabulates them (27.13)
+    (["reference.omega=[1e308,1]"], "reference.omega", "1e+308 (output 1) overflows float64"),
+    (["reference.omega=[1,1e200]"], "reference.omega", "1e+200 (output 2) overflows float64 in the reference's ω^2"),
+    (["reference.amplitude=[1e300,1]", "reference.omega=[1e5,1]"], "reference.amplitude",  # (not in the issue)
+     "1e+300 (output 1) overflows float64 in the reference's a ω^2"),
+    (["disturbance.noise_std=1e308"], "disturbance.noise_std", "overflows float64 in the measurement noise"),
 ]
 
 
@@ -92,12 +101,12 @@ def test_memory_and_disk_refusals_give_the_figures_and_the_knob(outcomes):
 
 def test_a_multirun_job_error_refuses_the_sweep_before_any_job(tmp_path):
     """`it2exp-run -m ... 'reference.omega=[1,1],[1e308,1]'`: job #1's reference overflows
-    while its config is checked (not a ConfigError: Hydra used to print it as a warning of
-    the callback and run the jobs). Exit 2, one line naming the job, no sweep directory."""
+    once tabulated (Hydra used to print it as a warning of the callback and run the jobs).
+    Exit 2, one line naming the key and the job, no sweep directory."""
     proc = run_cli("-m", *FAST, "reference.omega=[1,1],[1e308,1]", f"hydra.sweep.dir={tmp_path / 'sw'}")
     assert proc.returncode == 2, proc.stderr
     line, = proc.stderr.strip().splitlines()
-    assert line.startswith("error: config: checking the config failed (OverflowError: "), line
+    assert line.startswith("error: reference.omega: 1e+308 (output 1) overflows float64 "), line
     assert line.endswith(f"(job #1 [{' '.join(FAST)} reference.omega=[1e+308,1]])"), line  # as Hydra parses it
     assert not (tmp_path / "sw").exists()
 
@@ -118,3 +127,58 @@ def test_distinct_sweep_directories_still_run(tmp_path):
                    f"hydra.sweep.dir={tmp_path / 'sw'}")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "sw" / "km" / "traces.h5").is_file() and (tmp_path / "sw" / "eiasc" / "traces.h5").is_file()
+
+
+@pytest.mark.parametrize("overrides,key", [
+    (["disturbance.bandwidth=1e308"], "disturbance.bandwidth"),  # ω t beyond float64 within 20 s
+    (["disturbance.amplitude=1e308", "disturbance.n_components=4"], "disturbance.amplitude"),  # (not in the issue)
+], ids=["bandwidth", "amplitude"])
+def test_a_disturbance_that_overflows_once_tabulated_is_named(tmp_path, overrides, key):
+    """`it2exp-run disturbance=sinusoids <value> sim.horizon=20`: each value passes its own
+    check; d(t) at the stage times is not finite (a NaN d used to run to the end as an 'ok'
+    run of NaN metrics). Exit 2, one line naming the key, no directory."""
+    out = tmp_path / "run"
+    proc = run_cli("seeds=1", "n_jobs=1", "sim.horizon=20", "disturbance=sinusoids", *overrides, f"hydra.run.dir={out}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith(f"error: {key}: 1e+308 overflows float64 in d(t) (kind sinusoids) over sim.horizon=20"), line
+    assert not out.exists()
+
+
+def test_an_unwritable_numba_cache_dir_is_one_line(tmp_path, cli_env):
+    """`NUMBA_CACHE_DIR=<a file>/numba it2exp-run ...`: numba would cache elsewhere without a
+    word. Exit 2, one line naming NUMBA_CACHE_DIR, no run directory, nothing made there."""
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file, not a directory")
+    out = tmp_path / "run"
+    proc = subprocess.run([str(CLI), *FAST, f"hydra.run.dir={out}"], env={**cli_env, "NUMBA_CACHE_DIR": str(blocked / "numba")},
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith(f"error: NUMBA_CACHE_DIR: must be a writable directory; {blocked / 'numba'} cannot be "
+                           "created: no file can be written in"), line
+    assert not out.exists() and blocked.read_text() == "a file, not a directory"
+
+
+def test_numba_with_no_writable_cache_at_all_is_one_line(tmp_path, cli_env):
+    """NUMBA_CACHE_DIR unset, the package's own __pycache__ unusable (a copy of the package
+    whose it2exp/compiled/__pycache__ is a file) and the user's cache under /proc: numba
+    fails as it imports the loop ("no locator available"), which used to be `error: config:
+    ... a value in it is out of the range`. Exit 2, one line naming NUMBA_CACHE_DIR, no
+    run directory."""
+    copy = tmp_path / "copy"
+    shutil.copytree(REPO / "it2exp", copy / "it2exp", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(REPO / "conf", copy / "conf")
+    (copy / "it2exp" / "compiled" / "__pycache__").write_text("not a directory")
+    env = {k: v for k, v in cli_env.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(PYTHONPATH=str(copy), HOME="/proc/it2exp-test", XDG_CACHE_HOME="/proc/it2exp-test",
+               IT2EXP_KERNEL_DIR=str(tmp_path / "kernels"))
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "it2exp.runner", *FAST, f"hydra.run.dir={out}"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: NUMBA_CACHE_DIR: numba finds no writable directory to cache the compiled loop in "
+                           "(cannot cache function "), line
+    assert line.endswith("set NUMBA_CACHE_DIR to a writable directory"), line
+    assert not out.exists()
