@@ -703,15 +703,18 @@ def _code_of(source: str) -> str:
 
 def plugin_sources(cfg) -> list[Path]:
     """The modules of the config's plug-ins from outside the package (the user's plant
-    class and its bases, the controller class and its law), sorted."""
+    class and its bases, the controller class and its law), sorted; "outside" as the
+    engine tells a plug-in of the user's from a built-in one (`engine._is_user`: a module
+    of another name than it2exp.*, so a user's `it2exp_study` module counts too)."""
     import inspect
 
+    from .compiled.engine import _is_user
     from .experiment import controller_plugin, plant_class
 
     plugin = controller_plugin(cfg)
     objects = [*plant_class(cfg).__mro__, *type(plugin).__mro__, plugin.law]
     return sorted({Path(inspect.getsourcefile(o)).resolve() for o in objects
-                   if o is not None and not o.__module__.startswith(("it2exp", "builtins", "abc"))})
+                   if o is not None and o.__module__ not in ("builtins", "abc") and _is_user(o)})
 
 
 def code_fingerprint(cfg=None) -> str:
@@ -1177,9 +1180,20 @@ def _tell_flushed(fifo: str, written: int, total: int) -> None:
         ack.read()
 
 
-def _fatal(line: str, code: int = EXIT_FAULT) -> None:
-    """Print `line` and end the process now, without unwinding (see the disk-full case)."""
-    print(line, file=sys.stderr, flush=True)
+def _tell(line: str, to_stderr: bool = True) -> None:
+    """Print `line`, else write it into the job's log file only."""
+    if to_stderr:
+        print(line, file=sys.stderr, flush=True)
+        return
+    record = log.makeRecord(log.name, logging.WARNING, __file__, 0, line, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
+def _fatal(line: str, code: int = EXIT_FAULT, to_stderr: bool = True) -> None:
+    """`_tell` `line` and end the process now, without unwinding (see the disk-full case)."""
+    _tell(line, to_stderr)
     logging.shutdown()
     os._exit(code)
 
@@ -1327,11 +1341,17 @@ def _task(cfg: DictConfig) -> None:
         where = f"the complete runs are kept in {kept}; rerun the same command to resume" if kept.exists() else \
             "no run was kept"
         line = f"interrupted ({signal.Signals(signum).name}): {where}"
+        # A launcher's worker (its sweep ended, kill -9 or TERM; Ctrl-C of the group) writes
+        # its line into the job's log only: the sweep's own line speaks for its jobs, or,
+        # killed, nothing can; a line from every worker would follow it.
+        import multiprocessing
+
+        said = multiprocessing.parent_process() is None
         if _orphaned() or any(t.is_alive() and t.name.startswith(SIM_THREADS) for t in threading.enumerate()):
             # the interpreter's exit would wait for the threads still simulating; an orphaned
             # worker would wait for its dead sweep to take the job's result
-            _fatal(line, 128 + signum)
-        print(line, file=sys.stderr, flush=True)
+            _fatal(line, 128 + signum, to_stderr=said)
+        _tell(line, to_stderr=said)
         sys.exit(128 + signum)
 
 

@@ -103,9 +103,10 @@ def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
     """`it2exp-run -m hydra/launcher=joblib hydra.launcher.n_jobs=2 approximator=it2,type1
     sim.horizon=2000 ...`, then kill -9 (or TERM) of the sweep process once both jobs
     simulate: every process it started (the loky workers, joblib's resource trackers) ends,
-    none keeps simulating as an orphan of PID 1. TERM: exit 143 and the one line; kill -9:
-    each worker's own line (it is sent SIGTERM when its parent dies, PR_SET_PDEATHSIG).
-    On disk: each job's traces.h5.tmp, for the same command to resume."""
+    none keeps simulating as an orphan of PID 1. TERM: exit 143 and the sweep's one line;
+    kill -9: no line on stderr (a worker is sent SIGTERM when its parent dies,
+    PR_SET_PDEATHSIG, and writes its line into its job's log only). On disk: each job's
+    traces.h5.tmp, for the same command to resume."""
     sweep = tmp_path / "sw"
     args = ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "approximator=it2,type1",
             "sim.horizon=2000", "sim.record_every=100", "seeds=4", "batch_size=1", "n_jobs=1",
@@ -133,6 +134,7 @@ def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
                          "rerun the same command to resume"]
     else:
         assert proc.returncode == -signal.SIGKILL
-        assert lines and all(line.startswith("interrupted (SIGTERM): the complete runs are kept in ")
-                             or line.startswith("interrupted (SIGTERM): no run was kept") for line in lines), err
+        assert lines == [], err
+        for job_log in logs:  # each job says where its runs are, in its own log
+            assert "interrupted (SIGTERM): " in job_log.read_text(), job_log.read_text()
     assert not list(sweep.rglob("traces.h5"))  # no job finished: they ended with the sweep
