@@ -446,6 +446,24 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
             raise ConfigError("disturbance.noise_std", f"{dist.noise_std:g} overflows float64 in the measurement noise")
 
 
+def _failing_key(cfg: DictConfig, check) -> str | None:
+    """The key whose value alone makes `check` fail with an exception of no key (an
+    OverflowError in the design, controller.rho=1e308): the first, in sorted order, of the
+    keys set away from the schema's default whose default makes `check` pass; None if none
+    does. Run only once `check` failed, so a good config pays nothing."""
+    default = flatten(OmegaConf.to_container(OmegaConf.structured(AppConfig)))
+    ours = flatten(OmegaConf.to_container(cfg, resolve=True))
+    for key in sorted(k for k in ours if k in default and ours[k] != default[k]):
+        trial = cfg.copy()
+        OmegaConf.update(trial, key, default[key], merge=False)
+        try:
+            check(trial)
+        except Exception:  # noqa: BLE001 - not this key (or not this key alone)
+            continue
+        return key
+    return None
+
+
 def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> list[int]:
     """Every check before any work; raises ConfigError naming the key. Returns the seeds."""
     from .config import validate
@@ -457,8 +475,16 @@ def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> lis
     check_numba_cache()
     check, check_draws, design, batch_inputs = _import_engine()  # (check_size's describe imports it too)
     check_size(cfg, seed_count(seeds), out_dir, key)  # before any array (or seed list) is allocated
-    check_tabulated(cfg, design, batch_inputs)  # before the engine's build overflows (a traceback's key: config)
-    check(cfg)
+    def checks(c):  # the tables before the engine's build overflows in them
+        check_tabulated(c, design, batch_inputs)
+        check(c)
+
+    try:
+        checks(cfg)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a value each check accepts, failing in the design
+        raise as_config_error(exc, _failing_key(cfg, checks) or "config") from None
     seeds = seed_list(seeds)
     check_draws(cfg, seeds)
     probe_lock(out_dir, key)

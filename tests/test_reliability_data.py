@@ -160,14 +160,14 @@ def test_a_reproduce_rerun_with_other_args_rewrites_nothing(tmp_path):
 
 
 def test_a_non_config_error_in_a_finished_directory_rewrites_nothing(small_run, tmp_path):
-    """`it2exp-run ... 'reference.omega=[1e308,1]'` into a finished run directory: the check
+    """`it2exp-run ... controller.rho=1e308` into a finished run directory: the design
     overflows (an OverflowError, which Hydra used to turn into a callback warning before
-    writing .hydra/ and failing): exit 2, one line, every file unchanged."""
+    writing .hydra/ and failing): exit 2, one line naming the key, every file unchanged."""
     out = tmp_path / "run"
     shutil.copytree(small_run, out)
     before = _tree(out)
-    line = _one_line(run_cli(*CASE3, "seeds=2", "reference.omega=[1e308,1]", f"hydra.run.dir={out}"))
-    assert line.startswith("error: config: checking the config failed (OverflowError: "), line
+    line = _one_line(run_cli(*CASE3, "seeds=2", "controller.rho=1e308", f"hydra.run.dir={out}"))
+    assert line.startswith("error: controller.rho: checking the config failed (OverflowError: "), line
     assert _tree(out) == before
 
 

@@ -32,7 +32,7 @@ REFUSED = [
     ("delay.amplitude", ["delay=paper", "delay.amplitude=1e9"], {}, "delay.amplitude"),
     ("n_components", ["disturbance=sinusoids", "disturbance.n_components=10000000000"], {},
      "disturbance.n_components"),
-    ("omega", ["reference.omega=[1e308,1]"], {}, "config"),
+    ("omega", ["reference.omega=[1e308,1]"], {}, "reference.omega"),
     # not in the issue
     ("run-dir-oc.env", ["hydra.run.dir=${oc.env:IT2EXP_UNSET}"], {}, "hydra.run.dir"),
     ("controller=null", ["controller=null"], {}, "controller"),

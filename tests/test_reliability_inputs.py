@@ -63,6 +63,8 @@ CASES = [
     (["reference.amplitude=[1e300,1]", "reference.omega=[1e5,1]"], "reference.amplitude",  # (not in the issue)
      "1e+300 (output 1) overflows float64 in the reference's a ω^2"),
     (["disturbance.noise_std=1e308"], "disturbance.noise_std", "overflows float64 in the measurement noise"),
+    # (not in the issue) a value that overflows in the design: the key found by restoring each
+    (["controller.rho=1e308"], "controller.rho", "checking the config failed (OverflowError: "),
 ]
 
 
