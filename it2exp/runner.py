@@ -417,11 +417,10 @@ def _import_engine():
 def check_tabulated(cfg, design, batch_inputs) -> None:
     """ConfigError naming the key whose value, accepted on its own, overflows float64 once
     the engine tabulates it (a NaN or inf table would run on: an 'ok' run of NaN metrics):
-    the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t) at
-    the stage times, the measurement noise."""
+    the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t)'s
+    phases ω t and its bound Σ |weight| (not d(t) at each of the 3 n_steps + 1 stage times: a
+    Python call each), the measurement noise."""
     import numpy as np
-
-    from .compiled.engine import stage_times
 
     finite = lambda value: bool(np.all(np.isfinite(value)))  # noqa: E731
     d = design(cfg)
@@ -436,12 +435,17 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
                 raise ConfigError("reference.amplitude", f"{a:g} (output {i + 1}) overflows float64 in the "
                                                          f"reference's a ω^{r} (omega {w:g})")
         _, _, scenario, settings, _, _, _ = batch_inputs(cfg, d, [0])
-        if scenario.disturbance is not None and not finite(
-                [scenario.disturbance(t) for t in stage_times(float(settings.dt), int(settings.n_steps))]):
-            key, value = (("disturbance.bandwidth", dist.bandwidth) if not finite(dist.bandwidth * horizon)
-                          else ("disturbance.amplitude", dist.amplitude))
-            raise ConfigError(key, f"{value:g} overflows float64 in d(t) (kind {dist.kind.name}) over "
-                                   f"sim.horizon={horizon:g}")
+        # d_i(t) = Σ_k weight sin(ω t + φ) (experiment.SinusoidSum) is finite at every stage time
+        # when ω t is (every seed draws ω < bandwidth, φ < 2π) and Σ_k |weight| is (its bound: seed 0's
+        # weights, every seed's for kind sinusoids; a bandlimited seed beyond it diverges in the loop)
+        if scenario.disturbance is not None:
+            t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
+            for key, value, ok in (("disturbance.bandwidth", dist.bandwidth, finite(dist.bandwidth * t_end)),
+                                   ("disturbance.amplitude", dist.amplitude,
+                                    finite(np.abs(scenario.disturbance.weight).sum(-1)))):
+                if not ok:
+                    raise ConfigError(key, f"{value:g} overflows float64 in d(t) (kind {dist.kind.name}) over "
+                                           f"sim.horizon={horizon:g}")
         if scenario.noise is not None and not finite(scenario.noise):
             raise ConfigError("disturbance.noise_std", f"{dist.noise_std:g} overflows float64 in the measurement noise")
 

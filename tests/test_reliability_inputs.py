@@ -131,20 +131,37 @@ def test_distinct_sweep_directories_still_run(tmp_path):
     assert (tmp_path / "sw" / "km" / "traces.h5").is_file() and (tmp_path / "sw" / "eiasc" / "traces.h5").is_file()
 
 
-@pytest.mark.parametrize("overrides,key", [
-    (["disturbance.bandwidth=1e308"], "disturbance.bandwidth"),  # ω t beyond float64 within 20 s
-    (["disturbance.amplitude=1e308", "disturbance.n_components=4"], "disturbance.amplitude"),  # (not in the issue)
-], ids=["bandwidth", "amplitude"])
-def test_a_disturbance_that_overflows_once_tabulated_is_named(tmp_path, overrides, key):
+@pytest.mark.parametrize("overrides,key,value,kind,horizon", [
+    (["disturbance.bandwidth=1e308"], "disturbance.bandwidth", "1e+308", "sinusoids", "20"),  # ω t beyond float64 within 20 s
+    # (not in the issue) the amplitude: equal weights sqrt(2/4) 1e308, their sum 2.8e308
+    (["disturbance.amplitude=1e308", "disturbance.n_components=4"], "disturbance.amplitude", "1e+308", "sinusoids", "20"),
+    # (not in the issue) the band-limited kind: 64 Gaussian weights sqrt(2/64) 1e308 z_k, Σ |z_k| ~ 51
+    (["disturbance=bandlimited", "disturbance.amplitude=1e308"], "disturbance.amplitude", "1e+308", "bandlimited", "20"),
+    # (not in the issue) ω t finite at t = 1 s (ω < 1.7e308) but not at the last stage time
+    # t = sim.horizon = 1.1 s (1.7e308 1.1 = 1.87e308 > 1.7977e308, float64's largest)
+    (["disturbance=bandlimited", "disturbance.bandwidth=1.7e308", "sim.horizon=1.1"], "disturbance.bandwidth",
+     "1.7e+308", "bandlimited", "1.1"),
+], ids=["bandwidth", "amplitude", "bandlimited-amplitude", "bandlimited-bandwidth-last-stage"])
+def test_a_disturbance_that_overflows_once_tabulated_is_named(tmp_path, overrides, key, value, kind, horizon):
     """`it2exp-run disturbance=sinusoids <value> sim.horizon=20`: each value passes its own
-    check; d(t) at the stage times is not finite (a NaN d used to run to the end as an 'ok'
-    run of NaN metrics). Exit 2, one line naming the key, no directory."""
+    check; d(t) is not finite at some stage time (a NaN d used to run on). Exit 2, one line
+    naming the key, no directory."""
     out = tmp_path / "run"
     proc = run_cli("seeds=1", "n_jobs=1", "sim.horizon=20", "disturbance=sinusoids", *overrides, f"hydra.run.dir={out}")
     assert proc.returncode == 2, proc.stderr
     line, = proc.stderr.strip().splitlines()
-    assert line.startswith(f"error: {key}: 1e+308 overflows float64 in d(t) (kind sinusoids) over sim.horizon=20"), line
+    assert line.startswith(f"error: {key}: {value} overflows float64 in d(t) (kind {kind}) over sim.horizon={horizon}"), line
     assert not out.exists()
+
+
+def test_a_disturbance_far_from_overflow_still_runs(tmp_path):
+    """(not in the issue) `disturbance.bandwidth=1e306 sim.horizon=1`: ω t <= 1e306 and
+    |d| <= 0.1 sqrt(2 3): finite, so not refused (the bound is not a blanket limit). Exit 0."""
+    out = tmp_path / "run"
+    proc = run_cli("seeds=1", "n_jobs=1", "sim.horizon=1", "disturbance=sinusoids", "disturbance.bandwidth=1e306",
+                   f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "traces.h5").is_file()
 
 
 def test_an_unwritable_numba_cache_dir_is_one_line(tmp_path, cli_env):
