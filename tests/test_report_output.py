@@ -277,3 +277,23 @@ def test_kill_9_after_the_commit_point_then_a_rerun_gives_the_whole_new_page(swe
     assert _report(tmp_path / "other", fresh) == 0
     assert {k: v for k, v in _snapshot(out).items() if k != MANIFEST} == \
         {k: v for k, v in _snapshot(fresh).items() if k != MANIFEST}
+
+
+# --------------------------------------------------------------------------- 27.13: a malformed config attribute
+@pytest.mark.parametrize("config", ["{a: [", "\ttab: 1", "a: b: c"], ids=["unclosed", "tab", "mapping"])
+@pytest.mark.parametrize("command", [["reproduce"], ["montecarlo"], ["comparators"], ["plot"]], ids=lambda c: c[0])
+def test_a_malformed_config_attribute_is_one_line(tmp_path, capsys, command, config):
+    """`it2exp-report <page> RUNS --out OUT` where one traces.h5's root `config` attribute was
+    overwritten with text that is not YAML (it used to be a 30-line yaml.ParserError
+    traceback): exit 2, one line naming the file and the attribute, no OUT made."""
+    path = write_traces(tmp_path / "runs/c1/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.1], u=[1.0, 1.0])
+    with h5py.File(path, "a") as f:
+        f.attrs["config"] = config
+    source = path.parent if command == ["plot"] else tmp_path / "runs"
+    out = tmp_path / "out"
+    assert cli.main([*command, str(source), "--out", str(out)] + ([] if command == ["plot"] else ["--no-figures"])) == 2
+    line = _one_error(capsys)
+    assert f"error: {path}: the config attribute is not a readable config (" in line, line
+    assert "the file is damaged or was edited" in line, line
+    assert not out.exists()

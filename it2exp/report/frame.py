@@ -108,15 +108,17 @@ def _read_file(path: Path) -> tuple[dict, pd.DataFrame]:
             meta = traces.read_meta(h5)
         if "config" not in meta:
             raise ReportError(f"{path}: no root attribute 'config'")
+        # verified before the config is parsed: an edited config (YAML that does not parse
+        # too) is named as an edit; the metrics, statuses and seeds are a cache of the data
+        traces.verify(path)
         meta["config"] = yaml.safe_load(str(meta["config"])) or {}
-        traces.verify(path)  # the metrics, statuses and seeds are a cache of the data: believed once checked
         return meta, traces.metrics_frame(path)
     except traces.TracesInvalid as exc:
         first = exc.problems[0] if exc.problems[0].startswith(str(path)) else f"{path}: {exc.problems[0]}"
         more = f" (and {len(exc.problems) - 1} more)" if len(exc.problems) > 1 else ""
         raise ReportError(f"{first}{more}; the file is damaged or was edited: rerun it2exp-run into "
                           f"{path.parent} to redo the runs") from None
-    except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
+    except (OSError, KeyError, ValueError, yaml.YAMLError) as exc:  # unreadable / truncated / not HDF5
         raise ReportError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
 
 
