@@ -91,3 +91,23 @@ def test_a_sweep_without_a_random_source_says_so(tmp_path):
     text = (tmp_path / "p" / "README.md").read_text()
     assert "Random sources: none: the seeds of a setting repeat one computation" in text
     assert sorted(p.name for p in (tmp_path / "p").iterdir()) == [".it2exp-report", "README.md", "points.csv"]
+
+
+@pytest.mark.parametrize("name,text,fragment", [
+    ("overrides.yaml", "[controller.rho=0.02, ", "overrides.yaml: not readable YAML (ParserError)"),
+    ("overrides.yaml", "controller.rho: 0.02\n", "overrides.yaml: not a list of overrides"),
+    ("hydra.yaml", "hydra: {job: {num: first}}\n", "hydra.yaml: hydra.job.num is 'first', not a number"),
+], ids=["overrides-not-yaml", "overrides-not-a-list", "job-num-not-a-number"])
+def test_an_edited_job_provenance_is_one_line(tmp_path, capsys, name, text, fragment):
+    """(27.13, not in the issue) `it2exp-report sweep S --out P` where job 1's .hydra/<name> was
+    overwritten (it used to be a yaml traceback, or a TypeError): exit 2, one line naming the
+    file, no P made."""
+    _multirun(["experiment=case1", "controller.rho=0.02,0.04", "seeds=1", "sim.horizon=0.5", "hydra.sweep.dir=s"],
+              tmp_path)
+    edited = tmp_path / "s" / "1" / ".hydra" / name
+    edited.write_text(text)
+    capsys.readouterr()
+    assert cli.main(["sweep", str(tmp_path / "s"), "--out", str(tmp_path / "p"), "--no-figures"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"it2exp-report sweep: error: {edited.parent}/") and fragment in line, line
+    assert not (tmp_path / "p").exists()

@@ -42,10 +42,23 @@ def arguments(p) -> None:
 
 
 # --------------------------------------------------------------------------- what the jobs say
+def _yaml(path: Path):
+    """A job's .hydra/ file parsed; ReportError naming it when it is not YAML (edited)."""
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: not readable YAML ({type(exc).__name__}); the job's provenance was "
+                          "edited or damaged: rerun it2exp-run into its directory") from None
+
+
 def overrides_of(traces_path) -> List[str]:
     """The job's task overrides (`.hydra/overrides.yaml` beside its traces.h5), [] if none."""
     path = Path(traces_path).parent / ".hydra" / "overrides.yaml"
-    return [str(o) for o in (yaml.safe_load(path.read_text(encoding="utf-8")) or [])] if path.is_file() else []
+    found = _yaml(path) if path.is_file() else None
+    if found is not None and not isinstance(found, list):
+        raise ReportError(f"{path}: not a list of overrides; the job's provenance was edited or damaged: "
+                          "rerun it2exp-run into its directory")
+    return [str(o) for o in (found or [])]
 
 
 def _split(override: str):
@@ -55,8 +68,13 @@ def _split(override: str):
 
 def _job_number(traces_path) -> int:
     path = Path(traces_path).parent / ".hydra" / "hydra.yaml"
-    job = cfg_get(yaml.safe_load(path.read_text(encoding="utf-8")) or {}, "hydra.job.num") if path.is_file() else None
-    return int(job) if job is not None else 0
+    found = _yaml(path) if path.is_file() else None
+    job = cfg_get(found, "hydra.job.num") if isinstance(found, dict) else None
+    try:
+        return int(job) if job is not None else 0
+    except (TypeError, ValueError):
+        raise ReportError(f"{path}: hydra.job.num is {job!r}, not a number; the job's provenance was edited "
+                          "or damaged: rerun it2exp-run into its directory") from None
 
 
 def command(files: List[str], sweep_dir) -> Dict[str, object]:
