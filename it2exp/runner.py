@@ -50,6 +50,7 @@ import functools
 import hashlib
 import logging
 import os
+import re
 import shutil
 import signal
 import sys
@@ -1296,7 +1297,13 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         options = f"; the options are {', '.join(exc.options)}" if exc.options else ""
         return ConfigError(group, f"no option {name!r} in conf/{group}/{options}")
     if isinstance(cause, OmegaConfBaseException):
-        return as_config_error(cause)
+        found = as_config_error(cause)
+        # OmegaConf names an element of a nested list by its index alone (full_key 0 for
+        # plant.theta0.f=[1,2]): the override Hydra was merging names the key then
+        merging = re.match(r"Error merging override ([+~]*)([^=\s]+)=", str(exc))
+        if merging and not found.key.startswith(merging.group(2)):
+            found = ConfigError(merging.group(2), found.constraint)
+        return found
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     if mark is not None:  # a YAML syntax error (a tab, an unclosed bracket)
         return ConfigError(str(mark.name), f"is not valid YAML: {_first_line(exc)} (line {mark.line + 1}, "

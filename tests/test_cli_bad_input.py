@@ -39,6 +39,10 @@ HYDRAS = [
     (["approximator.kind=foo"], "approximator.kind", "Invalid value 'foo', expected one of [it2, type1, none]"),
     (["controller=baseline", "controller.regularization=ridge"], "controller.regularization",
      "Invalid value 'ridge', expected one of [tikhonov, none]"),
+    # (27.15, not in the issue) a flat list for a nested one: OmegaConf names the element by its
+    # index alone (full_key 0), which used to print `error: config: ...`
+    (["plant.theta0.f=[1,2]"], "plant.theta0.f", "int is not a ListConfig"),
+    (["plant.theta0.g=[1,2]"], "plant.theta0.g", "int is not a ListConfig"),
 ]
 
 
@@ -109,9 +113,11 @@ def test_config_error_is_one_line_naming_the_key(outcomes, overrides, key, fragm
 
 @pytest.mark.parametrize("overrides,key,fragment", HYDRAS, ids=[_id(o) for o, _, _ in HYDRAS])
 def test_hydra_composition_error_names_the_key(outcomes, overrides, key, fragment):
+    """One line `error: <key>: ...` and exit 2, as our own checks (27.14), no directory."""
     case, proc = outcomes[0][_id(overrides)]
-    assert proc.returncode != 0
-    assert key in proc.stderr and fragment in proc.stderr, proc.stderr
+    assert proc.returncode == 2, proc.stderr
+    assert fragment in _one_error_line(proc, key)
+    assert not (case / "out").exists()
     assert "Traceback" not in proc.stderr
     _no_traces(case)
 
