@@ -46,6 +46,8 @@ FOREIGN_DIR = [  # every subcommand that fills an --out directory
     ["comparators", "{runs}", "--no-figures"],
     ["ablation", "delta", "--dir", "{runs}", "--no-figures"],
     ["ablation", "--all", "--root", "{runs}", "--no-figures"],
+    ["sweep", "{runs}", "--no-figures"],  # (not in the issue)
+    ["plot", "{runs}/dir01"],  # (not in the issue)
 ]
 
 
@@ -62,6 +64,31 @@ def test_every_directory_page_refuses_a_directory_of_files_it_did_not_write(swee
     assert cli.main(args) == 2
     assert "holds files the report did not write (notes.md, summary.csv)" in _one_error(capsys)
     assert _snapshot(out) == before and sorted(p.name for p in out.iterdir()) == ["notes.md", "summary.csv"]
+
+
+@pytest.mark.parametrize("command", FOREIGN_DIR, ids=lambda c: " ".join(c[:2]))
+def test_every_directory_page_refuses_an_out_that_is_the_users_file(sweep, tmp_path, capsys, command):
+    """(not in the issue) `it2exp-report <cmd> ... --out FILE`, FILE the user's own file (a
+    page that writes a directory): exit 2, one line, FILE unchanged, nothing else made."""
+    target = tmp_path / "notes.md"
+    target.write_text("my notes\n")
+    args = [a.format(runs=sweep) for a in command] + ["--out", str(target)]
+    assert cli.main(args) == 2
+    assert f"--out {target}: exists and is not a directory" in _one_error(capsys)
+    assert target.read_text() == "my notes\n" and sorted(p.name for p in tmp_path.iterdir()) == ["notes.md", "runs"]
+
+
+@pytest.mark.parametrize("command", [["theory", "--paper-cases"], ["calibration", "{runs}"]], ids=lambda c: c[0])
+def test_a_file_page_refuses_a_symlink_to_the_users_file(sweep, tmp_path, capsys, command):
+    """(not in the issue) `--out PAGE.md` where PAGE.md is a symlink to the user's file: exit
+    2, the user's file and the link unchanged."""
+    mine = tmp_path / "mine.md"
+    mine.write_text("the user's own page\n")
+    link = tmp_path / "PAGE.md"
+    link.symlink_to(mine)
+    assert cli.main([a.format(runs=sweep) for a in command] + ["--out", str(link)]) == 2
+    assert f"--out {link}: a file the report did not write" in _one_error(capsys)
+    assert mine.read_text() == "the user's own page\n" and link.is_symlink()
 
 
 @pytest.mark.parametrize("command", [["theory", "--paper-cases"], ["calibration", "{runs}"]], ids=lambda c: c[0])
