@@ -31,6 +31,13 @@ OURS = [
     (["controller=slotine_li", "controller.slotine_li.Lambda=[0,2]"], "controller.slotine_li.Lambda", "> 0"),
     (["controller=baseline", "controller.g_min=0"], "controller.g_min", "> 0"),
     (["controller=pd", "errata.kc=printed"], "plant.gains", "not Hurwitz"),
+    # 27.15: the value and the shape named as they are
+    (["seeds={a:1}"], "seeds", "a list of integers, got {'a': 1}"),
+    (["seeds=[[1]]"], "seeds", "got [[1]]"),  # (not in the issue)
+    (["plant.theta0.f=[[1,2]]"], "plant.theta0.f", "must have shape (2, 7) (m outputs x M rules), got (1, 2)"),
+    (["controller=slotine_li", "controller.slotine_li.a_hat0=[1,2]"], "controller.slotine_li.a_hat0",
+     "must have shape (1, 4) (one list of the 4 regressor parameters), got (1, 2)"),
+    (["plant.gains.K_O=[[1,2]]"], "plant.gains.K_O", "must have shape (4, 2) (n states x m outputs)"),  # (not in the issue)
 ]
 HYDRAS = [
     (["plant=nope"], "plant", "nope"),
