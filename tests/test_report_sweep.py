@@ -111,3 +111,30 @@ def test_an_edited_job_provenance_is_one_line(tmp_path, capsys, name, text, frag
     line, = capsys.readouterr().err.strip().splitlines()
     assert line.startswith(f"it2exp-report sweep: error: {edited.parent}/") and fragment in line, line
     assert not (tmp_path / "p").exists()
+
+
+AS_OTHER_CODE = """
+import sys
+import it2exp.runner as runner
+runner.code_fingerprint = lambda cfg=None: "0ther0c0de000000"
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+def test_a_point_of_two_code_versions_is_refused(tmp_path, capsys):
+    """(27.8, not in the issue) A sweep in two seed batches, `-m controller.rho=0.02,0.04
+    seeds=[0]` into s/a and the same with `seeds=[1]` into s/b by other code: each point
+    (rho, cell) holds a run of each version. `it2exp-report sweep s --out p`: exit 2, one line
+    naming a file of each version and the point, no p (the point's median used to mix them)."""
+    base = ["-m", "experiment=case1", "controller.rho=0.02,0.04", "sim.horizon=0.5", "n_jobs=1"]
+    subprocess.run([sys.executable, "-m", "it2exp.runner", *base, "seeds=[0]", "hydra.sweep.dir=s/a"], check=True,
+                   capture_output=True, cwd=tmp_path)
+    subprocess.run([sys.executable, "-c", AS_OTHER_CODE, *base, "seeds=[1]", "hydra.sweep.dir=s/b"], check=True,
+                   capture_output=True, cwd=tmp_path)
+    capsys.readouterr()
+    assert cli.main(["sweep", str(tmp_path / "s"), "--out", str(tmp_path / "p"), "--no-figures"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert "are both point 0.02/case1/it2/iait2f but were computed by 2 code versions (code_fingerprint)" in line, line
+    assert str(tmp_path / "s" / "a" / "0" / "traces.h5") in line and str(tmp_path / "s" / "b" / "0" / "traces.h5") in line
+    assert not (tmp_path / "p").exists()

@@ -215,18 +215,25 @@ def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u"
     return [_datasets(path, stamp(path), tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
 
 
+def one_code_per_group(frame: pd.DataFrame, by: List[str], what: str = "cell") -> None:
+    """ReportError when the runs of one group of `by` (a cell, a sweep's point) were computed
+    by different code (`code_fingerprint`): one number of the page would mix code versions."""
+    versions = frame.groupby(by, dropna=False)["code_fingerprint"].nunique(dropna=False)
+    if (versions > 1).any():
+        key, count = versions[versions > 1].index[0], int(versions[versions > 1].iloc[0])
+        key = key if isinstance(key, tuple) else (key,)
+        rows = frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
+        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
+        raise ReportError(f"{' and '.join(files.iloc[:2])} are both {what} {'/'.join(map(str, key))} but were "
+                          f"computed by {count} code versions (code_fingerprint); rerun the "
+                          "older batches with it2exp-run, which recomputes them")
+
+
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
     """`frame`, refused (ReportError) when the files of one cell hold different configs or
     were computed by different code (`code_fingerprint`): a page of one study over several
     files (seed batches) needs them to be one cell."""
-    versions = frame.groupby(CELL)["code_fingerprint"].nunique(dropna=False)
-    if (versions > 1).any():
-        key = versions[versions > 1].index[0]
-        rows = frame[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1)]
-        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
-        raise ReportError(f"{' and '.join(files.iloc[:2])} are both cell {'/'.join(key)} but were computed by "
-                          f"{versions[key]} code versions (code_fingerprint); rerun the older batches "
-                          "with it2exp-run, which recomputes them")
+    one_code_per_group(frame, CELL)
     settings = frame.attrs["settings"]
     if settings:
         mixed = frame.groupby(CELL)[settings].nunique(dropna=False).max(axis=1) > 1

@@ -23,7 +23,7 @@ import yaml
 
 from .. import stats
 from . import ReportError, cfg_get
-from .frame import CELL, config_of, runs
+from .frame import CELL, config_of, one_code_per_group, runs
 from .output import Output
 from .render import png, render, shown
 
@@ -158,6 +158,7 @@ def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
     """One row per (setting, cell): runs, diverged, its share and Wilson interval, and per
     metric the median, p5, p95 over the finished runs and the mean with its bootstrap CI."""
     frame = frame.assign(**{k: _setting(frame, k) for k in keys})
+    one_code_per_group(frame, keys + CELL, "point")  # a point over seed batches of two code versions
     rows = []
     for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
         ok = g[g["status"] == "ok"]
