@@ -50,6 +50,7 @@ import functools
 import hashlib
 import logging
 import os
+import re
 import shutil
 import signal
 import sys
@@ -389,17 +390,106 @@ def probe_lock(out_dir: Path, key: str) -> None:
             pass
 
 
+NUMBA_CACHE_ENV = "NUMBA_CACHE_DIR"
+
+
+def check_numba_cache() -> None:
+    """NUMBA_CACHE_DIR, when set, takes files, checked before numba is imported: numba would
+    otherwise cache elsewhere without a word or, when nowhere is writable, fail as it
+    compiles the loop's functions (at import)."""
+    if os.environ.get(NUMBA_CACHE_ENV):
+        ensure_writable(Path(os.environ[NUMBA_CACHE_ENV]), NUMBA_CACHE_ENV)
+
+
+def _import_engine():
+    """it2exp.experiment's check, check_draws, design and batch_inputs; numba's failure to
+    find any writable cache directory for the loop (at import) is one ConfigError."""
+    try:
+        from .experiment import batch_inputs, check, check_draws, design
+    except RuntimeError as exc:
+        if "cannot cache function" not in str(exc):
+            raise
+        raise ConfigError(NUMBA_CACHE_ENV, f"numba finds no writable directory to cache the compiled loop in "
+                                           f"({_first_line(exc)}); set {NUMBA_CACHE_ENV} to a writable "
+                                           "directory") from None
+    return check, check_draws, design, batch_inputs
+
+
+def check_tabulated(cfg, design, batch_inputs) -> None:
+    """ConfigError naming the key whose value, accepted on its own, overflows float64 once
+    the engine tabulates it (a NaN or inf table would run on: an 'ok' run of NaN metrics):
+    the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t)'s
+    phases ω t and its bound Σ |weight| (not d(t) at each of the 3 n_steps + 1 stage times: a
+    Python call each), the measurement noise."""
+    import numpy as np
+
+    finite = lambda value: bool(np.all(np.isfinite(value)))  # noqa: E731
+    d = design(cfg)
+    horizon, dist = float(cfg.sim.horizon), cfg.disturbance
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i, r in enumerate(d.plant.relative_degrees):
+            a, w = np.float64(d.reference.amplitude[i]), np.float64(d.reference.omega[i])
+            if not (finite(w ** r) and finite(w * horizon)):
+                raise ConfigError("reference.omega", f"{w:g} (output {i + 1}) overflows float64 in the reference's "
+                                                     f"ω^{r} or ω t over sim.horizon={horizon:g}")
+            if not finite(a * w ** r):
+                raise ConfigError("reference.amplitude", f"{a:g} (output {i + 1}) overflows float64 in the "
+                                                         f"reference's a ω^{r} (omega {w:g})")
+        _, _, scenario, settings, _, _, _ = batch_inputs(cfg, d, [0])
+        # d_i(t) = Σ_k weight sin(ω t + φ) (experiment.SinusoidSum) is finite at every stage time
+        # when ω t is (every seed draws ω < bandwidth, φ < 2π) and Σ_k |weight| is (its bound: seed 0's
+        # weights, every seed's for kind sinusoids; a bandlimited seed beyond it diverges in the loop)
+        if scenario.disturbance is not None:
+            t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
+            for key, value, ok in (("disturbance.bandwidth", dist.bandwidth, finite(dist.bandwidth * t_end)),
+                                   ("disturbance.amplitude", dist.amplitude,
+                                    finite(np.abs(scenario.disturbance.weight).sum(-1)))):
+                if not ok:
+                    raise ConfigError(key, f"{value:g} overflows float64 in d(t) (kind {dist.kind.name}) over "
+                                           f"sim.horizon={horizon:g}")
+        if scenario.noise is not None and not finite(scenario.noise):
+            raise ConfigError("disturbance.noise_std", f"{dist.noise_std:g} overflows float64 in the measurement noise")
+
+
+def _failing_key(cfg: DictConfig, check) -> str | None:
+    """The key whose value alone makes `check` fail with an exception of no key (an
+    OverflowError in the design, controller.rho=1e308): the first, in sorted order, of the
+    keys set away from the schema's default whose default makes `check` pass; None if none
+    does. Run only once `check` failed, so a good config pays nothing."""
+    default = flatten(OmegaConf.to_container(OmegaConf.structured(AppConfig)))
+    ours = flatten(OmegaConf.to_container(cfg, resolve=True))
+    for key in sorted(k for k in ours if k in default and ours[k] != default[k]):
+        trial = cfg.copy()
+        OmegaConf.update(trial, key, default[key], merge=False)
+        try:
+            check(trial)
+        except Exception:  # noqa: BLE001 - not this key (or not this key alone)
+            continue
+        return key
+    return None
+
+
 def preflight(cfg: DictConfig, out_dir: Path, key: str = "hydra.run.dir") -> list[int]:
     """Every check before any work; raises ConfigError naming the key. Returns the seeds."""
     from .config import validate
-    from .experiment import check, check_draws
 
     validate(cfg)
     seeds = cfg.seeds
     seeds = OmegaConf.to_container(seeds) if isinstance(seeds, (ListConfig, DictConfig)) else seeds
     ensure_writable(out_dir, key)  # before the free space of a directory that cannot take a file is measured
+    check_numba_cache()
+    check, check_draws, design, batch_inputs = _import_engine()  # (check_size's describe imports it too)
     check_size(cfg, seed_count(seeds), out_dir, key)  # before any array (or seed list) is allocated
-    check(cfg)
+    def checks(c):  # the tables before the engine's build overflows in them
+        check_tabulated(c, design, batch_inputs)
+        check(c)
+
+    try:
+        checks(cfg)
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a value each check accepts, failing in the design
+        raise as_config_error(exc, _failing_key(cfg, checks) or "config") from None
     seeds = seed_list(seeds)
     check_draws(cfg, seeds)
     probe_lock(out_dir, key)
@@ -644,15 +734,18 @@ def _code_of(source: str) -> str:
 
 def plugin_sources(cfg) -> list[Path]:
     """The modules of the config's plug-ins from outside the package (the user's plant
-    class and its bases, the controller class and its law), sorted."""
+    class and its bases, the controller class and its law), sorted; "outside" as the
+    engine tells a plug-in of the user's from a built-in one (`engine._is_user`: a module
+    of another name than it2exp.*, so a user's `it2exp_study` module counts too)."""
     import inspect
 
+    from .compiled.engine import _is_user
     from .experiment import controller_plugin, plant_class
 
     plugin = controller_plugin(cfg)
     objects = [*plant_class(cfg).__mro__, *type(plugin).__mro__, plugin.law]
     return sorted({Path(inspect.getsourcefile(o)).resolve() for o in objects
-                   if o is not None and not o.__module__.startswith(("it2exp", "builtins", "abc"))})
+                   if o is not None and o.__module__ not in ("builtins", "abc") and _is_user(o)})
 
 
 def code_fingerprint(cfg=None) -> str:
@@ -1118,9 +1211,20 @@ def _tell_flushed(fifo: str, written: int, total: int) -> None:
         ack.read()
 
 
-def _fatal(line: str, code: int = EXIT_FAULT) -> None:
-    """Print `line` and end the process now, without unwinding (see the disk-full case)."""
-    print(line, file=sys.stderr, flush=True)
+def _tell(line: str, to_stderr: bool = True) -> None:
+    """Print `line`, else write it into the job's log file only."""
+    if to_stderr:
+        print(line, file=sys.stderr, flush=True)
+        return
+    record = log.makeRecord(log.name, logging.WARNING, __file__, 0, line, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
+def _fatal(line: str, code: int = EXIT_FAULT, to_stderr: bool = True) -> None:
+    """`_tell` `line` and end the process now, without unwinding (see the disk-full case)."""
+    _tell(line, to_stderr)
     logging.shutdown()
     os._exit(code)
 
@@ -1193,7 +1297,13 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         options = f"; the options are {', '.join(exc.options)}" if exc.options else ""
         return ConfigError(group, f"no option {name!r} in conf/{group}/{options}")
     if isinstance(cause, OmegaConfBaseException):
-        return as_config_error(cause)
+        found = as_config_error(cause)
+        # OmegaConf names an element of a nested list by its index alone (full_key 0 for
+        # plant.theta0.f=[1,2]): the override Hydra was merging names the key then
+        merging = re.match(r"Error merging override ([+~]*)([^=\s]+)=", str(exc))
+        if merging and not found.key.startswith(merging.group(2)):
+            found = ConfigError(merging.group(2), found.constraint)
+        return found
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     if mark is not None:  # a YAML syntax error (a tab, an unclosed bracket)
         return ConfigError(str(mark.name), f"is not valid YAML: {_first_line(exc)} (line {mark.line + 1}, "
@@ -1268,11 +1378,17 @@ def _task(cfg: DictConfig) -> None:
         where = f"the complete runs are kept in {kept}; rerun the same command to resume" if kept.exists() else \
             "no run was kept"
         line = f"interrupted ({signal.Signals(signum).name}): {where}"
+        # A launcher's worker (its sweep ended, kill -9 or TERM; Ctrl-C of the group) writes
+        # its line into the job's log only: the sweep's own line speaks for its jobs, or,
+        # killed, nothing can; a line from every worker would follow it.
+        import multiprocessing
+
+        said = multiprocessing.parent_process() is None
         if _orphaned() or any(t.is_alive() and t.name.startswith(SIM_THREADS) for t in threading.enumerate()):
             # the interpreter's exit would wait for the threads still simulating; an orphaned
             # worker would wait for its dead sweep to take the job's result
-            _fatal(line, 128 + signum)
-        print(line, file=sys.stderr, flush=True)
+            _fatal(line, 128 + signum, to_stderr=said)
+        _tell(line, to_stderr=said)
         sys.exit(128 + signum)
 
 

@@ -46,6 +46,8 @@ FOREIGN_DIR = [  # every subcommand that fills an --out directory
     ["comparators", "{runs}", "--no-figures"],
     ["ablation", "delta", "--dir", "{runs}", "--no-figures"],
     ["ablation", "--all", "--root", "{runs}", "--no-figures"],
+    ["sweep", "{runs}", "--no-figures"],  # (not in the issue)
+    ["plot", "{runs}/dir01"],  # (not in the issue)
 ]
 
 
@@ -62,6 +64,31 @@ def test_every_directory_page_refuses_a_directory_of_files_it_did_not_write(swee
     assert cli.main(args) == 2
     assert "holds files the report did not write (notes.md, summary.csv)" in _one_error(capsys)
     assert _snapshot(out) == before and sorted(p.name for p in out.iterdir()) == ["notes.md", "summary.csv"]
+
+
+@pytest.mark.parametrize("command", FOREIGN_DIR, ids=lambda c: " ".join(c[:2]))
+def test_every_directory_page_refuses_an_out_that_is_the_users_file(sweep, tmp_path, capsys, command):
+    """(not in the issue) `it2exp-report <cmd> ... --out FILE`, FILE the user's own file (a
+    page that writes a directory): exit 2, one line, FILE unchanged, nothing else made."""
+    target = tmp_path / "notes.md"
+    target.write_text("my notes\n")
+    args = [a.format(runs=sweep) for a in command] + ["--out", str(target)]
+    assert cli.main(args) == 2
+    assert f"--out {target}: exists and is not a directory" in _one_error(capsys)
+    assert target.read_text() == "my notes\n" and sorted(p.name for p in tmp_path.iterdir()) == ["notes.md", "runs"]
+
+
+@pytest.mark.parametrize("command", [["theory", "--paper-cases"], ["calibration", "{runs}"]], ids=lambda c: c[0])
+def test_a_file_page_refuses_a_symlink_to_the_users_file(sweep, tmp_path, capsys, command):
+    """(not in the issue) `--out PAGE.md` where PAGE.md is a symlink to the user's file: exit
+    2, the user's file and the link unchanged."""
+    mine = tmp_path / "mine.md"
+    mine.write_text("the user's own page\n")
+    link = tmp_path / "PAGE.md"
+    link.symlink_to(mine)
+    assert cli.main([a.format(runs=sweep) for a in command] + ["--out", str(link)]) == 2
+    assert f"--out {link}: a file the report did not write" in _one_error(capsys)
+    assert mine.read_text() == "the user's own page\n" and link.is_symlink()
 
 
 @pytest.mark.parametrize("command", [["theory", "--paper-cases"], ["calibration", "{runs}"]], ids=lambda c: c[0])
@@ -277,3 +304,23 @@ def test_kill_9_after_the_commit_point_then_a_rerun_gives_the_whole_new_page(swe
     assert _report(tmp_path / "other", fresh) == 0
     assert {k: v for k, v in _snapshot(out).items() if k != MANIFEST} == \
         {k: v for k, v in _snapshot(fresh).items() if k != MANIFEST}
+
+
+# --------------------------------------------------------------------------- 27.13: a malformed config attribute
+@pytest.mark.parametrize("config", ["{a: [", "\ttab: 1", "a: b: c"], ids=["unclosed", "tab", "mapping"])
+@pytest.mark.parametrize("command", [["reproduce"], ["montecarlo"], ["comparators"], ["plot"]], ids=lambda c: c[0])
+def test_a_malformed_config_attribute_is_one_line(tmp_path, capsys, command, config):
+    """`it2exp-report <page> RUNS --out OUT` where one traces.h5's root `config` attribute was
+    overwritten with text that is not YAML (it used to be a 30-line yaml.ParserError
+    traceback): exit 2, one line naming the file and the attribute, no OUT made."""
+    path = write_traces(tmp_path / "runs/c1/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.1], u=[1.0, 1.0])
+    with h5py.File(path, "a") as f:
+        f.attrs["config"] = config
+    source = path.parent if command == ["plot"] else tmp_path / "runs"
+    out = tmp_path / "out"
+    assert cli.main([*command, str(source), "--out", str(out)] + ([] if command == ["plot"] else ["--no-figures"])) == 2
+    line = _one_error(capsys)
+    assert f"error: {path}: the config attribute is not a readable config (" in line, line
+    assert "the file is damaged or was edited" in line, line
+    assert not out.exists()

@@ -8,6 +8,9 @@ docs/design.md), not the traces themselves, and returns one row per complete run
   <dotted config keys>                           those that differ between the loaded files
   IAE_1, ..., IAU_1, ..., RMSE_1, ...            every stored metric (`metrics_frame`'s columns)
 
+Every file is verified first (`traces.verify`: its datasets' checksums, each run's digest,
+its metrics against its traces, the root seeds against its runs): the stored metrics,
+statuses and seeds are a cache of the data, believed by no page before they are checked.
 Each file's config and root attributes are in `frame.attrs["files"][path]`. The traces are
 read only by the pages that draw or recompute from them, with `traces_of`.
 """
@@ -97,37 +100,35 @@ def _hashable(value):
     return tuple(_hashable(v) for v in value) if isinstance(value, list) else value
 
 
-def _read_file(path: Path, check_datasets: bool) -> tuple[dict, pd.DataFrame]:
-    """(root attributes with `config` parsed, metrics frame) of one file; ReportError if unreadable."""
+def _read_file(path: Path) -> tuple[dict, pd.DataFrame]:
+    """(root attributes with `config` parsed, metrics frame) of one verified file; ReportError
+    if it is unreadable, or damaged or edited (`traces.verify`)."""
     try:
         with h5py.File(path, "r") as h5:
             meta = traces.read_meta(h5)
         if "config" not in meta:
             raise ReportError(f"{path}: no root attribute 'config'")
+        # verified before the config is parsed: an edited config (YAML that does not parse
+        # too) is named as an edit; the metrics, statuses and seeds are a cache of the data
+        traces.verify(path)
         meta["config"] = yaml.safe_load(str(meta["config"])) or {}
-        if check_datasets:  # the metrics, statuses and seeds are a cache of the data: believed once checked
-            traces.verify(path)
         return meta, traces.metrics_frame(path)
     except traces.TracesInvalid as exc:
         first = exc.problems[0] if exc.problems[0].startswith(str(path)) else f"{path}: {exc.problems[0]}"
         more = f" (and {len(exc.problems) - 1} more)" if len(exc.problems) > 1 else ""
         raise ReportError(f"{first}{more}; the file is damaged or was edited: rerun it2exp-run into "
                           f"{path.parent} to redo the runs") from None
-    except (OSError, KeyError, ValueError) as exc:  # unreadable / truncated / not HDF5
+    except (OSError, KeyError, ValueError, yaml.YAMLError) as exc:  # unreadable / truncated / not HDF5
         raise ReportError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
 
 
-def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
-    """One row per complete run below `paths` (see the module docstring).
+def runs(paths: Sequence) -> pd.DataFrame:
+    """One row per complete run below `paths`, every file verified (see the module docstring).
 
     Parameters
     ----------
     paths : sequence of path-like
         Run or sweep directories, or `traces.h5` files.
-    check_datasets : bool
-        Also verify each file (`traces.verify`: every dataset's checksum, each run's digest,
-        its metrics against its traces, the root seeds against the runs), what a page of
-        the paper's numbers wants to refuse up front, naming the run.
 
     Returns
     -------
@@ -154,7 +155,7 @@ def runs(paths: Sequence, check_datasets: bool = False) -> pd.DataFrame:
         raise ReportError(f"no {TRACES_NAME} found under {shown}{why}")
     metas, frames, flat, raw = {}, [], {}, {}
     for f in files:
-        meta, frame = _read_file(f, check_datasets)
+        meta, frame = _read_file(f)
         cfg = meta["config"]
         metas[str(f)] = meta
         raw[str(f)] = flatten(cfg)
@@ -214,18 +215,25 @@ def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u"
     return [_datasets(path, stamp(path), tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
 
 
+def one_code_per_group(frame: pd.DataFrame, by: List[str], what: str = "cell") -> None:
+    """ReportError when the runs of one group of `by` (a cell, a sweep's point) were computed
+    by different code (`code_fingerprint`): one number of the page would mix code versions."""
+    versions = frame.groupby(by, dropna=False)["code_fingerprint"].nunique(dropna=False)
+    if (versions > 1).any():
+        key, count = versions[versions > 1].index[0], int(versions[versions > 1].iloc[0])
+        key = key if isinstance(key, tuple) else (key,)
+        rows = frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
+        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
+        raise ReportError(f"{' and '.join(files.iloc[:2])} are both {what} {'/'.join(map(str, key))} but were "
+                          f"computed by {count} code versions (code_fingerprint); rerun the "
+                          "older batches with it2exp-run, which recomputes them")
+
+
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
     """`frame`, refused (ReportError) when the files of one cell hold different configs or
     were computed by different code (`code_fingerprint`): a page of one study over several
     files (seed batches) needs them to be one cell."""
-    versions = frame.groupby(CELL)["code_fingerprint"].nunique(dropna=False)
-    if (versions > 1).any():
-        key = versions[versions > 1].index[0]
-        rows = frame[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1)]
-        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
-        raise ReportError(f"{' and '.join(files.iloc[:2])} are both cell {'/'.join(key)} but were computed by "
-                          f"{versions[key]} code versions (code_fingerprint); rerun the older batches "
-                          "with it2exp-run, which recomputes them")
+    one_code_per_group(frame, CELL)
     settings = frame.attrs["settings"]
     if settings:
         mixed = frame.groupby(CELL)[settings].nunique(dropna=False).max(axis=1) > 1
@@ -310,7 +318,6 @@ def representative(rows: pd.DataFrame) -> pd.DataFrame:
     return (ok if len(ok) else rows).sort_values(["seed", "run_id"]).iloc[:1]
 
 
-def load(paths, check_datasets: bool = True) -> pd.DataFrame:
-    """The runs below `paths` as the pages of one study read them: every dataset verified
-    (`check_datasets`), one config per cell."""
-    return one_config_per_cell(runs(paths, check_datasets=check_datasets))
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` as the pages of one study read them: one config per cell."""
+    return one_config_per_cell(runs(paths))
