@@ -141,25 +141,34 @@ $(addprefix ablation-,$(ABLATIONS)): ablation-%: $(STAMP)
 	$(RUN) --multirun hydra/launcher=$(ABL_LAUNCHER) experiment=ablation_$* hydra.sweep.dir=$(ABL_ROOT)/$* $(ABL_ARGS)
 	$(REPORT) ablation $* --dir $(ABL_ROOT)/$* --out $(ABL_OUT)
 
-# `make calibration`: the grid of the paper's unstated settings (centre spread x sigma
-# convention, and delta on the IT2 side) for the paper's pair on cases 1-3, each run once
-# to CAL_HORIZON (shorter horizons and the mean reading are recomputed from the traces, no
-# extra simulation), then reports/calibration.md and conf/experiment/calibrated_case{1,2,3}.yaml.
+# `make calibration`: the forensic grid of the paper's unstated settings and discrete readings
+# for the paper's pair on cases 1-3, each run once to CAL_HORIZON: centre spread x sigma
+# convention (x delta on the IT2 side), crossed with the drift sign (errata 3), the
+# adaptation sign (2), x_hat(0) (printed, or = x(0)) and, on the type-1 side, the baseline
+# reading (9 / 9b); K_C as printed (1) once at the defaults. The metric readings, the window
+# (start, end) and shorter horizons come from the traces (record_every=1), no extra run.
+# benchmarks/calibration_sweep.py runs the jobs as it2exp-run -m would, composing each
+# choice of groups once (Hydra's two compositions per job would cost 5x the simulations);
+# it is timed into CAL_DIR/resources.json (the page shows it); a rerun resumes.
 CAL_DIR ?= experiments/calibration
 CAL_OUT ?= reports/calibration.md
 CAL_EXPERIMENTS ?= conf/experiment
 CAL_HORIZON ?= 30
-CAL_LAUNCHER ?= basic
 CAL_ARGS ?=
 CAL_CENTRES := '[-0.3,-0.2,-0.1,0,0.1,0.2,0.3]','[-0.75,-0.5,-0.25,0,0.25,0.5,0.75]','[-1.5,-1,-0.5,0,0.5,1,1.5]','[-2.25,-1.5,-0.75,0,0.75,1.5,2.25]','[-3,-2,-1,0,1,2,3]','[-4.5,-3,-1.5,0,1.5,3,4.5]','[-6,-4,-2,0,2,4,6]','[-9,-6,-3,0,3,6,9]'
 CAL_DELTAS ?= 0.25,0.5,1.0
-CAL_SWEEP = $(RUN) --multirun hydra/launcher=$(CAL_LAUNCHER) experiment=case1,case2,case3 \
-	    approximator.centres=$(CAL_CENTRES) approximator.sigma_is=std,variance sim.horizon=$(CAL_HORIZON) \
-	    hydra.sweep.dir=$(CAL_DIR) 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${controller.kind}/$${hydra.job.override_dirname}' \
-	    'hydra.job.config.override_dirname.exclude_keys=[experiment,approximator,controller,sim.horizon,seeds,n_jobs,batch_size,overwrite]'
+CAL_READINGS := errata.drift_sign=eq64,eq65 errata.adapt_sign=derived,printed 'plant.xhat0=[1,0,0.5,0],[1,1,0.5,0]'
+CAL_SWEEP = $(PY) benchmarks/calibration_sweep.py $(CAL_DIR) experiment=case1,case2,case3 sim.horizon=$(CAL_HORIZON)
 
-.PHONY: calibration
+.PHONY: calibration calibration-sweep
 calibration: $(STAMP)
-	$(CAL_SWEEP) approximator=type1 controller=baseline $(CAL_ARGS)
-	$(CAL_SWEEP) approximator=it2 controller=iait2f approximator.delta=$(CAL_DELTAS) $(CAL_ARGS)
+	$(PY) benchmarks/measure.py --log $(CAL_DIR)/resources.json --count $(CAL_DIR) -- $(MAKE) --no-print-directory calibration-sweep
 	$(REPORT) calibration $(CAL_DIR) --out $(CAL_OUT) --experiments $(CAL_EXPERIMENTS)
+
+calibration-sweep: $(STAMP)
+	$(CAL_SWEEP) approximator=type1 controller=baseline,baseline_projected approximator.centres=$(CAL_CENTRES) \
+	    approximator.sigma_is=std,variance $(CAL_READINGS) $(CAL_ARGS)
+	$(CAL_SWEEP) approximator=it2 controller=iait2f approximator.centres=$(CAL_CENTRES) \
+	    approximator.sigma_is=std,variance approximator.delta=$(CAL_DELTAS) $(CAL_READINGS) $(CAL_ARGS)
+	$(CAL_SWEEP) approximator=type1 controller=baseline errata.kc=printed $(CAL_ARGS)
+	$(CAL_SWEEP) approximator=it2 controller=iait2f errata.kc=printed $(CAL_ARGS)

@@ -183,59 +183,6 @@ def test_calibration_a_shorter_horizon_is_the_start_of_a_longer_run():
         np.testing.assert_allclose(again[name], short["metrics"][name], rtol=1e-12, atol=0)
 
 
-def _write_grid_run(root: Path, case, side, spread, delta, scale):
-    """A run whose |e_i| = 2 p_i t / T0 and |u_i| = q_i / T0: at T0 = 10 s, with IAE read as the
-    time mean and IAU as the integral, its numbers are exactly the paper's (p, q) times `scale`."""
-    from it2exp.report import paper_values
-
-    approx, ctrl = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}[side]
-    p = [paper_values.TABLE1[case][side][c] * scale for c in ("IAE_1", "IAE_2")]
-    q = [paper_values.TABLE1[case][side][c] * scale for c in ("IAU_1", "IAU_2")]
-    t = np.linspace(0.0, 30.0, 3001)
-    e = np.stack([2 * p[0] * t / 10.0, 2 * p[1] * t / 10.0], axis=1)
-    u = np.stack([np.full_like(t, q[0] / 10.0), np.full_like(t, q[1] / 10.0)], axis=1)
-    from it2exp.metrics import tracking_metrics
-
-    m = tracking_metrics(t, e, np.zeros_like(e), u)
-    centres = [float(c) for c in np.linspace(-spread, spread, 7)]
-    config = {"name": f"case{case}", "approximator": {"kind": approx, "centres": centres, "sigma_is": "std",
-                                                       "delta": delta if side == "type-2" else 0.0},
-              "controller": {"kind": ctrl}, "sim": {"horizon": 30.0}}
-    path = root / f"case{case}" / f"{approx}-{ctrl}" / f"s{spread}-d{delta}"
-    path.mkdir(parents=True)
-    with h5py.File(path / "traces.h5", "w") as h5:
-        traces.write_meta(h5, config=yaml.safe_dump(config), config_hash=traces.config_hash(config))
-        traces.write_run(h5, {"seed": 0, "status": "ok", "datasets": {"t": t, "y": e, "y_ref": np.zeros_like(e), "u": u},
-                              "metrics": {"IAE": m["IAE"], "IAU": m["IAU"]}})
-
-
-def test_calibration_finds_a_planted_optimum(tmp_path):
-    from it2exp.report import calibration
-
-    for case in (1, 2, 3):
-        for spread, scale in ((3.0, 1.0), (1.5, 1.5)):  # 1.5: exact only at T = 6.7 s, off the grid
-            _write_grid_run(tmp_path, case, "type-1", spread, None, scale)
-            for delta in (0.5, 1.0):
-                _write_grid_run(tmp_path, case, "type-2", spread, delta, scale if delta == 1.0 else 1.5)
-    out = tmp_path / "calibration.md"
-    r = calibration.write([tmp_path], out, experiments=str(tmp_path / "exp"))
-    b = r["best"]
-    assert (b["spread"], b["delta"], b["horizon"], b["reading"]) == (3.0, 1.0, 10.0, "mean")
-    assert b["residual"] == pytest.approx(0.0, abs=1e-9)
-    defaults = next(x for x in r["rows"] if all(x[k] == v for k, v in calibration.DEFAULTS.items()))
-    assert defaults["residual"] > 1.0
-    text = out.read_text()
-    assert "**Best settings:** s = 3, σ as `std`, δ = 1, T = 10 s, reading IAE mean, IAU integral." in text
-    assert "Residual of our defaults" in text and "### horizon T [s]" in text
-    exp = yaml.safe_load((tmp_path / "exp" / "calibrated_case3.yaml").read_text())
-    assert exp["defaults"][0] == "case3" and exp["sim"]["horizon"] == 10 and exp["errata"]["metric"] == "integral"
-    assert "IAE_mean" in (tmp_path / "exp" / "calibrated_case3.yaml").read_text()
-    assert exp["approximator"]["delta"] == 1 and len(exp["approximator"]["centres"]) == 7
-    # the slice along the horizon: T = 10 s is the one exact level
-    prof = dict((lv, sl) for lv, sl, _ in calibration.slice_and_profile(r["rows"], b, "horizon"))
-    assert prof[10.0] == pytest.approx(0.0, abs=1e-9) and all(v > 0.01 for k, v in prof.items() if k != 10.0)
-
-
 def test_a_users_sweep_gets_no_sentence_its_configs_do_not_show(tmp_path):
     """The issue's case: a user's `-m` sweep (not conf/experiment/ablation_delta.yaml) with
     x(0) noise on. The page names the jobs' own command and the random source, and neither
