@@ -170,3 +170,31 @@ def test_a_planted_discrete_optimum_is_found_and_the_continuous_grid_is_unchange
     assert exp["defaults"][0] == "case3" and exp["sim"]["horizon"] == 10 and exp["errata"]["drift_sign"] == "eq65"
     assert exp["errata"]["metric"] == "integral" and exp["approximator"]["delta"] == 1
     assert exp["approximator"]["centres"] == [-3, -2, -1, 0, 1, 2, 3] and exp["plant"]["xhat0"] == [1, 0, 0.5, 0]
+
+
+@pytest.mark.slow
+def test_the_calibration_sweep_runs_what_it2exp_run_would(tmp_path):
+    """benchmarks/calibration_sweep.py (one composition per group choice, the values set on a
+    copy) gives the runs `api.simulate` gives for the same overrides, bit for bit."""
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    from it2exp import api
+    from conftest import REPO
+
+    args = ["experiment=case2", "approximator=type1", "controller=baseline,baseline_projected",
+            "errata.drift_sign=eq64,eq65", "sim.horizon=0.2"]
+    subprocess.run([sys.executable, str(REPO / "benchmarks" / "calibration_sweep.py"), str(tmp_path), *args],
+                   check=True, cwd=REPO)
+    for controller in ("baseline", "baseline_projected"):
+        for drift in ("eq64", "eq65"):
+            job = f"controller={controller},errata.drift_sign={drift}"
+            stored = pd.read_csv(tmp_path / "case2" / "type1-baseline" / job / "metrics.csv")
+            ours = api.simulate(["experiment=case2", "approximator=type1", f"controller={controller}",
+                                 f"errata.drift_sign={drift}", "sim.horizon=0.2"], seeds=[0]).metrics
+            for col in ("IAE_1", "IAE_2", "IAU_1", "IAU_2"):
+                assert stored[col].iloc[0] == ours[col].iloc[0]
+            overrides = yaml.safe_load((tmp_path / "case2" / "type1-baseline" / job / ".hydra" / "overrides.yaml").read_text())
+            assert f"controller={controller}" in overrides and f"errata.drift_sign={drift}" in overrides
