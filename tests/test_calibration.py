@@ -97,7 +97,7 @@ def test_the_ratio_feature_is_within_10_percent_both_ways_and_features_batch():
 
 
 # --------------------------------------------------------------------------- the grid
-def _write_run(root: Path, case, side, spread, delta, scale, drift="eq64", diverged=None):
+def _write_run(root: Path, case, side, spread, delta, scale, drift="eq64", diverged=None, g_min=None):
     """A run whose |e_i| = 2 p_i t / T0 and |u_i| = q_i / T0: at T0 = 10 s, with IAE read as the
     time mean and IAU as the integral from t = 0, its numbers are the paper's (p, q) times `scale`."""
     approx, ctrl = {"type-1": ("type1", "baseline"), "type-2": ("it2", "iait2f")}[side]
@@ -109,10 +109,10 @@ def _write_run(root: Path, case, side, spread, delta, scale, drift="eq64", diver
     centres = [float(c) for c in np.linspace(-spread, spread, 7)]
     config = {"name": f"case{case}", "approximator": {"kind": approx, "centres": centres, "sigma_is": "std",
                                                        "delta": delta if side == "type-2" else 0.5},
-              "controller": {"kind": ctrl, "g_min": None}, "sim": {"horizon": 30.0},
+              "controller": {"kind": ctrl, "g_min": g_min}, "sim": {"horizon": 30.0},
               "plant": {"xhat0": [1.0, 0.0, 0.5, 0.0]},
               "errata": {"kc": "corrected", "adapt_sign": "derived", "drift_sign": drift}}
-    path = root / f"case{case}" / f"{approx}-{ctrl}" / f"s{spread}-d{delta}-{drift}"
+    path = root / f"case{case}" / f"{approx}-{ctrl}" / f"s{spread}-d{delta}-{drift}-g{g_min}"
     path.mkdir(parents=True)
     iae, iau = np.trapezoid(np.abs(e), t, axis=0), np.trapezoid(u, t, axis=0)
     with h5py.File(path / "traces.h5", "w") as h5:
@@ -125,12 +125,15 @@ def _write_run(root: Path, case, side, spread, delta, scale, drift="eq64", diver
         traces.write_run(h5, run)
 
 
-def _grid(root: Path, drift: str, exact_at, diverged_at=None):
+def _grid(root: Path, drift: str, exact_at, diverged_at=None, projected=False):
     """Cases 1-3 x s in {3, 1.5} x (type-1, type-2 at delta in {0.5, 1}); `diverged_at`: the
-    (case, s, delta) whose type-2 run diverges at t = 7 s."""
+    (case, s, delta) whose type-2 run diverges at t = 7 s; `projected`: type-1 also as the
+    baseline (9b) (g_min = 0.1), 1.5x the paper's."""
     for case in (1, 2, 3):
         for spread in (3.0, 1.5):
             _write_run(root, case, "type-1", spread, None, 1.0 if (spread, None) in exact_at else 1.5, drift)
+            if projected:
+                _write_run(root, case, "type-1", spread, None, 1.5, drift, g_min=0.1)
             for delta in (0.5, 1.0):
                 _write_run(root, case, "type-2", spread, delta, 1.0 if (spread, delta) in exact_at else 1.5, drift,
                            diverged=7.0 if (case, spread, delta) == diverged_at else None)
@@ -142,7 +145,7 @@ def test_a_planted_discrete_optimum_is_found_and_the_continuous_grid_is_unchange
     at 7 s): the best is eq65 at T = 10 s, IAE the mean,
     IAU the integral, from t = 0, with every feature; the eq64 combinations keep the residuals
     of a grid loaded without the eq65 runs."""
-    _grid(tmp_path / "eq64", "eq64", {(3.0, None)})
+    _grid(tmp_path / "eq64", "eq64", {(3.0, None)}, projected=True)
     _grid(tmp_path / "eq65", "eq65", {(3.0, None), (3.0, 1.0)}, diverged_at=(1, 3.0, 0.5))
     out = tmp_path / "calibration.md"
     r = calibration.write([tmp_path], out, experiments=str(tmp_path / "exp"), horizons=(5.0, 10.0, 20.0),
@@ -150,7 +153,9 @@ def test_a_planted_discrete_optimum_is_found_and_the_continuous_grid_is_unchange
     b = r["best"]
     assert (b["drift_sign"], b["spread"], b["delta"], b["horizon"], b["iae"], b["iau"], b["start"]) == \
         ("eq65", 3.0, 1.0, 10.0, "mean", "integral", 0.0)
-    assert b["residual"] == pytest.approx(0.0, abs=1e-20) and all(b[k] for k in "abcd")
+    assert b["residual"] == pytest.approx(0.0, abs=1e-20) and all(b[k] for k in "abcd") and b["baseline"] == "9"
+    # (9) reads as 9 beside 9b's g_min in one column (None there becomes NaN)
+    assert set(r["rows"]["baseline"]) == {"9", "9b (g_min = 0.1)"}
     np.testing.assert_allclose(r["numbers"][0], calibration.PAPER, rtol=1e-12)
     # adding the discrete reading leaves every eq64 combination's residual as it was
     alone = calibration.grid(calibration.load([tmp_path / "eq64"], (5.0, 10.0, 20.0), (0.0, 1.0)))[0]
@@ -165,6 +170,9 @@ def test_a_planted_discrete_optimum_is_found_and_the_continuous_grid_is_unchange
     assert cont["drift_sign"] == "eq64" and cont["residual"] == pytest.approx(math.log(1.5) ** 2 / 2, rel=1e-9)
     text = out.read_text()
     assert "### drift sign (errata 3)" in text and "## The ten best combinations" in text
+    # 42 runs (eq64: 3 cases x 2 spreads x (9, 9b, 2 deltas); eq65: without 9b), one diverged
+    assert "Grid: 42 simulated runs (1 of them diverge before the longest horizon)" in text
+    assert "- **all four**: " in text and "- **(b) and (c)**: " in text
     assert (tmp_path / "calibration_log_ratio.png").read_bytes()[:4] == b"\x89PNG"
     exp = yaml.safe_load((tmp_path / "exp" / "calibrated_case3.yaml").read_text())
     assert exp["defaults"][0] == "case3" and exp["sim"]["horizon"] == 10 and exp["errata"]["drift_sign"] == "eq65"

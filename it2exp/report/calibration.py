@@ -24,6 +24,7 @@ figure of log(ours/paper). With --experiments it writes the best settings as
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 from pathlib import Path
@@ -33,9 +34,9 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import ReportError, paper_values
+from . import ReportError, cfg_get, paper_values
 from .cells import SIDES, case_number, side_of
-from .frame import config_value, find_traces, runs, traces_of
+from .frame import find_traces, runs, traces_of
 from .output import Output
 from .readings import FEATURES, METRICS, features, window_readings
 from .render import render, shown, sig as g
@@ -79,7 +80,12 @@ def _vector(v) -> str:
     return "[" + ", ".join(f"{float(x):g}" for x in v) + "]"
 
 
-_LEVEL = {"spread": spread_of, "xhat0": _vector, "baseline": lambda gmin: "9" if gmin is None else f"9b (g_min = {gmin:g})"}
+def _baseline(g_min) -> str:
+    """(9) has no g_min (None in the config; NaN once a column mixes it with 9b's floats)."""
+    return "9" if g_min is None or (isinstance(g_min, float) and math.isnan(g_min)) else f"9b (g_min = {g_min:g})"
+
+
+_LEVEL = {"spread": spread_of, "xhat0": _vector, "baseline": _baseline}
 
 
 # --------------------------------------------------------------------------- loading
@@ -88,18 +94,27 @@ def load(paths: Sequence, horizons: Sequence[float] = HORIZONS, starts: Sequence
     if not find_traces(paths):
         raise ReportError(f"no traces.h5 found under {', '.join(map(str, paths))}; run `make calibration` first")
     frame = runs(paths).drop_duplicates("path")  # sorted by seed: each file's lowest
+    # frame.attrs holds every file's config, and pandas deep-copies attrs into every column,
+    # row and selection taken from the frame: over the grid's ~1900 files that made this
+    # function take many minutes. The configs are read from `files` here, not through attrs.
+    files, frame.attrs = frame.attrs["files"], {}
+
+    def config_value(dotted: str) -> pd.Series:  # frame.config_value without attrs
+        return frame["path"].map(lambda p: cfg_get(files[p]["config"], dotted))
+
     frame = frame.assign(case_no=frame["case"].map(case_number),
                          side=[side_of(a, c) for a, c in zip(frame["approximator"], frame["controller"])])
     frame = frame[frame["case_no"].notna() & frame["side"].notna()]
     if frame.empty:
         raise ReportError("no run of the paper's pair (type1+baseline, it2+iait2f) on case 1-3 found")
-    values = {k: config_value(frame, SETTINGS[k][0]).map(_LEVEL.get(k, str)) for k in RUN_SETTINGS}
-    values["delta"] = config_value(frame, "approximator.delta").astype(float).where(frame["side"] == "type-2")
+    values = {k: config_value(SETTINGS[k][0]).map(_LEVEL.get(k, str)) for k in RUN_SETTINGS}
+    values["delta"] = config_value("approximator.delta").astype(float).where(frame["side"] == "type-2")
     values["baseline"] = values["baseline"].where(frame["side"] == "type-1")
-    values["horizon"] = config_value(frame, "sim.horizon").astype(float)
+    values["horizon"] = config_value("sim.horizon").astype(float)
     setting = pd.DataFrame({"case": frame["case_no"].astype(int), "side": frame["side"], **values})
+    datasets = traces_of(frame)
     parts = []
-    for (i, row), run in zip(frame.iterrows(), traces_of(frame)):
+    for (i, row), run in zip(frame.iterrows(), datasets):
         ends = sorted(T for T in horizons if T <= setting.loc[i, "horizon"] + 1e-9)
         div_t = math.inf if row["status"] == "ok" else row["diverged_time"]
         alive = [T for T in ends if T < div_t]  # diverged before T (or at an unknown time, NaN): inf
@@ -264,14 +279,18 @@ def page(rows: pd.DataFrame, numbers: np.ndarray, long: pd.DataFrame, sources: s
                          "profile": identifiability(prof["profile"]),
                          "table": levels.to_markdown(index=False, disable_numparse=True, colalign=("left", "right", "right"))})
     finite = rows[np.isfinite(rows["residual"])]
-    reproduced = []
-    for key, label in list(FEATURES.items()) + [("all", "all four")]:
-        hit = finite[finite[list(FEATURE_KEYS)].all(axis=1)] if key == "all" else finite[finite[key]]
-        reproduced.append({"key": key, "label": label, "count": len(hit), "best": describe(hit.iloc[0]) if len(hit) else None})
+    reproduced = []  # each feature, then each set of 2, 3 and all 4 of them together
+    for size in range(1, len(FEATURE_KEYS) + 1):
+        for keys in itertools.combinations(FEATURE_KEYS, size):
+            hit = finite[finite[list(keys)].all(axis=1)]
+            label = FEATURES[keys[0]] if size == 1 else ("all four" if size == len(FEATURE_KEYS) else
+                                                         " and ".join(f"({k})" for k in keys))
+            reproduced.append({"key": keys[0] if size == 1 else "", "label": label, "count": len(hit),
+                               "best": describe(hit.iloc[0]) if len(hit) else None})
     return render("calibration.md.j2", combos={name: describe(rows.iloc[i]) for name, i in at.items()},
                   short={k: v[1] for k, v in SETTINGS.items()}, features=FEATURES, reproduced=reproduced,
                   n_rows=len(rows), n_finite=len(finite), n_runs=long["path"].nunique(),
-                  n_diverged=long.loc[~np.isfinite(long["IAE_1"]), "path"].nunique(),
+                  n_diverged=long.loc[np.isinf(long["IAE_1"]), "path"].nunique(),  # (an empty window is NaN)
                   levels={SETTINGS[k][2]: ", ".join(_level(v) for v in sorted(rows[k].unique())) for k in SETTINGS},
                   top=_top(rows), numbers=shown_table.reset_index().to_markdown(index=False, disable_numparse=True,
                                                                       colalign=["left"] * 3 + ["right"] * len(shown_table.columns)),
