@@ -19,12 +19,12 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from it2exp.compiled import evaluate, loop
+from it2exp.compiled import evaluate, loop, simulate
 from it2exp.compiled.engine import _approximator_fields
 from it2exp.compose import compose
 from it2exp.experiment import design
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
-from test_engine import assert_close, both
+from test_engine import assert_close, both, prepared, relative_differences
 
 K = 2  # outputs of the approximators here
 DIGITS = 50
@@ -232,6 +232,28 @@ def test_engine_and_reference_loop_agree_with_the_switch_on(overrides):
     Controller.log_firing."""
     reference, engine = both(overrides + ["errata.firing=log_sum_exp"])
     assert_close(reference, engine)
+
+
+STABLE = [[f"experiment={case}", f"approximator={approximator}", "controller=iait2f"]
+          for case in ("case1", "case2", "case3") for approximator in ("it2", "type1")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("overrides", STABLE, ids=lambda o: "-".join(x.split("=")[1] for x in o))
+def test_the_switch_leaves_the_stable_cells_unchanged_over_the_full_horizon(overrides):
+    """The stable cells (the IAIT2F loops never leave the rule base) in the engine, 3 seeds
+    over the paper's 20 s: every dataset of Result (traces, IAE, IAU, flags) under
+    errata.firing=log_sum_exp within 1e-9 of the default's, relative to its largest magnitude
+    (benchmarks/firing_divergence.py measured ≤ 1.4e-14). The oracle is the linear firing,
+    exact to rounding where no firing underflows."""
+    linear, log_sum_exp = (prepared(overrides + extra, seeds=(0, 1, 2), horizon=20.0)
+                           for extra in ([], ["errata.firing=log_sum_exp"]))
+    assert [_approximator_fields(args[1].approximator)["log_firing"] for args in (linear, log_sum_exp)] == [False, True]
+    a, b = simulate(*linear), simulate(*log_sum_exp)
+    assert not a.diverged.any() and not b.diverged.any()
+    differences = relative_differences(a, b)
+    worst = max(differences, key=differences.get)
+    assert differences[worst] <= 1e-9, f"{worst}: relative difference {differences[worst]:.3g}"
 
 
 def test_the_config_switch_reaches_both_loops():
