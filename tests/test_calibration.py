@@ -206,3 +206,54 @@ def test_the_calibration_sweep_runs_what_it2exp_run_would(tmp_path):
                 assert stored[col].iloc[0] == ours[col].iloc[0]
             overrides = yaml.safe_load((tmp_path / "case2" / "type1-baseline" / job / ".hydra" / "overrides.yaml").read_text())
             assert f"controller={controller}" in overrides and f"errata.drift_sign={drift}" in overrides
+
+
+# --------------------------------------------------------------------------- the committed page
+PAGE = Path(__file__).resolve().parents[1] / "reports" / "calibration.md"
+
+
+def _quoted_best():
+    """The committed page's best combination (its settings line) and its 24 numbers (the
+    'best: ours' column of the Table 1 section)."""
+    import re
+
+    text = PAGE.read_text(encoding="utf-8")
+    line = next(l for l in text.splitlines() if l.startswith("- **best** ("))
+    reading = dict(re.findall(r"(IAE|IAU|from \[s\]|T \[s\]): ([^;)]+)", line))
+    table = text[text.index("## Table 1 at the best"):text.index("## Identifiability")]
+    rows = [[c.strip() for c in l.strip().strip("|").split("|")] for l in table.splitlines() if l.startswith("|")]
+    column = rows[0].index("best: ours")
+    numbers = {(int(r[0]), r[1], r[2]): float(r[column]) for r in rows[2:]}
+    return reading, numbers
+
+
+def _reading(name, t, v, start, end):
+    """A reading of v (N, 2) on [start, end], by numpy (the oracle of readings.window_readings)."""
+    inside = (t >= start - 1e-9) & (t <= end + 1e-9)
+    t, v = t[inside], v[inside]
+    return {"integral": np.trapezoid(v, t, axis=0), "mean": np.trapezoid(v, t, axis=0) / (end - start),
+            "rms": np.sqrt(np.trapezoid(v ** 2, t, axis=0) / (end - start)), "sum": v.sum(axis=0)}[name]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_the_calibrated_experiments_give_the_pages_best_numbers(case):
+    """conf/experiment/calibrated_case{n}.yaml, run afresh (type-2: it2 + iait2f; type-1 as its
+    header says), read by numpy as the page's best line names, give the page's best column
+    to its 4 printed digits: the experiments, the page and the grid's 30 s runs agree."""
+    from it2exp.compose import compose
+    from it2exp.experiment import run_batch
+
+    reading, quoted = _quoted_best()
+    header = (Path(__file__).resolve().parents[1] / "conf" / "experiment" / f"calibrated_case{case}.yaml").read_text()
+    type1 = next(l for l in header.splitlines() if "approximator=type1" in l).split("calibrated_case")[1].split()[1:3]
+    start, end = float(reading["from [s]"]), float(reading["T [s]"])
+    for side, extra in (("type-2", []), ("type-1", type1)):
+        run = run_batch(compose([f"experiment=calibrated_case{case}", *extra]), [0])[0]
+        assert run["status"] == "ok" and run["datasets"]["t"][-1] == pytest.approx(end)
+        d = run["datasets"]
+        ours = np.concatenate([_reading(reading["IAE"].strip(), d["t"], np.abs(d["y"] - d["y_ref"]), start, end),
+                               _reading(reading["IAU"].strip(), d["t"], np.abs(d["u"]), start, end)])
+        for value, column in zip(ours, ("IAE_1", "IAE_2", "IAU_1", "IAU_2")):
+            printed = quoted[(case, side, column)]
+            assert float(f"{value:.4g}") == pytest.approx(printed, rel=1e-12), (side, column, value, printed)
