@@ -87,12 +87,16 @@ def _get(cfg, dotted):
     return list(node) if hasattr(node, "__len__") and not isinstance(node, str) else node
 
 
-def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0, overrides=None, x0_noise=0.0):
+def _write_job(path: Path, delta, approx, ctrl, iae, status="ok", horizon=20.0, overrides=None, x0_noise=0.0,
+               name="ablation_delta", switches=None):
     """One job of a delta sweep; `overrides` its .hydra/overrides.yaml (default: those of
-    `it2exp-run -m experiment=ablation_delta`), [] for none."""
-    config = {"name": "ablation_delta", "approximator": {"kind": approx, "delta": delta},
+    `it2exp-run -m experiment=ablation_delta`), [] for none; `switches` (delay kind,
+    hysteresis enabled) stored when given."""
+    config = {"name": name, "approximator": {"kind": approx, "delta": delta},
               "controller": {"kind": ctrl}, "sim": {"horizon": horizon, "dt": 0.01},
               "plant": {"x0_noise_std": x0_noise}}
+    if switches is not None:
+        config.update(delay={"kind": switches[0]}, hysteresis={"enabled": switches[1]})
     path.mkdir(parents=True, exist_ok=True)
     if overrides is None:
         overrides = ["experiment=ablation_delta", f"approximator={approx}", f"controller={ctrl}",
@@ -132,6 +136,38 @@ def test_page_from_a_sweep(tmp_path):
     _write_job(sweep / "stray", 0.75, "it2", "iait2f", 1.0, horizon=10.0)
     with pytest.raises(ReportError, match="sim.horizon"):
         ablation.load(ablation.ABLATIONS["delta"], sweep)
+
+
+# the delay and hysteresis of conf/experiment/case<N>.yaml (delay: none / paper; hysteresis: none / case3)
+CASE_SWITCHES = {1: ("none", False), 2: ("sinusoidal", False), 3: ("sinusoidal", True)}
+
+
+@pytest.mark.parametrize("page,runs_case,name", [
+    ("delta", 1, "case1"),  # `it2exp-run -m experiment=case1 approximator.delta=0.0,0.5` (case 3's ablation)
+    ("delta", 2, "ablation_delta"),  # (another member) the ablation's own name on case-2 runs
+    ("delay", 3, "case3"),  # (another member) the delay ablation builds on case 2
+], ids=["delta-on-case1", "delta-on-case2-named-ablation", "delay-on-case3"])
+def test_a_sweep_of_another_case_is_refused(tmp_path, capsys, page, runs_case, name):
+    """(27.7, not in the issue) `it2exp-report ablation PAGE --dir D --out O`, D's runs of
+    another case than the ablation builds on (the page said "Scenario: case3" of case-1
+    runs): exit 2, one line naming a file, its case and the ablation's, no O."""
+    sweep = tmp_path / "d"
+    for d in (0.0, 0.5):
+        _write_job(sweep / f"d{d}", d, "it2", "iait2f", 1.0, name=name, switches=CASE_SWITCHES[runs_case])
+    spec = ablation.ABLATIONS[page]
+    capsys.readouterr()
+    assert report_cli.main(["ablation", page, "--dir", str(sweep), "--out", str(tmp_path / "o"), "--no-figures"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert f"{sweep / 'd0.0' / 'traces.h5'}: its config (delay.kind={CASE_SWITCHES[runs_case][0]}, " in line, line
+    assert f"is case{runs_case}, but ablation {page} builds on {spec.case}" in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_of_the_ablations_case_is_accepted(tmp_path):
+    """The same sweep with case 3's delay and hysteresis: the delta page is written."""
+    for d in (0.0, 0.5):
+        _write_job(tmp_path / "d" / f"d{d}", d, "it2", "iait2f", 1.0, switches=CASE_SWITCHES[3])
+    assert len(ablation.write_page("delta", tmp_path / "d", tmp_path / "o", figures=False)["points"]) == 2
 
 
 def test_make_ablations_regenerates_every_page_from_its_sweep():

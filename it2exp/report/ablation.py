@@ -31,8 +31,8 @@ import yaml
 from ..compose import conf_dir
 from . import ReportError, cfg_get
 from .calibration import spread_of
-from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, cell_name
-from .frame import config_of, config_value, find_traces, runs
+from .cells import CELLS as CELL_ORDER, CELL_LABEL as LABEL, TYPE1, TYPE2, case_number, cell_name
+from .frame import actual_case, config_of, config_value, find_traces, is_case, runs, switches
 from .output import Output
 from .sweep import command, overrides_of, random_text
 from .render import md_table, png as _png, render, shown as _shown, sig as g
@@ -132,6 +132,7 @@ def load(spec: Ablation, sweep_dir) -> Tuple[pd.DataFrame, dict]:
     if not find_traces([sweep_dir]):
         raise ReportError(f"no traces.h5 found under {sweep_dir}; run `make ablation-{spec.name}` first")
     frame = runs([sweep_dir])
+    _refuse_other_case(spec, frame)
     _refuse_strays(spec, frame)
     raw = config_value(frame, spec.key)
     if raw.isna().any():
@@ -147,6 +148,20 @@ def load(spec: Ablation, sweep_dir) -> Tuple[pd.DataFrame, dict]:
     points = frame.groupby(["setting", "cell"]).agg(n_ok=("ok", "sum"), n_runs=("seed", "size"), path=("path", "first"))
     points = points.join(means).reindex(columns=["n_ok", "n_runs", "path", *METRICS]).reset_index()
     return points, frame
+
+
+def _refuse_other_case(spec: Ablation, frame: pd.DataFrame) -> None:
+    """The page names its scenario after the case the ablation builds on (spec.case): a sweep
+    of another case (`-m experiment=case1 approximator.delta=...`) would be described as that
+    case; the case is taken from each file's config (its delay and hysteresis), not a name."""
+    number = case_number(spec.case)
+    if number is None:
+        return
+    for path, meta in frame.attrs["files"].items():
+        if not is_case(meta["config"], number):
+            raise ReportError(f"{path}: its config ({switches(meta['config'])}) is {actual_case(meta['config'])}, "
+                              f"but ablation {spec.name} builds on {spec.case}; run `make ablation-{spec.name}`, "
+                              "or write a page of this sweep with `it2exp-report sweep`")
 
 
 def _refuse_strays(spec: Ablation, frame: pd.DataFrame) -> None:

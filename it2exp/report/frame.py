@@ -80,19 +80,26 @@ def case_of(cfg: dict, path) -> str:
     config hash, so `name=case1` on a case-3 run would file case-3 runs as case 1)."""
     name = str(cfg.get("name", "default"))
     number = case_number(name)
-    if number not in (1, 2, 3):
+    if number not in (1, 2, 3) or is_case(cfg, number):
         return name
-    ours = tuple(cfg_get(cfg, k) for k in CASE_SWITCHES)
-    paper = {n: paper_case_switches(n) for n in (1, 2, 3)}
-    # a config without a switch (not written by it2exp-run) cannot be checked on it
-    same = lambda n: all(o is None or o == p for o, p in zip(ours, paper[n]))  # noqa: E731
-    if same(number):
-        return name
-    actual = [f"case{n}" for n in paper if same(n)]
-    says = ", ".join(f"{k}={v}" for k, v in zip(CASE_SWITCHES, ours))
-    raise ReportError(f"{path}: name: {name} says case {number}, but its config ({says}) is "
-                      f"{actual[0] if actual else 'none of the paper cases'}; the report files runs by "
-                      "their config, so rerun with the name of their case")
+    raise ReportError(f"{path}: name: {name} says case {number}, but its config ({switches(cfg)}) is "
+                      f"{actual_case(cfg)}; the report files runs by their config, so rerun with the name "
+                      "of their case")
+
+
+def is_case(cfg: dict, number: int) -> bool:
+    """Whether a config's CASE_SWITCHES are those of the paper's case `number`; a switch the
+    config lacks (a file not written by it2exp-run) cannot be checked on it."""
+    return all(o is None or o == p for o, p in zip((cfg_get(cfg, k) for k in CASE_SWITCHES),
+                                                    paper_case_switches(number)))
+
+
+def switches(cfg: dict) -> str:
+    return ", ".join(f"{k}={cfg_get(cfg, k)}" for k in CASE_SWITCHES)
+
+
+def actual_case(cfg: dict) -> str:
+    return next((f"case{n}" for n in (1, 2, 3) if is_case(cfg, n)), "none of the paper cases")
 
 
 def _hashable(value):
