@@ -206,15 +206,23 @@ def test_files_get_the_users_umask(sweep, tmp_path, umask, mode):
 
 
 # --------------------------------------------------------------------------- 27.7, 27.8, 27.15
-def test_a_name_that_contradicts_the_config_is_refused(tmp_path, capsys):
-    """`name=case1` on a run with the delay and hysteresis of case 3: exit 2, no output."""
-    path = write_traces(tmp_path / "runs/x/traces.h5", name="case3", approximator="it2", controller="iait2f",
+@pytest.mark.parametrize("actual,named,command", [
+    ("case3", "case1", []),
+    ("case1", "case2", []),  # (not in the issue) a case-1 run named case 2, on the paper's pages
+    ("case2", "case3", ["montecarlo"]),  # (not in the issue) on the Monte Carlo page
+    ("case3", "case2", ["comparators"]),  # (not in the issue) on the comparators page
+], ids=["case3-as-case1", "case1-as-case2", "montecarlo", "comparators"])
+def test_a_name_that_contradicts_the_config_is_refused(tmp_path, capsys, actual, named, command):
+    """`name=<named>` on a run with the delay and hysteresis of <actual>, the config rehashed so
+    that only the name differs (name is outside the config hash, as a rerun with another
+    name= leaves it): exit 2, one line, no output."""
+    path = write_traces(tmp_path / "runs/x/traces.h5", name=actual, approximator="it2", controller="iait2f",
                         e=[0.1, 0.1], u=[1.0, 1.0])
     with h5py.File(path, "a") as f:
-        f.attrs["config"] = f.attrs["config"].replace("name: case3", "name: case1")
-    assert cli.main([str(tmp_path / "runs"), "--out", str(tmp_path / "r")]) == 2
+        f.attrs["config"] = f.attrs["config"].replace(f"name: {actual}", f"name: {named}")
+    assert cli.main([*command, str(tmp_path / "runs"), "--out", str(tmp_path / "r"), "--no-figures"]) == 2
     line = _one_error(capsys)
-    assert "name: case1 says case 1" in line and "is case3" in line
+    assert f"name: {named} says case {named[-1]}" in line and f"is {actual}" in line, line
     assert not (tmp_path / "r").exists()
 
 
