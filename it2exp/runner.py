@@ -368,7 +368,7 @@ def writer_lock(out_dir: Path, key: str) -> Iterator[None]:
     """Hold the single-writer lock of `out_dir` (an flock on its lock file, released by the
     kernel when the process ends, however it ends: no stale lock is ever left to clear)."""
     path = out_dir / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides, as for every other file (27.16)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

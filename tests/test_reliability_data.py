@@ -398,3 +398,22 @@ def test_the_readme_seeds_examples_have_a_random_source():
         cfg = compose(overrides)
         if isinstance(cfg.seeds, int) and cfg.seeds > 1:
             assert runner.random_sources(cfg), command
+
+
+# ----- 27.16: files get the user's umask (it2exp-run's too) ------------------------------
+@pytest.mark.parametrize("umask,mode", [(0o027, 0o640), (0o002, 0o664)])
+def test_a_runs_files_get_the_users_umask(tmp_path, umask, mode):
+    """(not in the issue: the report's files are tested in test_report_output.py) `umask
+    027; it2exp-run ...`: exit 0; traces.h5, metrics.csv, the log, the lock and .hydra/'s
+    three files are all 0640 (0664 under umask 002), the directories 0750 (0775)."""
+    import os
+
+    out = tmp_path / "run"
+    proc = subprocess.run([str(CLI), *TINY, f"hydra.run.dir={out}"], env=cli_environment(), capture_output=True,
+                          text=True, timeout=600, preexec_fn=lambda: os.umask(umask))
+    assert proc.returncode == 0, proc.stderr
+    files = {p.relative_to(out).as_posix(): oct(p.stat().st_mode & 0o777) for p in out.rglob("*") if p.is_file()}
+    assert set(files) == {"traces.h5", "metrics.csv", runner.LOG, runner.LOCK, ".hydra/config.yaml",
+                          ".hydra/hydra.yaml", ".hydra/overrides.yaml"}, files
+    assert set(files.values()) == {oct(mode)}, files
+    assert {oct(d.stat().st_mode & 0o777) for d in (out, out / ".hydra")} == {oct(0o777 & ~umask)}
