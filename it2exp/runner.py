@@ -878,11 +878,17 @@ def _unlink(*paths: Path) -> None:
 
 
 def _set_aside(h5, group, why: str, name: str) -> bool:
-    """Copy a run group into the set-aside file as `name` with its reason; False when a run
-    of that name is kept there already."""
+    """Copy a run group into the set-aside file as `name` with its reason; False when that
+    seed's run of that code is kept there already (the same computation: one copy is kept).
+    A damaged run is kept however often its seed was damaged (`.damaged`, `.damaged.2`, ...):
+    two damaged copies need not be the same bytes."""
     runs = h5.require_group(traces.RUNS)
-    if name in runs:
+    if name in runs and not name.endswith(".damaged"):
         return False
+    base, k = name, 1
+    while name in runs:
+        k += 1
+        name = f"{base}.{k}"
     group.file.copy(group, runs, name=name)  # chunks as they are: a damaged run stays as it was
     runs[name].attrs["set_aside_because"] = why
     return True
@@ -913,6 +919,7 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
         sources.append(final)
     recovered: set[int] = set()
     aside: dict[str, list[int]] = {}  # why -> seeds
+    duplicate: dict[str, list[int]] = {}  # why -> seeds whose run of that code is set aside already
     if sources:
         need = sum(p.stat().st_size for p in sources)
         if need > free_bytes(out_dir):
@@ -947,6 +954,8 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
                                     aside.setdefault("damaged" if found else f"other code ({code})", []).append(seed)
                                     if found:
                                         log.warning("a damaged run: %s", why)
+                                else:
+                                    duplicate.setdefault(f"other code ({code})", []).append(seed)
                     except OSError as exc:
                         if _is_disk_full(exc):
                             raise
@@ -961,6 +970,9 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
         for why, seeds in aside.items():
             log.warning("set aside %d complete runs (%s; seeds %s) in %s; the requested ones among them are "
                         "simulated again", len(seeds), why, _seed_span(seeds), out_dir / SET_ASIDE)
+        for why, seeds in duplicate.items():
+            log.warning("dropped %d complete runs (%s; seeds %s) from %s: %s keeps a copy of each already",
+                        len(seeds), why, _seed_span(seeds), TRACES, out_dir / SET_ASIDE)
         if recovered:
             log.info("resuming: %d complete runs recovered from %s", len(recovered), ", ".join(p.name for p in sources))
     if recovered:

@@ -99,6 +99,54 @@ def test_a_damaged_run_not_asked_for_is_set_aside(ten_runs, tmp_path):
         assert "run_digest does not match" in h5["runs/seed_000007.damaged"].attrs["set_aside_because"]
 
 
+def test_a_seed_damaged_twice_is_set_aside_twice(ten_runs, tmp_path):
+    """(not in the issue) Seed 7 damaged, `seeds=3` (set aside), `seeds=10` (simulated
+    again), damaged again otherwise, `seeds=3`: exit 0 each time; the set-aside file keeps
+    both damaged copies (seed_000007.damaged and .damaged.2, each as it was), and the last
+    log says so. The second copy used to be dropped without a word (its name was taken)."""
+    out = tmp_path / "run"
+    shutil.copytree(ten_runs, out)
+    copies = []
+    for factor in (2.0, 3.0):
+        with h5py.File(out / "traces.h5", "a") as h5:
+            h5["runs/seed_000007"].attrs["IAE"] = h5["runs/seed_000007"].attrs["IAE"] * factor
+        copies.append(_groups(out / "traces.h5")["seed_000007"])
+        proc = run_cli(*CASE3, "seeds=3", "perturbation=small", f"hydra.run.dir={out}")
+        assert proc.returncode == 0, proc.stderr
+        assert "set aside 1 complete runs (damaged; seeds 7)" in proc.stdout, proc.stdout
+        if factor == 2.0:
+            assert run_cli(*CASE3, "seeds=10", "perturbation=small", f"hydra.run.dir={out}").returncode == 0
+    with h5py.File(out / runner.SET_ASIDE, "r") as h5:
+        assert sorted(h5["runs"]) == ["seed_000007.damaged", "seed_000007.damaged.2"]
+        ias = [h5[f"runs/{n}"].attrs["IAE"] for n in ("seed_000007.damaged", "seed_000007.damaged.2")]
+    with h5py.File(ten_runs / "traces.h5", "r") as h5:
+        iae = h5["runs/seed_000007"].attrs["IAE"]
+    np.testing.assert_array_equal(ias[0], iae * 2.0)
+    np.testing.assert_array_equal(ias[1], iae * 3.0)
+    assert _groups(out / runner.SET_ASIDE) == {"seed_000007.damaged": copies[0], "seed_000007.damaged.2": copies[1]}
+    assert traces.completed_seeds(out / "traces.h5") == [0, 1, 2, 3, 4, 5, 6, 8, 9]
+
+
+def test_a_run_set_aside_already_is_dropped_with_a_line(ten_runs, tmp_path):
+    """(not in the issue) Code A's 10 runs; code B reruns seeds=2 (A's 10 set aside); A again
+    (B's 2 set aside); B again: A's seeds 0, 1 are in the set-aside file already, so they are
+    dropped from traces.h5, and the log says so and where the copy is (it said nothing)."""
+    out = tmp_path / "run"
+    shutil.copytree(ten_runs, out)
+    code_a = traces.read_traces(out / "traces.h5", datasets=False)[0]["code_fingerprint"]
+    for as_b in (True, False, True):
+        args = [*CASE3, "seeds=2", "perturbation=small", f"hydra.run.dir={out}"]
+        proc = _run_as_other_code(*args) if as_b else run_cli(*args)
+        assert proc.returncode == 0, proc.stderr
+    assert (f"dropped 2 complete runs (other code ({code_a}); seeds 0, 1) from traces.h5: "
+            f"{out / runner.SET_ASIDE} keeps a copy of each already") in proc.stdout, proc.stdout
+    with h5py.File(out / runner.SET_ASIDE, "r") as h5:
+        names = sorted(h5["runs"])
+    assert names == sorted([f"seed_{s:06d}.{code_a}" for s in range(10)] +
+                           ["seed_000000.0ther0c0de000000", "seed_000001.0ther0c0de000000"])
+    assert traces.completed_seeds(out / "traces.h5", {"code_fingerprint": "0ther0c0de000000"}) == [0, 1]
+
+
 def test_the_fingerprint_covers_the_code_that_computes_and_nothing_else():
     """A comment, a docstring or layout leaves the fingerprint; a changed number does not.
     Every module of the package the simulation imports is in COMPUTING_SOURCES, except the
