@@ -98,7 +98,8 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "TERM"])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGHUP],
+                         ids=["kill-9", "TERM", "INT", "HUP"])  # INT (kill -INT), HUP (a closed terminal): not in the issue
 def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
     """`it2exp-run -m hydra/launcher=joblib hydra.launcher.n_jobs=2 approximator=it2,type1
     sim.horizon=2000 ...`, then kill -9 (or TERM) of the sweep process once both jobs
@@ -128,12 +129,12 @@ def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
     _wait(lambda: not any(_alive(pid) for pid in workers))  # the kernel's signal, then each job's unwinding
     assert [pid for pid in workers if _alive(pid)] == []
     lines = err.strip().splitlines()
-    if sig == signal.SIGTERM:
-        assert proc.returncode == 143
-        assert lines == ["interrupted (SIGTERM): each job's complete runs are kept in its traces.h5.tmp; "
+    if sig in (signal.SIGTERM, signal.SIGINT):
+        assert proc.returncode == 128 + sig
+        assert lines == [f"interrupted ({sig.name}): each job's complete runs are kept in its traces.h5.tmp; "
                          "rerun the same command to resume"]
-    else:
-        assert proc.returncode == -signal.SIGKILL
+    else:  # the sweep ends at once (SIGHUP's default action, as kill -9's)
+        assert proc.returncode == -sig
         assert lines == [], err
         for job_log in logs:  # each job says where its runs are, in its own log
             assert "interrupted (SIGTERM): " in job_log.read_text(), job_log.read_text()
