@@ -420,7 +420,7 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
     the engine tabulates it (a NaN or inf table would run on: an 'ok' run of NaN metrics):
     the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t)'s
     phases ω t and its bound Σ |weight| (not d(t) at each of the 3 n_steps + 1 stage times: a
-    Python call each), the measurement noise."""
+    Python call each), the delay's ω t, the measurement noise."""
     import numpy as np
 
     finite = lambda value: bool(np.all(np.isfinite(value)))  # noqa: E731
@@ -436,11 +436,16 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
                 raise ConfigError("reference.amplitude", f"{a:g} (output {i + 1}) overflows float64 in the "
                                                          f"reference's a ω^{r} (omega {w:g})")
         _, _, scenario, settings, _, _, _ = batch_inputs(cfg, d, [0])
+        t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
+        # τ(t) = a sin(ω t) (delay.SinusoidalDelay): an ω t beyond float64 is a NaN delay, and the
+        # run's NaN state was reported as a divergence at the time ω t overflowed
+        w = np.float64(getattr(scenario.delay, "omega", 0.0))
+        if not finite(w * t_end):
+            raise ConfigError("delay.omega", f"{w:g} overflows float64 in the delay's ω t over sim.horizon={horizon:g}")
         # d_i(t) = Σ_k weight sin(ω t + φ) (experiment.SinusoidSum) is finite at every stage time
         # when ω t is (every seed draws ω < bandwidth, φ < 2π) and Σ_k |weight| is (its bound: seed 0's
         # weights, every seed's for kind sinusoids; a bandlimited seed beyond it diverges in the loop)
         if scenario.disturbance is not None:
-            t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
             for key, value, ok in (("disturbance.bandwidth", dist.bandwidth, finite(dist.bandwidth * t_end)),
                                    ("disturbance.amplitude", dist.amplitude,
                                     finite(np.abs(scenario.disturbance.weight).sum(-1)))):

@@ -164,6 +164,24 @@ def test_a_disturbance_far_from_overflow_still_runs(tmp_path):
     assert (out / "traces.h5").is_file()
 
 
+@pytest.mark.parametrize("overrides", [["delay=paper", "delay.omega=1e307", "sim.horizon=20"],
+                                       ["experiment=case2", "delay.omega=1e308", "sim.horizon=2"]],
+                         ids=["paper-1e307-20s", "case2-1e308-2s"])
+def test_a_delay_whose_phase_overflows_is_named(tmp_path, overrides):
+    """(27.13, not in the issue) `it2exp-run delay=paper delay.omega=1e307 sim.horizon=20`: ω t
+    passes 1.8e308 at t = 17.98 s, τ(t) = a sin(ω t) is NaN from there, and the run was
+    reported 'diverged' at 17.98 s, a divergence of the closed loop it never had. Exit 2, one
+    line naming delay.omega, no directory."""
+    out = tmp_path / "run"
+    proc = run_cli("seeds=1", "n_jobs=1", *overrides, f"hydra.run.dir={out}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    value, horizon = overrides[1].split("=")[1], overrides[2].split("=")[1]
+    assert line == (f"error: delay.omega: {float(value):g} overflows float64 in the delay's ω t over "
+                    f"sim.horizon={horizon}"), line
+    assert not out.exists()
+
+
 def test_an_unwritable_numba_cache_dir_is_one_line(tmp_path, cli_env):
     """`NUMBA_CACHE_DIR=<a file>/numba it2exp-run ...`: numba would cache elsewhere without a
     word. Exit 2, one line naming NUMBA_CACHE_DIR, no run directory, nothing made there."""
