@@ -322,6 +322,25 @@ def test_foreign_files_in_the_run_dir_are_refused(tmp_path, plant):
     assert _tree(out) == {name: data for name, data in plant.items()}
 
 
+@pytest.mark.parametrize("planted,fragment", [
+    ("notes.txt", "{out} holds files this sweep does not write (notes.txt)"),
+    ("0/notes.txt", "{out}/0 holds files it2exp-run did not write (notes.txt); choose another hydra.sweep.dir "
+                    "(job #0 ["),
+    ("1/metrics.csv", "{out}/1/metrics.csv has no traces.h5 beside it (not this job's); pass overwrite=true to "
+                      "replace them, or choose another hydra.sweep.dir (job #1 ["),
+], ids=["sweep-root", "job-dir", "job-metrics"])
+def test_foreign_files_in_a_sweep_dir_are_refused(tmp_path, planted, fragment):
+    """(not in the issue) Someone else's file in hydra.sweep.dir or in one of its job
+    directories, then `it2exp-run -m approximator=it2,type1 ... hydra.sweep.dir=DIR`: exit 2,
+    one line naming the directory (and the job), before any job runs; DIR holds the file only."""
+    out = tmp_path / "sw"
+    (out / planted).parent.mkdir(parents=True, exist_ok=True)
+    (out / planted).write_bytes(b"seed,IAE_1\n0,1.0\n")
+    line = _one_line(run_cli("-m", "approximator=it2,type1", *TINY, f"hydra.sweep.dir={out}"))
+    assert line.startswith("error: hydra.sweep.dir: ") and fragment.format(out=out) in line, line
+    assert _tree(out) == {planted: b"seed,IAE_1\n0,1.0\n"}
+
+
 # ----- 27.9: edited attributes are not believed ------------------------------------------
 def _edited(small_run, tmp_path, edit) -> Path:
     out = tmp_path / "run"
