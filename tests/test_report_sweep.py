@@ -138,3 +138,16 @@ def test_a_point_of_two_code_versions_is_refused(tmp_path, capsys):
     assert "are both point 0.02/case1/it2/iait2f but were computed by 2 code versions (code_fingerprint)" in line, line
     assert str(tmp_path / "s" / "a" / "0" / "traces.h5") in line and str(tmp_path / "s" / "b" / "0" / "traces.h5") in line
     assert not (tmp_path / "p").exists()
+
+
+def test_a_single_run_is_not_a_sweep(tmp_path, capsys):
+    """(27.13, not in the issue) `it2exp-report sweep RUN` on a single run's directory (its
+    hydra.yaml's job number is Hydra's '???'; a ValueError traceback before): exit 2, one line
+    saying nothing was swept, no page."""
+    subprocess.run([sys.executable, "-m", "it2exp.runner", "experiment=case1", "sim.horizon=0.5", "n_jobs=1",
+                    "hydra.run.dir=r"], check=True, capture_output=True, cwd=tmp_path)
+    capsys.readouterr()
+    assert cli.main(["sweep", str(tmp_path / "r"), "--out", str(tmp_path / "p"), "--no-figures"]) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert line == f"it2exp-report sweep: error: {tmp_path / 'r'}: its jobs differ in no key besides the cell; nothing was swept"
+    assert not (tmp_path / "p").exists()

@@ -70,6 +70,8 @@ def _job_number(traces_path) -> int:
     path = Path(traces_path).parent / ".hydra" / "hydra.yaml"
     found = _yaml(path) if path.is_file() else None
     job = cfg_get(found, "hydra.job.num") if isinstance(found, dict) else None
+    if job == "???":  # Hydra's MISSING: a single run (not a multirun job) has no number
+        return 0
     try:
         return int(job) if job is not None else 0
     except (TypeError, ValueError):
