@@ -383,3 +383,26 @@ def test_erratic_digits_follow_the_band_width_and_replicas_csv_digits_the_spread
     assert replicas_mod.band_decimals(0.41, 0.43, 3) == 3  # 0.020 wide: capped at the tables' 3
     # a relative spread of 3.1e-6 supports 1 + 5 = 6 significant digits; 0 the most, 0.8 the fewest
     assert [replicas_mod.supported_digits(s) for s in (3.1e-6, 0.0, 0.8)] == [6, 10, 2]
+
+
+@pytest.mark.parametrize("which,text,fragment", [
+    ("--committed", None, "--committed {path}: No such file or directory"),
+    ("--claims", None, "--claims {path}: No such file or directory"),
+    ("--claims", "not json", "--claims {path}: JSONDecodeError: "),
+], ids=["committed-missing", "claims-missing", "claims-not-json"])
+def test_guard_names_the_option_of_a_committed_file_it_cannot_read(tmp_path, capsys, which, text, fragment):
+    """(27.15, not in the issue) `it2exp-report guard FRESH --committed C --claims J` with one
+    of C, J missing or not JSON: exit 2, one line naming the option and the file (it was the
+    bare OS message, `[Errno 2] ... 'reports/replicas.csv'`, whichever option it came from)."""
+    fake_reproduce(tmp_path / "a")
+    out = tmp_path / "reports"
+    assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
+    files = {"--committed": out / "replicas.csv", "--claims": out / "claims.json"}
+    files[which] = tmp_path / "edited"
+    if text is not None:
+        files[which].write_text(text)
+    capsys.readouterr()
+    args = ["guard", str(tmp_path / "a")] + [a for k, v in files.items() for a in (k, str(v))]
+    assert cli.main(args) == 2
+    line, = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("it2exp-report guard: error: " + fragment.format(path=files[which])), line

@@ -123,11 +123,15 @@ def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], 
     replicas.csv and, unless `claims_json` is empty, the committed claim verdicts."""
     from . import claims as claims_mod
 
-    try:
-        committed = load_committed(committed_csv)
-        committed_claims = json.loads(Path(claims_json).read_text(encoding="utf-8")) if claims_json else None
-    except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
-        raise ReportError(f"{exc}") from None
+    for option, path, read in (("--committed", committed_csv, load_committed),
+                               ("--claims", claims_json,
+                                lambda p: json.loads(Path(p).read_text(encoding="utf-8")) if p else None)):
+        try:
+            value = read(path)
+        except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
+            raise ReportError(f"{option} {path}: {why}") from None
+        committed, committed_claims = (value, None) if option == "--committed" else (committed, value)
     frame = load(paths)
     reps = classify_all(frame)
     found = violations(reps, committed)
