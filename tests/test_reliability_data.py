@@ -219,6 +219,32 @@ def test_a_non_config_error_in_a_finished_directory_rewrites_nothing(small_run, 
     assert _tree(out) == before
 
 
+MEMORY_ERROR_IN_THE_CHECKS = """
+import sys
+import it2exp.experiment as experiment
+def design(cfg):
+    raise MemoryError()
+experiment.design = design
+import it2exp.runner as runner
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+def test_a_memory_error_in_the_checks_of_a_finished_directory_rewrites_nothing(small_run, tmp_path):
+    """The issue's example: a preflight failure that is not a ConfigError (a MemoryError in the
+    design, raised here by a stub), `it2exp-run ... seeds=3` into a finished directory: exit 2,
+    one line, no traceback; .hydra/, traces.h5 and metrics.csv byte for byte as they were."""
+    out = tmp_path / "run"
+    shutil.copytree(small_run, out)
+    before = _tree(out)
+    proc = subprocess.run([str(CLI.with_name("python")), "-c", MEMORY_ERROR_IN_THE_CHECKS, *CASE3, "seeds=3",
+                           f"hydra.run.dir={out}"], env=cli_environment(), capture_output=True, text=True, timeout=600)
+    line = _one_line(proc)
+    assert line.startswith("error: config: checking the config failed (MemoryError: "), line
+    assert _tree(out) == before
+
+
 def test_a_concurrent_second_sweep_is_refused(tmp_path, cli_env):
     """(not in the issue) A second sweep into a sweep directory while the first runs (held
     after its first flush by the FIFO hook): exit 2, `error: hydra.sweep.dir: ... is being
