@@ -550,6 +550,14 @@ def check_sweep(config: DictConfig, sweep_dir: Path) -> None:
     multirun.yaml of other overrides (unless overwrite=true) are refused, so that a second
     sweep into a directory never rewrites the provenance of the first."""
     key = "hydra.sweep.dir"
+    launcher = config.hydra.get("launcher") or {}
+    if str(launcher.get("_target_", "")).endswith("JoblibLauncher"):
+        # joblib refuses 0 only once Hydra has written multirun.yaml (`n_jobs == 0 in Parallel
+        # has no meaning`, under no key); negative counts are joblib's "all CPUs but |n| - 1"
+        n_jobs = launcher.get("n_jobs")
+        if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0):
+            raise ConfigError("hydra.launcher.n_jobs", f"must be a non-zero integer (a count of workers, or -1 "
+                                                       f"for every CPU), got {n_jobs!r}")
     if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
         return  # another sweeper makes its jobs as it goes: each job's own preflight guards them
     seen: dict[Path, list[str]] = {}

@@ -124,6 +124,20 @@ def test_two_sweep_jobs_in_one_directory_are_refused_before_either_starts(tmp_pa
     assert not (tmp_path / "sw").exists()
 
 
+def test_a_joblib_launcher_of_no_workers_is_refused_before_the_sweep_dir_is_made(tmp_path):
+    """(27.13, not in the issue) `it2exp-run -m hydra/launcher=joblib hydra.launcher.n_jobs=0 ...`:
+    joblib refused it only once Hydra had written multirun.yaml, as `error: overrides: n_jobs ==
+    0 in Parallel has no meaning`, leaving the sweep directory. Exit 2, one line naming
+    hydra.launcher.n_jobs, no directory."""
+    out = tmp_path / "sw"
+    proc = run_cli("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=0", "approximator=it2,type1", *FAST,
+                   f"hydra.sweep.dir={out}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: hydra.launcher.n_jobs: must be a non-zero integer"), line
+    assert not out.exists()
+
+
 def test_distinct_sweep_directories_still_run(tmp_path):
     proc = run_cli("-m", *FAST, "approximator.reducer=km,eiasc", "hydra.sweep.subdir=${approximator.reducer}",
                    f"hydra.sweep.dir={tmp_path / 'sw'}")
