@@ -37,7 +37,8 @@ launcher's worker process is sent SIGTERM when its sweep dies, `_end_with_parent
 full disk is one line too (`error: <dir>: no space left ...`): the space of each run is
 reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
-No module-level mutable state: joblib's launcher reuses worker processes between jobs.
+No module-level mutable state a job reads: joblib's launcher reuses worker processes
+between jobs (`_NEW_SWEEP_DIRS` is the sweep process's own, read only by `main`'s error path).
 """
 from __future__ import annotations
 
@@ -614,11 +615,18 @@ class Preflight(Callback):
             preflight(_task_config(config), Path(str(config.hydra.run.dir)).absolute(), "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        global _NEW_SWEEP_DIRS
         with _exit_on_config_error():
             sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
             ensure_writable(sweep_dir, "hydra.sweep.dir")
             probe_lock(sweep_dir, "hydra.sweep.dir")  # another sweep writing it: say that first
             check_sweep(config, sweep_dir)
+            made, node = [], sweep_dir
+            while not node.exists() and node != node.parent:  # the directories this sweep makes
+                made.append(node)
+                node = node.parent
+            # (this process's own record, never a worker's: `_drop_new_sweep_dir`)
+            _NEW_SWEEP_DIRS = [sweep_dir] + made if made or not os.listdir(sweep_dir) else []
             sweep_dir.mkdir(parents=True, exist_ok=True)
             self._held = contextlib.ExitStack()
             self._held.enter_context(_sweep_held(sweep_dir))
@@ -1341,6 +1349,30 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
     return ConfigError("overrides", _one_line(str(exc)))
 
 
+# [the sweep directory, then the directories this process made for it, deepest first] when
+# it was new or empty, else []
+_NEW_SWEEP_DIRS: list[Path] = []
+
+
+def _drop_new_sweep_dir() -> None:
+    """Undo what a sweep wrote into a new or empty sweep directory when it failed before any
+    job (a launcher that refuses its settings once Hydra wrote multirun.yaml): a refusal
+    leaves no directory, and no multirun.yaml that would refuse the next sweep. A directory
+    that holds anything else (a job) is kept as it is."""
+    if not _NEW_SWEEP_DIRS or not _NEW_SWEEP_DIRS[0].is_dir():
+        return
+    sweep_dir, made = _NEW_SWEEP_DIRS[0], _NEW_SWEEP_DIRS[1:]
+    names = set(os.listdir(sweep_dir))
+    if not names <= {"multirun.yaml", LOCK}:
+        return
+    _unlink(*(sweep_dir / n for n in names))
+    for directory in made:
+        try:
+            directory.rmdir()
+        except OSError:
+            break
+
+
 def _run_and_report(original, func):
     """Hydra's run_and_report, but a config that cannot be composed (an unknown option, a
     wrong type, an unresolvable interpolation, YAML with a tab, `sim=null`) is one line
@@ -1350,6 +1382,7 @@ def _run_and_report(original, func):
     except Exception as exc:  # noqa: BLE001 - classified below
         if _in_a_job(exc) or os.environ.get("HYDRA_FULL_ERROR") == "1":
             return original(functools.partial(_reraise, exc))
+        _drop_new_sweep_dir()
         report_error(composition_error(exc, sys.argv[1:]))
         sys.exit(EXIT_CONFIG_ERROR)
 

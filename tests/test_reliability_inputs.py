@@ -233,3 +233,39 @@ def test_numba_with_no_writable_cache_at_all_is_one_line(tmp_path, cli_env):
                            "(cannot cache function "), line
     assert line.endswith("set NUMBA_CACHE_DIR to a writable directory"), line
     assert not out.exists()
+
+
+LAUNCHER_FAILS = """
+import sys
+import joblib
+def refuse(self, iterable):  # what joblib does with n_jobs=0, before any job
+    raise RuntimeError("the launcher refuses its settings")
+joblib.Parallel.__call__ = refuse
+import it2exp.runner as runner
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+@pytest.mark.parametrize("existed", [False, True], ids=["new", "existing"])
+def test_a_launcher_that_fails_before_any_job_leaves_no_sweep_dir(tmp_path, existed):
+    """(27.13, not in the issue) The mechanism behind `hydra.launcher.n_jobs=0`: a launcher that
+    fails before any job (stubbed here), after Hydra wrote multirun.yaml into a new
+    a/b/sweep: exit 2, one line, and neither a/b/sweep nor a/ is left. A sweep directory
+    that existed (empty) is kept, emptied of what the sweep wrote."""
+    import os
+
+    out = tmp_path / "a" / "b" / "sweep"
+    if existed:
+        out.mkdir(parents=True)
+    proc = subprocess.run([str(CLI.with_name("python")), "-c", LAUNCHER_FAILS, "-m", "hydra/launcher=joblib",
+                           "approximator=it2,type1", *FAST, f"hydra.sweep.dir={out}"],
+                          env={k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"},
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line == "error: overrides: the launcher refuses its settings", line
+    if existed:
+        assert out.is_dir() and not list(out.iterdir())
+    else:
+        assert not (tmp_path / "a").exists()
