@@ -37,7 +37,8 @@ launcher's worker process is sent SIGTERM when its sweep dies, `_end_with_parent
 full disk is one line too (`error: <dir>: no space left ...`): the space of each run is
 reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
-No module-level mutable state: joblib's launcher reuses worker processes between jobs.
+No module-level mutable state a job reads: joblib's launcher reuses worker processes
+between jobs (`_NEW_SWEEP_DIRS` is the sweep process's own, read only by `main`'s error path).
 """
 from __future__ import annotations
 
@@ -368,7 +369,7 @@ def writer_lock(out_dir: Path, key: str) -> Iterator[None]:
     """Hold the single-writer lock of `out_dir` (an flock on its lock file, released by the
     kernel when the process ends, however it ends: no stale lock is ever left to clear)."""
     path = out_dir / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the umask decides, as for every other file (27.16)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -420,7 +421,7 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
     the engine tabulates it (a NaN or inf table would run on: an 'ok' run of NaN metrics):
     the reference's derivatives a ω^k sin(ω t + φ) up to the plant's relative degree, d(t)'s
     phases ω t and its bound Σ |weight| (not d(t) at each of the 3 n_steps + 1 stage times: a
-    Python call each), the measurement noise."""
+    Python call each), the delay's ω t, the measurement noise."""
     import numpy as np
 
     finite = lambda value: bool(np.all(np.isfinite(value)))  # noqa: E731
@@ -436,11 +437,16 @@ def check_tabulated(cfg, design, batch_inputs) -> None:
                 raise ConfigError("reference.amplitude", f"{a:g} (output {i + 1}) overflows float64 in the "
                                                          f"reference's a ω^{r} (omega {w:g})")
         _, _, scenario, settings, _, _, _ = batch_inputs(cfg, d, [0])
+        t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
+        # τ(t) = a sin(ω t) (delay.SinusoidalDelay): an ω t beyond float64 is a NaN delay, and the
+        # run's NaN state was reported as a divergence at the time ω t overflowed
+        w = np.float64(getattr(scenario.delay, "omega", 0.0))
+        if not finite(w * t_end):
+            raise ConfigError("delay.omega", f"{w:g} overflows float64 in the delay's ω t over sim.horizon={horizon:g}")
         # d_i(t) = Σ_k weight sin(ω t + φ) (experiment.SinusoidSum) is finite at every stage time
         # when ω t is (every seed draws ω < bandwidth, φ < 2π) and Σ_k |weight| is (its bound: seed 0's
         # weights, every seed's for kind sinusoids; a bandlimited seed beyond it diverges in the loop)
         if scenario.disturbance is not None:
-            t_end = float(settings.dt) * int(settings.n_steps)  # the last stage time (engine.stage_times)
             for key, value, ok in (("disturbance.bandwidth", dist.bandwidth, finite(dist.bandwidth * t_end)),
                                    ("disturbance.amplitude", dist.amplitude,
                                     finite(np.abs(scenario.disturbance.weight).sum(-1)))):
@@ -545,6 +551,14 @@ def check_sweep(config: DictConfig, sweep_dir: Path) -> None:
     multirun.yaml of other overrides (unless overwrite=true) are refused, so that a second
     sweep into a directory never rewrites the provenance of the first."""
     key = "hydra.sweep.dir"
+    launcher = config.hydra.get("launcher") or {}
+    if str(launcher.get("_target_", "")).endswith("JoblibLauncher"):
+        # joblib refuses 0 only once Hydra has written multirun.yaml (`n_jobs == 0 in Parallel
+        # has no meaning`, under no key); negative counts are joblib's "all CPUs but |n| - 1"
+        n_jobs = launcher.get("n_jobs")
+        if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0):
+            raise ConfigError("hydra.launcher.n_jobs", f"must be a non-zero integer (a count of workers, or -1 "
+                                                       f"for every CPU), got {n_jobs!r}")
     if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
         return  # another sweeper makes its jobs as it goes: each job's own preflight guards them
     seen: dict[Path, list[str]] = {}
@@ -601,11 +615,18 @@ class Preflight(Callback):
             preflight(_task_config(config), Path(str(config.hydra.run.dir)).absolute(), "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        global _NEW_SWEEP_DIRS
         with _exit_on_config_error():
             sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
             ensure_writable(sweep_dir, "hydra.sweep.dir")
             probe_lock(sweep_dir, "hydra.sweep.dir")  # another sweep writing it: say that first
             check_sweep(config, sweep_dir)
+            made, node = [], sweep_dir
+            while not node.exists() and node != node.parent:  # the directories this sweep makes
+                made.append(node)
+                node = node.parent
+            # (this process's own record, never a worker's: `_drop_new_sweep_dir`)
+            _NEW_SWEEP_DIRS = [sweep_dir] + made if made or not os.listdir(sweep_dir) else []
             sweep_dir.mkdir(parents=True, exist_ok=True)
             self._held = contextlib.ExitStack()
             self._held.enter_context(_sweep_held(sweep_dir))
@@ -878,11 +899,17 @@ def _unlink(*paths: Path) -> None:
 
 
 def _set_aside(h5, group, why: str, name: str) -> bool:
-    """Copy a run group into the set-aside file as `name` with its reason; False when a run
-    of that name is kept there already."""
+    """Copy a run group into the set-aside file as `name` with its reason; False when that
+    seed's run of that code is kept there already (the same computation: one copy is kept).
+    A damaged run is kept however often its seed was damaged (`.damaged`, `.damaged.2`, ...):
+    two damaged copies need not be the same bytes."""
     runs = h5.require_group(traces.RUNS)
-    if name in runs:
+    if name in runs and not name.endswith(".damaged"):
         return False
+    base, k = name, 1
+    while name in runs:
+        k += 1
+        name = f"{base}.{k}"
     group.file.copy(group, runs, name=name)  # chunks as they are: a damaged run stays as it was
     runs[name].attrs["set_aside_because"] = why
     return True
@@ -913,6 +940,7 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
         sources.append(final)
     recovered: set[int] = set()
     aside: dict[str, list[int]] = {}  # why -> seeds
+    duplicate: dict[str, list[int]] = {}  # why -> seeds whose run of that code is set aside already
     if sources:
         need = sum(p.stat().st_size for p in sources)
         if need > free_bytes(out_dir):
@@ -947,6 +975,8 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
                                     aside.setdefault("damaged" if found else f"other code ({code})", []).append(seed)
                                     if found:
                                         log.warning("a damaged run: %s", why)
+                                else:
+                                    duplicate.setdefault(f"other code ({code})", []).append(seed)
                     except OSError as exc:
                         if _is_disk_full(exc):
                             raise
@@ -961,6 +991,9 @@ def recover(out_dir: Path, digest: str, fingerprint: str, use_final: bool = True
         for why, seeds in aside.items():
             log.warning("set aside %d complete runs (%s; seeds %s) in %s; the requested ones among them are "
                         "simulated again", len(seeds), why, _seed_span(seeds), out_dir / SET_ASIDE)
+        for why, seeds in duplicate.items():
+            log.warning("dropped %d complete runs (%s; seeds %s) from %s: %s keeps a copy of each already",
+                        len(seeds), why, _seed_span(seeds), TRACES, out_dir / SET_ASIDE)
         if recovered:
             log.info("resuming: %d complete runs recovered from %s", len(recovered), ", ".join(p.name for p in sources))
     if recovered:
@@ -1316,6 +1349,30 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
     return ConfigError("overrides", _one_line(str(exc)))
 
 
+# [the sweep directory, then the directories this process made for it, deepest first] when
+# it was new or empty, else []
+_NEW_SWEEP_DIRS: list[Path] = []
+
+
+def _drop_new_sweep_dir() -> None:
+    """Undo what a sweep wrote into a new or empty sweep directory when it failed before any
+    job (a launcher that refuses its settings once Hydra wrote multirun.yaml): a refusal
+    leaves no directory, and no multirun.yaml that would refuse the next sweep. A directory
+    that holds anything else (a job) is kept as it is."""
+    if not _NEW_SWEEP_DIRS or not _NEW_SWEEP_DIRS[0].is_dir():
+        return
+    sweep_dir, made = _NEW_SWEEP_DIRS[0], _NEW_SWEEP_DIRS[1:]
+    names = set(os.listdir(sweep_dir))
+    if not names <= {"multirun.yaml", LOCK}:
+        return
+    _unlink(*(sweep_dir / n for n in names))
+    for directory in made:
+        try:
+            directory.rmdir()
+        except OSError:
+            break
+
+
 def _run_and_report(original, func):
     """Hydra's run_and_report, but a config that cannot be composed (an unknown option, a
     wrong type, an unresolvable interpolation, YAML with a tab, `sim=null`) is one line
@@ -1325,6 +1382,7 @@ def _run_and_report(original, func):
     except Exception as exc:  # noqa: BLE001 - classified below
         if _in_a_job(exc) or os.environ.get("HYDRA_FULL_ERROR") == "1":
             return original(functools.partial(_reraise, exc))
+        _drop_new_sweep_dir()
         report_error(composition_error(exc, sys.argv[1:]))
         sys.exit(EXIT_CONFIG_ERROR)
 

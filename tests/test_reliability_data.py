@@ -99,6 +99,54 @@ def test_a_damaged_run_not_asked_for_is_set_aside(ten_runs, tmp_path):
         assert "run_digest does not match" in h5["runs/seed_000007.damaged"].attrs["set_aside_because"]
 
 
+def test_a_seed_damaged_twice_is_set_aside_twice(ten_runs, tmp_path):
+    """(not in the issue) Seed 7 damaged, `seeds=3` (set aside), `seeds=10` (simulated
+    again), damaged again otherwise, `seeds=3`: exit 0 each time; the set-aside file keeps
+    both damaged copies (seed_000007.damaged and .damaged.2, each as it was), and the last
+    log says so. The second copy used to be dropped without a word (its name was taken)."""
+    out = tmp_path / "run"
+    shutil.copytree(ten_runs, out)
+    copies = []
+    for factor in (2.0, 3.0):
+        with h5py.File(out / "traces.h5", "a") as h5:
+            h5["runs/seed_000007"].attrs["IAE"] = h5["runs/seed_000007"].attrs["IAE"] * factor
+        copies.append(_groups(out / "traces.h5")["seed_000007"])
+        proc = run_cli(*CASE3, "seeds=3", "perturbation=small", f"hydra.run.dir={out}")
+        assert proc.returncode == 0, proc.stderr
+        assert "set aside 1 complete runs (damaged; seeds 7)" in proc.stdout, proc.stdout
+        if factor == 2.0:
+            assert run_cli(*CASE3, "seeds=10", "perturbation=small", f"hydra.run.dir={out}").returncode == 0
+    with h5py.File(out / runner.SET_ASIDE, "r") as h5:
+        assert sorted(h5["runs"]) == ["seed_000007.damaged", "seed_000007.damaged.2"]
+        ias = [h5[f"runs/{n}"].attrs["IAE"] for n in ("seed_000007.damaged", "seed_000007.damaged.2")]
+    with h5py.File(ten_runs / "traces.h5", "r") as h5:
+        iae = h5["runs/seed_000007"].attrs["IAE"]
+    np.testing.assert_array_equal(ias[0], iae * 2.0)
+    np.testing.assert_array_equal(ias[1], iae * 3.0)
+    assert _groups(out / runner.SET_ASIDE) == {"seed_000007.damaged": copies[0], "seed_000007.damaged.2": copies[1]}
+    assert traces.completed_seeds(out / "traces.h5") == [0, 1, 2, 3, 4, 5, 6, 8, 9]
+
+
+def test_a_run_set_aside_already_is_dropped_with_a_line(ten_runs, tmp_path):
+    """(not in the issue) Code A's 10 runs; code B reruns seeds=2 (A's 10 set aside); A again
+    (B's 2 set aside); B again: A's seeds 0, 1 are in the set-aside file already, so they are
+    dropped from traces.h5, and the log says so and where the copy is (it said nothing)."""
+    out = tmp_path / "run"
+    shutil.copytree(ten_runs, out)
+    code_a = traces.read_traces(out / "traces.h5", datasets=False)[0]["code_fingerprint"]
+    for as_b in (True, False, True):
+        args = [*CASE3, "seeds=2", "perturbation=small", f"hydra.run.dir={out}"]
+        proc = _run_as_other_code(*args) if as_b else run_cli(*args)
+        assert proc.returncode == 0, proc.stderr
+    assert (f"dropped 2 complete runs (other code ({code_a}); seeds 0, 1) from traces.h5: "
+            f"{out / runner.SET_ASIDE} keeps a copy of each already") in proc.stdout, proc.stdout
+    with h5py.File(out / runner.SET_ASIDE, "r") as h5:
+        names = sorted(h5["runs"])
+    assert names == sorted([f"seed_{s:06d}.{code_a}" for s in range(10)] +
+                           ["seed_000000.0ther0c0de000000", "seed_000001.0ther0c0de000000"])
+    assert traces.completed_seeds(out / "traces.h5", {"code_fingerprint": "0ther0c0de000000"}) == [0, 1]
+
+
 def test_the_fingerprint_covers_the_code_that_computes_and_nothing_else():
     """A comment, a docstring or layout leaves the fingerprint; a changed number does not.
     Every module of the package the simulation imports is in COMPUTING_SOURCES, except the
@@ -168,6 +216,32 @@ def test_a_non_config_error_in_a_finished_directory_rewrites_nothing(small_run, 
     before = _tree(out)
     line = _one_line(run_cli(*CASE3, "seeds=2", "controller.rho=1e308", f"hydra.run.dir={out}"))
     assert line.startswith("error: controller.rho: checking the config failed (OverflowError: "), line
+    assert _tree(out) == before
+
+
+MEMORY_ERROR_IN_THE_CHECKS = """
+import sys
+import it2exp.experiment as experiment
+def design(cfg):
+    raise MemoryError()
+experiment.design = design
+import it2exp.runner as runner
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+def test_a_memory_error_in_the_checks_of_a_finished_directory_rewrites_nothing(small_run, tmp_path):
+    """The issue's example: a preflight failure that is not a ConfigError (a MemoryError in the
+    design, raised here by a stub), `it2exp-run ... seeds=3` into a finished directory: exit 2,
+    one line, no traceback; .hydra/, traces.h5 and metrics.csv byte for byte as they were."""
+    out = tmp_path / "run"
+    shutil.copytree(small_run, out)
+    before = _tree(out)
+    proc = subprocess.run([str(CLI.with_name("python")), "-c", MEMORY_ERROR_IN_THE_CHECKS, *CASE3, "seeds=3",
+                           f"hydra.run.dir={out}"], env=cli_environment(), capture_output=True, text=True, timeout=600)
+    line = _one_line(proc)
+    assert line.startswith("error: config: checking the config failed (MemoryError: "), line
     assert _tree(out) == before
 
 
@@ -272,6 +346,25 @@ def test_foreign_files_in_the_run_dir_are_refused(tmp_path, plant):
     assert line.startswith(f"error: hydra.run.dir: {out}"), line
     assert "did not write" in line or "provenance of a different config" in line or "has no traces.h5" in line
     assert _tree(out) == {name: data for name, data in plant.items()}
+
+
+@pytest.mark.parametrize("planted,fragment", [
+    ("notes.txt", "{out} holds files this sweep does not write (notes.txt)"),
+    ("0/notes.txt", "{out}/0 holds files it2exp-run did not write (notes.txt); choose another hydra.sweep.dir "
+                    "(job #0 ["),
+    ("1/metrics.csv", "{out}/1/metrics.csv has no traces.h5 beside it (not this job's); pass overwrite=true to "
+                      "replace them, or choose another hydra.sweep.dir (job #1 ["),
+], ids=["sweep-root", "job-dir", "job-metrics"])
+def test_foreign_files_in_a_sweep_dir_are_refused(tmp_path, planted, fragment):
+    """(not in the issue) Someone else's file in hydra.sweep.dir or in one of its job
+    directories, then `it2exp-run -m approximator=it2,type1 ... hydra.sweep.dir=DIR`: exit 2,
+    one line naming the directory (and the job), before any job runs; DIR holds the file only."""
+    out = tmp_path / "sw"
+    (out / planted).parent.mkdir(parents=True, exist_ok=True)
+    (out / planted).write_bytes(b"seed,IAE_1\n0,1.0\n")
+    line = _one_line(run_cli("-m", "approximator=it2,type1", *TINY, f"hydra.sweep.dir={out}"))
+    assert line.startswith("error: hydra.sweep.dir: ") and fragment.format(out=out) in line, line
+    assert _tree(out) == {planted: b"seed,IAE_1\n0,1.0\n"}
 
 
 # ----- 27.9: edited attributes are not believed ------------------------------------------
@@ -398,3 +491,22 @@ def test_the_readme_seeds_examples_have_a_random_source():
         cfg = compose(overrides)
         if isinstance(cfg.seeds, int) and cfg.seeds > 1:
             assert runner.random_sources(cfg), command
+
+
+# ----- 27.16: files get the user's umask (it2exp-run's too) ------------------------------
+@pytest.mark.parametrize("umask,mode", [(0o027, 0o640), (0o002, 0o664)])
+def test_a_runs_files_get_the_users_umask(tmp_path, umask, mode):
+    """(not in the issue: the report's files are tested in test_report_output.py) `umask
+    027; it2exp-run ...`: exit 0; traces.h5, metrics.csv, the log, the lock and .hydra/'s
+    three files are all 0640 (0664 under umask 002), the directories 0750 (0775)."""
+    import os
+
+    out = tmp_path / "run"
+    proc = subprocess.run([str(CLI), *TINY, f"hydra.run.dir={out}"], env=cli_environment(), capture_output=True,
+                          text=True, timeout=600, preexec_fn=lambda: os.umask(umask))
+    assert proc.returncode == 0, proc.stderr
+    files = {p.relative_to(out).as_posix(): oct(p.stat().st_mode & 0o777) for p in out.rglob("*") if p.is_file()}
+    assert set(files) == {"traces.h5", "metrics.csv", runner.LOG, runner.LOCK, ".hydra/config.yaml",
+                          ".hydra/hydra.yaml", ".hydra/overrides.yaml"}, files
+    assert set(files.values()) == {oct(mode)}, files
+    assert {oct(d.stat().st_mode & 0o777) for d in (out, out / ".hydra")} == {oct(0o777 & ~umask)}

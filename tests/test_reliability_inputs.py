@@ -124,6 +124,20 @@ def test_two_sweep_jobs_in_one_directory_are_refused_before_either_starts(tmp_pa
     assert not (tmp_path / "sw").exists()
 
 
+def test_a_joblib_launcher_of_no_workers_is_refused_before_the_sweep_dir_is_made(tmp_path):
+    """(27.13, not in the issue) `it2exp-run -m hydra/launcher=joblib hydra.launcher.n_jobs=0 ...`:
+    joblib refused it only once Hydra had written multirun.yaml, as `error: overrides: n_jobs ==
+    0 in Parallel has no meaning`, leaving the sweep directory. Exit 2, one line naming
+    hydra.launcher.n_jobs, no directory."""
+    out = tmp_path / "sw"
+    proc = run_cli("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=0", "approximator=it2,type1", *FAST,
+                   f"hydra.sweep.dir={out}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line.startswith("error: hydra.launcher.n_jobs: must be a non-zero integer"), line
+    assert not out.exists()
+
+
 def test_distinct_sweep_directories_still_run(tmp_path):
     proc = run_cli("-m", *FAST, "approximator.reducer=km,eiasc", "hydra.sweep.subdir=${approximator.reducer}",
                    f"hydra.sweep.dir={tmp_path / 'sw'}")
@@ -164,6 +178,24 @@ def test_a_disturbance_far_from_overflow_still_runs(tmp_path):
     assert (out / "traces.h5").is_file()
 
 
+@pytest.mark.parametrize("overrides", [["delay=paper", "delay.omega=1e307", "sim.horizon=20"],
+                                       ["experiment=case2", "delay.omega=1e308", "sim.horizon=2"]],
+                         ids=["paper-1e307-20s", "case2-1e308-2s"])
+def test_a_delay_whose_phase_overflows_is_named(tmp_path, overrides):
+    """(27.13, not in the issue) `it2exp-run delay=paper delay.omega=1e307 sim.horizon=20`: ω t
+    passes 1.8e308 at t = 17.98 s, τ(t) = a sin(ω t) is NaN from there, and the run was
+    reported 'diverged' at 17.98 s, a divergence of the closed loop it never had. Exit 2, one
+    line naming delay.omega, no directory."""
+    out = tmp_path / "run"
+    proc = run_cli("seeds=1", "n_jobs=1", *overrides, f"hydra.run.dir={out}")
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    value, horizon = overrides[1].split("=")[1], overrides[2].split("=")[1]
+    assert line == (f"error: delay.omega: {float(value):g} overflows float64 in the delay's ω t over "
+                    f"sim.horizon={horizon}"), line
+    assert not out.exists()
+
+
 def test_an_unwritable_numba_cache_dir_is_one_line(tmp_path, cli_env):
     """`NUMBA_CACHE_DIR=<a file>/numba it2exp-run ...`: numba would cache elsewhere without a
     word. Exit 2, one line naming NUMBA_CACHE_DIR, no run directory, nothing made there."""
@@ -201,3 +233,39 @@ def test_numba_with_no_writable_cache_at_all_is_one_line(tmp_path, cli_env):
                            "(cannot cache function "), line
     assert line.endswith("set NUMBA_CACHE_DIR to a writable directory"), line
     assert not out.exists()
+
+
+LAUNCHER_FAILS = """
+import sys
+import joblib
+def refuse(self, iterable):  # what joblib does with n_jobs=0, before any job
+    raise RuntimeError("the launcher refuses its settings")
+joblib.Parallel.__call__ = refuse
+import it2exp.runner as runner
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+@pytest.mark.parametrize("existed", [False, True], ids=["new", "existing"])
+def test_a_launcher_that_fails_before_any_job_leaves_no_sweep_dir(tmp_path, existed):
+    """(27.13, not in the issue) The mechanism behind `hydra.launcher.n_jobs=0`: a launcher that
+    fails before any job (stubbed here), after Hydra wrote multirun.yaml into a new
+    a/b/sweep: exit 2, one line, and neither a/b/sweep nor a/ is left. A sweep directory
+    that existed (empty) is kept, emptied of what the sweep wrote."""
+    import os
+
+    out = tmp_path / "a" / "b" / "sweep"
+    if existed:
+        out.mkdir(parents=True)
+    proc = subprocess.run([str(CLI.with_name("python")), "-c", LAUNCHER_FAILS, "-m", "hydra/launcher=joblib",
+                           "approximator=it2,type1", *FAST, f"hydra.sweep.dir={out}"],
+                          env={k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"},
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr
+    line, = proc.stderr.strip().splitlines()
+    assert line == "error: overrides: the launcher refuses its settings", line
+    if existed:
+        assert out.is_dir() and not list(out.iterdir())
+    else:
+        assert not (tmp_path / "a").exists()
