@@ -23,6 +23,7 @@ from it2exp.report import ablation
 from it2exp.report import cli as report_cli
 
 from conftest import CONF, REPO
+from test_report import md_rows
 
 
 def _sweep(name):
@@ -66,7 +67,7 @@ def test_every_swept_setting_composes_and_passes_the_checks():
                     group = spec.swept.split("@")[0]
                     cfg = OmegaConf.merge(base, OmegaConf.load(CONF / group / f"{value}.yaml"))
                 check(cfg)
-                settings.add(spec.transform(_get(cfg, spec.key)))
+                settings.add(spec.setting(_get(cfg, spec.key)))
             assert spec.default in settings, name
             assert spec.paper is None or spec.paper in settings, name
     GlobalHydra.instance().clear()
@@ -118,11 +119,12 @@ def test_page_from_a_sweep(tmp_path):
     r = ablation.write_page("delta", sweep, out)
     assert len(r["points"]) == 8
     text = (out / "delta.md").read_text()
-    assert "| 0.5 (paper, default) | it2+iait2f | 1/1 | 1.5 | 3 | 15 | 30 |" in text
-    assert "| 1.0 | it2+baseline | 0/1 diverged | — |" in text
+    rows = md_rows(text)
+    assert ["0.5 (paper, default)", "it2+iait2f", "1/1", "1.5", "3", "15", "30"] in rows
+    assert ["1.0", "it2+baseline", "0/1 diverged", "—", "—", "—", "—"] in rows
     assert "make ablation-delta" in text and "![delta](delta.png)" in text
     assert "1 run(s) per point (no random source: the paper's deterministic scenario)." in text
-    assert ablation.sensitivity(r["points"], ("it2", "iait2f"), "IAE_1") == pytest.approx(2.0)
+    assert ablation.sensitivity(r["points"]).loc[("it2", "iait2f"), "IAE_1"] == pytest.approx(2.0)  # 2.0 / 1.0
     assert (out / "delta.png").stat().st_size > 10_000
     # the index page
     assert report_cli.main(["ablation", "--all", "--root", str(tmp_path), "--out", str(out), "--no-figures"]) == 0
@@ -155,9 +157,9 @@ def test_one_ablation_end_to_end(tmp_path):
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = (tmp_path / "out" / "reducer.md").read_text()
-    for reducer in ("km", "eiasc", "nie_tan"):
-        assert f"| {reducer}" in text
-    points = ablation.load(ablation.ABLATIONS["reducer"], tmp_path / "reducer")[0].set_index(["setting", "cell"])
+    assert {r[0] for r in md_rows(text)[2:]} >= {"km (default)", "eiasc", "nie_tan"}
+    points = ablation.load(ablation.ABLATIONS["reducer"], tmp_path / "reducer")[0]
+    points = points.set_index(["setting", "approximator", "controller"])
     km, eiasc = points.loc["km", "IAE_1"], points.loc["eiasc", "IAE_1"]
     assert len(km) and set(km.index) == set(eiasc.index)
     for cell in km.index:  # two exact reducers: the same centroid, the same closed loop

@@ -18,6 +18,8 @@ from it2exp.report.frame import load
 from it2exp.report.output import Output
 from it2exp.report import claims as C
 
+from test_report import md_rows
+
 H, DT = 10.0, 0.1
 TABLE1 = {  # (case, side): (IAE_1, IAE_2, IAU_1, IAU_2), as printed
     (1, "type-1"): (0.17, 0.19, 63.7, 31.7), (1, "type-2"): (0.14, 0.16, 61.0, 30.0),
@@ -173,5 +175,5 @@ def test_claims_files_written(tmp_path):
     assert [d["id"] for d in data] == [c.id for c in C.CLAIMS]
     assert all(d["verdict"] in C.VERDICTS and d["paper_verdict"] in C.VERDICTS for d in data)
     md = (out / "claims.md").read_text()
-    assert all(f"| {c.id} |" in md for c in C.CLAIMS)
+    assert [r[0] for r in md_rows(md)[2:]] == [c.id for c in C.CLAIMS]
     assert results == data

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +23,12 @@ from it2exp.report import cli, figures, reproduce
 from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
 from it2exp.report.output import Output
+
+
+def md_rows(text: str) -> list:
+    """The stripped cells of every Markdown table row in `text` (header and rule rows too)."""
+    return [[c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
+            for line in text.splitlines() if line.startswith("|")]
 
 H = 2.0   # horizon [s]
 DT = 0.05
@@ -139,7 +146,9 @@ def test_table1_values_paper_columns_and_ratios(tmp_path):
     for text in (md, tex):
         assert f"{abs(e[1]) * H:.3f}" in text and "1.99" in text and "62.0" in text
     assert "\\begin{tabular}" in tex and "\\bottomrule" in tex
-    assert md.count("\n| ") >= 7  # header + 6 rows
+    rows = md_rows(md)
+    assert rows[0][:3] == ["Case", "Controller", "Runs ok"] and [r[:2] for r in rows[2:]] == [
+        [str(c), side] for c in (1, 2, 3) for side in ("Type-1", "Type-2")]
 
 
 def test_table1_shows_paper_rows_without_traces_and_mean_reading(tmp_path):

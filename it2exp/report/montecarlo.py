@@ -35,7 +35,7 @@ from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
 from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
 from .output import Output
-from .render import MISSING, csv_text, interval, md_table, pct, png, render, shown, sig as g
+from .render import MISSING, interval, md_table, pct, png, render, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -124,9 +124,9 @@ PAIRED_FIELDS = ("case", "comparison", "a", "b", "metric", "seeds_common", "n", 
 
 
 def _csv(rows: List[dict], fields: Sequence[str]) -> str:
-    def cell(v):  # 10 decimals: a CSV that diffs cleanly between regenerations
-        return repr(round(v, 10)) if isinstance(v, float) and not np.isnan(v) else v
-    return csv_text(fields, [[cell(r.get(k)) for k in fields] for r in rows])
+    """The rows' `fields`, floats to 10 decimals: a CSV that diffs cleanly between regenerations."""
+    frame = pd.DataFrame(rows, columns=list(fields), dtype=object)
+    return frame.map(lambda v: round(v, 10) if isinstance(v, float) else v).to_csv(index=False)
 
 
 def _paired_table(rows: List[dict]) -> str:

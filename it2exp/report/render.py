@@ -1,42 +1,34 @@
-"""The pages' shared renderers: one number format, one mark for a missing value, one table writer.
+"""What the pages share: one number format, one mark for a missing value, tables by pandas, templates.
 
-Numbers print as text through `fixed` (decimal places) or `sig` (significant digits); both
-give "" for a missing value (None, NaN) and "inf"/"-inf" for infinities. A CSV keeps "" for
-missing; a Markdown table prints every empty cell as MISSING, the one mark of the pages.
+Numbers print through `fixed` (decimal places) or `sig` (significant digits); both give ""
+for a missing value and "inf"/"-inf" for infinities. Tables are DataFrames rendered by
+`DataFrame.to_markdown` (tabulate), every empty cell printed as MISSING.
 """
 from __future__ import annotations
 
-import csv
 import io
 import math
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+
+import pandas as pd
 
 MISSING = "—"
-MISSING_TEX = "--"
 PNG_DPI = 120
 TEMPLATES = Path(__file__).with_name("templates")
+ALIGN = {"l": "left", "r": "right", "c": "center"}
 
 
-def _missing(x) -> bool:
-    return x is None or (isinstance(x, float) and math.isnan(x))
-
-
-def _special(x) -> Optional[str]:
+def _special(x):
     """The text of a value that is not a finite number ("" when missing), else None."""
     if x is None or math.isnan(float(x)):
         return ""
-    if math.isinf(float(x)):
-        return "inf" if float(x) > 0 else "-inf"
-    return None
+    return ("inf" if float(x) > 0 else "-inf") if math.isinf(float(x)) else None
 
 
 def fixed(x, decimals: int) -> str:
     """x to `decimals` decimal places (negative: rounded to tens, hundreds, ...)."""
     special = _special(x)
-    if special is not None:
-        return special
-    return f"{round(float(x), decimals) + 0.0:.{max(decimals, 0)}f}"
+    return f"{round(float(x), decimals) + 0.0:.{max(decimals, 0)}f}" if special is None else special
 
 
 def sig(x, digits: int = 4) -> str:
@@ -53,44 +45,24 @@ def pct(x) -> str:
 
 def interval(lo, hi, text=sig, *args) -> str:
     """`[lo, hi]` with both ends printed by `text`; "" when either is missing."""
-    if _missing(lo) or _missing(hi):
+    if _special(lo) == "" or _special(hi) == "":
         return ""
     return f"[{text(lo, *args)}, {text(hi, *args)}]"
 
 
-def _md_cell(value) -> str:
-    text = "" if value is None else str(value)
-    return (text or MISSING).replace("|", "\\|").replace("\n", " ")
+def table(frame: pd.DataFrame, align: str = "") -> str:
+    """`frame` as a GitHub Markdown table; `align`: a letter per column, l | r | c (default l)."""
+    def cell(v) -> str:
+        text = "" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v).strip()
+        return text.replace("|", "\\|").replace("\n", " ") or MISSING
+    shown = frame.astype(object).map(cell).rename(columns=cell)
+    return shown.to_markdown(index=False, disable_numparse=True,
+                             colalign=[ALIGN[a] for a in align.ljust(frame.shape[1], "l")]) + "\n"
 
 
-def md_table(headers: Sequence[str], rows: Iterable[Sequence], align: Optional[Sequence[str]] = None) -> str:
-    """A GitHub-flavoured Markdown table, empty cells printed as MISSING. `align` per column: 'l' | 'r' | 'c'."""
-    headers = [_md_cell(h) for h in headers]
-    rows = [[_md_cell(c) for c in row] for row in rows]
-    align = list(align or ["l"] * len(headers))
-    rule = {"l": ":---", "r": "---:", "c": ":---:"}
-    lines = ["| " + " | ".join(headers) + " |",
-             "| " + " | ".join(rule[a] for a in align) + " |"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines) + "\n"
-
-
-def csv_text(headers: Sequence[str], rows: Iterable[Sequence]) -> str:
-    """CSV with "" for a missing value."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(headers)
-    for row in rows:
-        w.writerow(["" if _missing(c) else c for c in row])
-    return buf.getvalue()
-
-
-_TEX_ESCAPES = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
-
-
-def tex_escape(text: str) -> str:
-    return "".join(_TEX_ESCAPES.get(ch, ch) for ch in str(text))
+def md_table(headers, rows, align="") -> str:
+    """`table` of rows (sequences) under `headers`."""
+    return table(pd.DataFrame(list(rows), columns=list(headers)), "".join(align))
 
 
 def png(fig, dpi: int = PNG_DPI) -> bytes:
@@ -102,17 +74,16 @@ def png(fig, dpi: int = PNG_DPI) -> bytes:
 
 def shown(p) -> str:
     """A path relative to the working directory when below it (as the pages cite their sources)."""
-    p = Path(p)
     try:
-        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
+        return Path(p).resolve().relative_to(Path.cwd().resolve()).as_posix()
     except ValueError:
-        return p.as_posix()
+        return Path(p).as_posix()
 
 
 def render(template: str, **values) -> str:
     """templates/<template> (Jinja2) filled with `values`; an undefined name is an error."""
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), keep_trailing_newline=False,
-                             undefined=jinja2.StrictUndefined)
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined)
+    env.filters["table"] = table
     return env.get_template(template).render(**values)

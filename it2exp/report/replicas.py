@@ -29,7 +29,7 @@ import pandas as pd
 from . import ReportError, cfg_get
 from .cells import metric_column, table_columns as metric_columns
 from .frame import cell_runs, cells, channels, config_of, table_values
-from .render import MISSING, csv_text, fixed, md_table, sig
+from .render import MISSING, fixed, sig
 
 STABLE_THRESHOLD = 1e-3
 STABLE, ERRATIC, SINGLE = "stable", "erratic", "single"
@@ -151,57 +151,41 @@ def _prints_alike(s: Dict[str, float], decimals: int) -> bool:
 
 
 def replicas_csv(reps: Sequence[Replicas]) -> str:
+    """Per cell its class and, per metric, the STATS and spread to the digits the spread supports."""
     cols = metric_columns(max((len(r.metrics) // 2 for r in reps), default=2))
-    headers = ["case", "approximator", "controller", "class", "runs", "diverged", "diverged_share"]
-    for col in cols:
-        headers += [f"{col}_{s}" for s in STATS + ("spread",)]
-    body = []
+    rows = []
     for r in reps:
-        line = list(r.key) + [r.klass, r.runs, r.diverged, f"{r.diverged_share:.4g}"]
-        for col in cols:
-            s = r.metrics.get(col)
-            if s is None:
-                line += [""] * (len(STATS) + 1)
-                continue
-            digits = supported_digits(s["spread"])
-            line += [_plain(s[k], digits) for k in STATS] + [sig(s["spread"], 2)]
-        body.append(line)
-    return csv_text(headers, body)
+        row = dict(zip(("case", "approximator", "controller"), r.key), **{
+            "class": r.klass, "runs": r.runs, "diverged": r.diverged, "diverged_share": f"{r.diverged_share:.4g}"})
+        for col, s in ((c, r.metrics.get(c)) for c in cols):
+            digits = supported_digits(s["spread"]) if s else 0
+            row.update({f"{col}_{k}": _plain(s[k], digits) if s else "" for k in STATS})
+            row[f"{col}_spread"] = sig(s["spread"], 2) if s else ""
+        rows.append(row)
+    return pd.DataFrame(rows).to_csv(index=False)
 
 
-def replicas_markdown(reps: Sequence[Replicas], threshold: float, decimals: int) -> str:
+def replicas_table(reps: Sequence[Replicas], decimals: int) -> pd.DataFrame:
     """The replica table; `decimals`: those the tables print a stable value with."""
-    head = ["case", "approximator", "controller", "class", "largest spread", "spread IAE", "spread IAU",
-            "diverged", f"replicas print alike at {decimals} decimals"]
-    body = []
-    for r in reps:
-        by_kind = {k: [s["spread"] for c, s in r.metrics.items() if c.startswith(k)] for k in ("IAE", "IAU")}
-        if r.klass == ERRATIC:
-            alike = MISSING
-        else:
-            differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
-            alike = "all" if not differ else "all but " + ", ".join(differ)
-        body.append([r.key[0], f"`{r.key[1]}`", f"`{r.key[2]}`", f"**{r.klass}**",
-                     sig(r.spread, 2)]
-                    + [", ".join(sig(v, 2) for v in by_kind[k]) for k in ("IAE", "IAU")]
-                    + [f"{r.diverged}/{r.runs}", alike])
-    text = md_table(head, body, ["l", "l", "l", "l", "r", "r", "r", "r", "l"])
-    text += (f"\nSpread = (max - min) / |median| of a metric over a cell's ok replicas. **stable**: no "
-             f"replica diverged and every IAE/IAU spread below {threshold:g}; **erratic**: otherwise; "
-             "**single**: one run, sensitivity not measured. The last column names a stable cell's metrics "
-             "whose replicas differ in the last printed digit: there the median printed may differ in "
-             "that digit on another machine. Machine-readable, with each metric's median, p5, p95, min "
-             "and max to the significant digits its spread supports: `replicas.csv`.\n")
-    return text
+    def alike(r) -> str:
+        differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
+        return MISSING if r.klass == ERRATIC else "all" if not differ else "all but " + ", ".join(differ)
+
+    def spreads(r, kind) -> str:
+        return ", ".join(sig(s["spread"], 2) for c, s in r.metrics.items() if c.startswith(kind))
+    return pd.DataFrame([{"case": r.key[0], "approximator": f"`{r.key[1]}`", "controller": f"`{r.key[2]}`",
+                          "class": f"**{r.klass}**", "largest spread": sig(r.spread, 2),
+                          "spread IAE": spreads(r, "IAE"), "spread IAU": spreads(r, "IAU"),
+                          "diverged": f"{r.diverged}/{r.runs}", f"replicas print alike at {decimals} decimals": alike(r)}
+                         for r in reps])
 
 
 def write_replicas(frame: pd.DataFrame, out_dir, files: dict, threshold: float = STABLE_THRESHOLD,
                    decimals: int = 3) -> Dict[str, object]:
-    """replicas.csv into `files` (path: text); its Markdown table and the cells' Replicas."""
+    """replicas.csv into `files` (path: text); its table and the cells' Replicas."""
     reps = sorted(classify_all(frame, threshold).values(), key=lambda r: r.key)
     files[Path(out_dir) / "replicas.csv"] = replicas_csv(reps)
-    return {"markdown": replicas_markdown(reps, threshold, decimals),
-            "replicas": {r.key: r for r in reps}}
+    return {"table": replicas_table(reps, decimals), "replicas": {r.key: r for r in reps}}
 
 
 def display(values: np.ndarray, klass: Optional[str], decimals: int) -> Dict[str, object]:

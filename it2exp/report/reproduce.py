@@ -7,6 +7,7 @@ from the runs below the inputs (default experiments/reproduce), written together
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import List
 
@@ -17,7 +18,7 @@ from . import cfg_get
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
 from .frame import case_names, cell_runs, cells, channels, config_of, config_value, load, metric_values, traces_of
 from .output import Output
-from .render import shown
+from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold
 
 COMMAND = "reproduce"
@@ -89,11 +90,32 @@ def _sources(frame: pd.DataFrame) -> List[str]:
             for (case, a, c), cell in cells(frame).iterrows()]
 
 
+def _rel(target, start) -> str:
+    return Path(os.path.relpath(Path(target).resolve(), Path(start).resolve())).as_posix()
+
+
+def page(out_dir, tables: dict, claims_md: str, reps: dict, figures: List[dict], sources: List[str], errata_path,
+         notes: List[str], threshold: float) -> str:
+    """REPRODUCTION.md: templates/reproduction.md.j2 filled with the tables, figures and notes."""
+    replicas = list(reps["replicas"].values())
+    runs = sorted({r.runs for r in replicas})
+    moves = sorted({r.x0_move for r in replicas if r.runs > 1})
+    count = {k: sum(r.klass == k for r in replicas) for k in ("stable", "erratic", "single")}
+    return render(
+        "reproduction.md.j2", errata=_rel(errata_path, out_dir), notes=notes, replicas=bool(replicas),
+        findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out_dir), threshold=threshold,
+        runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
+        moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
+        n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"], table1_md=tables["table1.md"],
+        figures=[{"title": f["title"], "png": _rel(f["png"], out_dir), "pdf": _rel(f["pdf"], out_dir)} for f in figures],
+        table_2x2_md=tables["table_2x2.md"], claims_md=claims_md, sources=sources)
+
+
 def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         stable_threshold: float = STABLE_THRESHOLD) -> dict:
     """Build the whole report; returns what was written. Raises ReportError on bad inputs."""
     from . import claims as claims_mod
-    from . import markdown, replicas, table1
+    from . import replicas, table1
 
     threshold = check_threshold(stable_threshold)
     out = Path(out_dir)
@@ -111,11 +133,8 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
         notes += consistency_notes(frame)
-        files[out / "REPRODUCTION.md"] = markdown.reproduction_markdown(
-            out_dir=out, table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"],
-            claims_md=files[out / "claims.md"],
-            replicas_md=reps["markdown"], replicas=list(reps["replicas"].values()),
-            figures=figs, sources=_sources(frame), errata_path=errata_path, notes=notes)
+        files[out / "REPRODUCTION.md"] = page(out, tables, files[out / "claims.md"], reps, figs, _sources(frame),
+                                              errata_path, notes, threshold)
         output.publish(files)
     return {"frame": frame, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
             "reproduction": out / "REPRODUCTION.md", "notes": notes}

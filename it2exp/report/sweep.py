@@ -20,12 +20,13 @@ from typing import Dict, List
 import numpy as np
 import pandas as pd
 import yaml
+from omegaconf import OmegaConf
 
-from .. import stats
+from .. import runner, stats
 from . import ReportError, cfg_get
 from .frame import CELL, config_of, runs
 from .output import Output
-from .render import png, render, shown
+from .render import interval, png, render, shown, sig
 
 COMMAND = "sweep"
 ORDER = 25
@@ -101,22 +102,23 @@ def _setting(frame: pd.DataFrame, key: str) -> pd.Series:
     return frame["path"].map(value)
 
 
+#: The page's words for each random source `runner.random_sources` names, from the config.
+WORDS = {
+    "plant.uncertainty": lambda c: "plant parameters ± " + ", ".join(
+        f"{k} {v:g}" for k, v in c.plant.uncertainty.items()) + " relative (`plant.uncertainty`)",
+    "plant.x0_noise_std": lambda c: f"x(0) + N(0, {c.plant.x0_noise_std:g}²) (`plant.x0_noise_std`)",
+    "disturbance": lambda c: f"d(t) `{c.disturbance.kind}`, amplitude {c.disturbance.amplitude:g} (`disturbance`)",
+    "disturbance.noise_std": lambda c: f"noise on y, σ = {c.disturbance.noise_std:g} (`disturbance.noise_std`)",
+}
+#: What a stored config without a key (not written by it2exp-run) is read as: no randomness.
+QUIET = {"plant": {"uncertainty": {}, "x0_noise_std": 0.0},
+         "disturbance": {"kind": "none", "amplitude": 0.0, "noise_std": 0.0}}
+
+
 def random_sources(cfg: dict) -> List[str]:
-    """The random sources a config turns on, in words (what `experiment.draw_scenario` draws
-    per seed: parameters, x(0), d(t), measurement noise)."""
-    found = []
-    uncertainty = cfg_get(cfg, "plant.uncertainty", {}) or {}
-    if any(float(v) > 0 for v in uncertainty.values()):
-        found.append("plant parameters ± " + ", ".join(f"{k} {v:g}" for k, v in uncertainty.items()) +
-                     " relative (`plant.uncertainty`)")
-    if float(cfg_get(cfg, "plant.x0_noise_std", 0) or 0) > 0:
-        found.append(f"x(0) + N(0, {cfg_get(cfg, 'plant.x0_noise_std'):g}²) (`plant.x0_noise_std`)")
-    kind = str(cfg_get(cfg, "disturbance.kind", "none"))
-    if kind != "none" and float(cfg_get(cfg, "disturbance.amplitude", 0) or 0) > 0:
-        found.append(f"d(t) `{kind}`, amplitude {cfg_get(cfg, 'disturbance.amplitude'):g} (`disturbance`)")
-    if float(cfg_get(cfg, "disturbance.noise_std", 0) or 0) > 0:
-        found.append(f"noise on y, σ = {cfg_get(cfg, 'disturbance.noise_std'):g} (`disturbance.noise_std`)")
-    return found
+    """The random sources a stored config turns on (`runner.random_sources`), in words."""
+    full = OmegaConf.merge(QUIET, cfg)
+    return [WORDS[key](full) for key in runner.random_sources(full)]
 
 
 def random_text(frame: pd.DataFrame):
@@ -137,16 +139,16 @@ def metrics(frame: pd.DataFrame) -> List[str]:
 
 
 def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
-    """One row per (setting, cell): runs, diverged, its share and Wilson interval, and per
-    metric the median, p5, p95 over the finished runs and the mean with its bootstrap CI."""
-    frame = frame.assign(**{k: _setting(frame, k) for k in keys})
+    """One row per (setting, cell) of the frame's `keys` columns: runs, diverged, its share and
+    Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
+    with its bootstrap CI."""
     rows = []
     for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
         ok = g[g["status"] == "ok"]
         diverged = len(g) - len(ok)
         lo, hi = stats.wilson_interval(diverged, len(g))
-        row = dict(zip(keys + CELL, key if isinstance(key, tuple) else (key,)))
-        row.update(runs=len(g), diverged=diverged, diverged_share=diverged / len(g), diverged_low=lo, diverged_high=hi)
+        row = dict(zip(keys + CELL, key), runs=len(g), diverged=diverged, diverged_share=diverged / len(g),
+                   diverged_low=lo, diverged_high=hi)
         for m in metrics(frame):
             v = ok[m].to_numpy(float)
             d = stats.describe(v)
@@ -158,27 +160,27 @@ def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------- rendering
-def _g(x, digits=4) -> str:
-    return "—" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{digits}g}"
-
-
-def table(points: pd.DataFrame, keys: List[str], names: List[str]) -> str:
-    """The per-setting table as Markdown (DataFrame.to_markdown)."""
-    shown_ = points[keys].astype(str).copy()
+def shown_points(points: pd.DataFrame, keys: List[str], names: List[str]) -> pd.DataFrame:
+    """The per-setting table: a column per key, the cell, the diverged share and per metric
+    the median with its band and the mean with its interval."""
+    shown_ = points[keys].astype(str)
     shown_["cell"] = points["approximator"] + "+" + points["controller"] + " (" + points["case"] + ")"
-    shown_["diverged"] = [f"{r.diverged}/{r.runs} = {_g(r.diverged_share, 3)} [{_g(r.diverged_low, 2)}, "
-                          f"{_g(r.diverged_high, 2)}]" for r in points.itertuples()]
+    shown_["diverged"] = [f"{r.diverged}/{r.runs} = {sig(r.diverged_share, 3)} "
+                          f"{interval(r.diverged_low, r.diverged_high, sig, 2)}" for r in points.itertuples()]
     for m in names:
         shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [
-            f"{_g(r[m])} [{_g(r[f'{m}_p5'])}, {_g(r[f'{m}_p95'])}]" for _, r in points.iterrows()]
+            f"{sig(r[m])} {interval(r[f'{m}_p5'], r[f'{m}_p95'])}" for _, r in points.iterrows()]
         shown_[f"{m} mean [95 % CI]"] = [
-            f"{_g(r[f'{m}_mean'])} [{_g(r[f'{m}_mean_low'])}, {_g(r[f'{m}_mean_high'])}]" for _, r in points.iterrows()]
-    return shown_.to_markdown(index=False, disable_numparse=True)
+            f"{sig(r[f'{m}_mean'])} {interval(r[f'{m}_mean_low'], r[f'{m}_mean_high'])}" for _, r in points.iterrows()]
+    return shown_
 
 
-def figure(points: pd.DataFrame, keys: List[str], names: List[str]):
-    """Per metric, the median and p5-p95 band of each cell against the setting; and the diverged share."""
+def figure(points: pd.DataFrame, keys: List[str], names: List[str], title: str = "", marks: Dict[str, str] = {}):
+    """Per metric, the median and p5-p95 band of each cell against the setting (log y where the
+    medians span more than a factor 20); and the diverged share. `marks`: a vertical line at
+    each named setting (its label: the words beside it)."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     labels = list(dict.fromkeys(", ".join(str(v) for v in r) for r in points[keys].itertuples(index=False)))
     fig = Figure(figsize=(3.4 * (len(names) + 1), 3.6), layout="constrained")
@@ -190,15 +192,33 @@ def figure(points: pd.DataFrame, keys: List[str], names: List[str]):
             ax.errorbar(x, g[m], yerr=[g[m] - g[f"{m}_p5"], g[f"{m}_p95"] - g[m]], marker="o", capsize=3, label=name)
         axes[-1].errorbar(x, g["diverged_share"], marker="s", capsize=3, label=name,
                           yerr=[g["diverged_share"] - g["diverged_low"], g["diverged_high"] - g["diverged_share"]])
-    for ax, title in zip(axes, names + ["diverged share"]):
+    for ax, m in zip(axes, names + ["diverged share"]):
+        finite = points[m].to_numpy(float)[np.isfinite(points[m].to_numpy(float))] if m in points else []
+        if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 20:
+            ax.set_yscale("log")
+            for axis in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
+                axis(FuncFormatter(lambda v, _: f"{v:g}"))
+        for label, words in marks.items():
+            if label in labels:
+                ax.axvline(labels.index(label), color="0.4", linestyle="--", linewidth=1.0)
+                ax.annotate(words, (labels.index(label), 1.0), xycoords=("data", "axes fraction"),
+                            textcoords="offset points", xytext=(2, -10), fontsize=7)
         ax.set_xticks(range(len(labels)), labels, rotation=30, fontsize=7)
         ax.set_xlabel(", ".join(keys), fontsize=8)
-        ax.set_title(title, fontsize=9)
+        ax.set_title(m, fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"median and p{BAND[0]}-p{BAND[1]} band over the seeds; diverged share with its Wilson 95 % interval",
-                 fontsize=9)
+    fig.suptitle(f"{title}median and p{BAND[0]}-p{BAND[1]} band over the seeds; diverged share with its Wilson "
+                 "95 % interval", fontsize=9)
     return fig
+
+
+def seeds_text(frame: pd.DataFrame) -> str:
+    """The seeds of the jobs, in words."""
+    seed_sets = sorted(set(frame.groupby("path")["seed"].agg(lambda s: tuple(sorted(s)))))
+    if len(seed_sets) == 1:
+        return f"{len(seed_sets[0])} per job (seeds {', '.join(map(str, seed_sets[0]))}), the same in every job"
+    return f"they differ between the jobs ({', '.join(str(len(s)) for s in seed_sets)})"
 
 
 def write(sweep_dir, out=None, figures: bool = True) -> dict:
@@ -211,13 +231,8 @@ def write(sweep_dir, out=None, figures: bool = True) -> dict:
         keys = swept_keys(frame, cmd["values"])
         if not keys:
             raise ReportError(f"{sweep_dir}: its jobs differ in no key besides the cell; nothing was swept")
-        points = analyse(frame, keys)
-        names = metrics(frame)
-        cfg = config_of(frame)
-        per_job = frame.groupby("path")["seed"].agg(lambda s: tuple(sorted(s)))
-        seed_sets = sorted(set(per_job))
-        seeds = (f"{len(seed_sets[0])} per job (seeds {', '.join(map(str, seed_sets[0]))}), the same in every job"
-                 if len(seed_sets) == 1 else f"they differ between the jobs ({', '.join(str(len(s)) for s in seed_sets)})")
+        points = analyse(frame.assign(**{k: _setting(frame, k) for k in keys}), keys)
+        names, cfg = metrics(frame), config_of(frame)
         files = {out / "points.csv": points.to_csv(index=False, float_format="%.10g")}
         if figures:
             files[out / "sweep.png"] = png(figure(points, keys, names))
@@ -226,8 +241,8 @@ def write(sweep_dir, out=None, figures: bool = True) -> dict:
             full_grid=cmd["full_grid"], grid_jobs=cmd["grid_jobs"], jobs=len(files_),
             varied_values={k: list(dict.fromkeys(points[k].astype(str))) for k in keys},
             cells=[f"{c}/{a}/{k}" for c, a, k in dict.fromkeys(points[CELL].itertuples(index=False, name=None))],
-            seeds=seeds, random=random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
-            band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED, table=table(points, keys, names),
+            seeds=seeds_text(frame), random=random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
+            band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED, table=shown_points(points, keys, names),
             figure="sweep.png" if figures else None, sources=[shown(f) for f in files_])
         output.publish(files)
     return {"points": points, "keys": keys, "out": out, "command": cmd["command"]}
