@@ -333,12 +333,16 @@ def test_unreadable_file_is_a_one_line_error(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
-def test_stored_iae_that_disagrees_with_the_trace_is_noted(tmp_path):
-    write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                 e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
-    out = tmp_path / "r"
-    assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
-    assert "matches neither the trapezoid integral" in (out / "REPRODUCTION.md").read_text()
+def test_stored_iae_that_disagrees_with_the_trace_is_refused(tmp_path, capsys):
+    """A writer whose IAE (5, 5) is not the integral of its traces (0.2, 0.4), in a file that
+    records dt as it2exp-run does: the loader recomputes every metric and refuses the file."""
+    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
+    with h5py.File(path, "a") as f:
+        f.attrs["dt"] = DT
+    assert cli.main([str(tmp_path / "a"), "--out", str(tmp_path / "r"), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "IAE is [5.0, 5.0]" in err and not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize("edit", ["IAE", "status", "seed", "delete"])

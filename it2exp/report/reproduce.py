@@ -11,12 +11,10 @@ import os
 from pathlib import Path
 from typing import List
 
-import numpy as np
 import pandas as pd
 
-from . import cfg_get
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
-from .frame import case_names, cell_runs, cells, channels, config_of, config_value, load, metric_values, traces_of
+from .frame import case_names, cells, config_value, load
 from .output import Output
 from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold
@@ -37,37 +35,6 @@ def arguments(p) -> None:
                    help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
                         f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
     p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
-
-
-def consistency_notes(frame: pd.DataFrame) -> List[str]:
-    """Cross-check stored IAE against the trace: which reading (integral or mean) it matches."""
-    notes = []
-    for key in sorted(cells(frame).index):
-        rows = cell_runs(frame, key[0], key[1:])
-        ok = rows[rows["status"] == "ok"].iloc[:1]
-        if ok.empty:
-            continue
-        rep = traces_of(ok)[0]
-        if len(rep["t"]) < 2:
-            continue
-        name = "/".join(key)
-        stored = metric_values(ok, "IAE", channels(frame, rows))[0]
-        if not np.isfinite(stored).all():
-            notes.append(f"{name}: run {ok['run_id'].iloc[0]} has no finite stored IAE")
-            continue
-        e, t = np.abs(rep["y"] - rep["y_ref"]), rep["t"]
-        integral = np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)[:, None], axis=0)
-        span = t[-1] - t[0]
-        readings = {"integral": integral, "mean": integral / span if span > 0 else integral}
-        match = [k for k, v in readings.items() if np.allclose(stored, v, rtol=0.02, atol=1e-9)]
-        declared = cfg_get(config_of(frame, ok["path"].iloc[0]), "errata.metric")
-        if not match:
-            notes.append(f"{name}: stored IAE {np.round(stored, 4).tolist()} matches neither "
-                         f"the trapezoid integral of |e| {np.round(integral, 4).tolist()} nor its time mean")
-        elif declared is not None and declared not in match:
-            notes.append(f"{name}: config says errata.metric={declared} but the stored IAE "
-                         f"matches the {match[0]} reading of the trace")
-    return notes
 
 
 def _grid_notes(frame: pd.DataFrame) -> List[str]:
@@ -132,7 +99,6 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
                 notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
-        notes += consistency_notes(frame)
         files[out / "REPRODUCTION.md"] = page(out, tables, files[out / "claims.md"], reps, figs, _sources(frame),
                                               errata_path, notes, threshold)
         output.publish(files)
