@@ -6,10 +6,10 @@ file's cell -- (case, approximator, controller) -- from the resolved config stor
 root attribute `config`, not from its path. Every page is a groupby or pivot over that frame.
 
 Modules: `frame` (the loader), `cells` (the cell, pair and metric names), `render` (number
-formats, the missing mark, tables), `replicas` (stable or erratic cells), `table1` (Table 1 and
-the 2x2 tables), `claims` (Sections 5.1-5.4 as data with verdicts), `figures` (Figs. 1, 6-14),
-`markdown` (REPRODUCTION.md), `guard`, `montecarlo`, `ablation`, `calibration`, and `cli`
-(the `it2exp-report` command).
+formats, the missing mark, tables by pandas, the Jinja2 templates of templates/), `output`
+(where a page writes), `replicas`, `table1`, `claims`, `figures`, and one module per page
+that names a `COMMAND` (`reproduce`, `montecarlo`, `ablation`, `sweep`, `guard`,
+`comparators`, `calibration`, `theory`, `plot`), the registry `cli` iterates.
 """
 from __future__ import annotations
 

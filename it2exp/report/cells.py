@@ -27,8 +27,7 @@ CONTROLLERS = ("iait2f", "baseline")
 #: The four (approximator, controller) cells of a case, in the order the studies list them:
 #: the paper's type-1 first, each factor changed alone, the paper's type-2 last.
 CELLS = (TYPE1, ("type1", "iait2f"), ("it2", "baseline"), TYPE2)
-CELL_LABEL = {TYPE1: "type1+baseline (type-1 [24])", ("type1", "iait2f"): "type1+iait2f",
-              ("it2", "baseline"): "it2+baseline", TYPE2: "it2+iait2f (IT2 IAIT2F)"}
+
 
 _CASE_RE = re.compile(r"case[\s_-]*(\d+)", re.IGNORECASE)
 

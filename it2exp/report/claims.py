@@ -49,7 +49,7 @@ import yaml
 from . import paper_values
 from .cells import PAIR, metric_column
 from .frame import cell_runs, horizon, representative, table_values, traces_of
-from .render import md_table
+from .render import render
 
 # ---- thresholds (fixed from the wording; see module docstring)
 SIMILAR = 1.5
@@ -501,23 +501,17 @@ def _numbers_text(nums: dict, note: str) -> str:
 
 
 def claims_markdown(results: List[dict]) -> str:
+    """claims.md: templates/claims.md.j2 with a row per claim."""
     counts = {v: sum(1 for r in results if r["verdict"] == v) for v in VERDICTS}
-    summary = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
-    rows = [[r["id"], r["section"], f"\"{r['statement']}\"", r["test"], f"**{r['verdict']}**",
-             r["statistic"], _numbers_text(r["numbers"], r["note"]),
-             r["paper_verdict"] + (f" ({_numbers_text(r['paper_numbers'], r['paper_note'])})"
-                                   if r["paper_numbers"] or r["paper_note"] else "")]
-            for r in results]
-    head = ["id", "section", "the paper says", "test and thresholds", "verdict (ours)",
-            "decided on", "numbers that decided it", "same test on the paper's own Table 1"]
-    text = f"Claims: {len(results)} ({summary}).\n\n"
-    text += md_table(head, rows)
-    text += ("\nType-1 = `type1` + `baseline`, type-2 = `it2` + `iait2f`. Thresholds were fixed from the "
-             "wording before looking at results (it2exp/report/claims.py). Each verdict is decided on "
-             "statistics over a cell's replicas (column \"decided on\"): medians, in which a diverged "
-             "replica counts as IAE = IAU = inf, and the share of replicas that diverged. `not tested`: a needed cell has no traces; `n/a`: the paper's Table 1 "
-             "cannot answer the test.\n")
-    return text
+    rows = pd.DataFrame([{
+        "id": r["id"], "section": r["section"], "the paper says": f"\"{r['statement']}\"",
+        "test and thresholds": r["test"], "verdict (ours)": f"**{r['verdict']}**", "decided on": r["statistic"],
+        "numbers that decided it": _numbers_text(r["numbers"], r["note"]),
+        "same test on the paper's own Table 1": r["paper_verdict"] + (
+            f" ({_numbers_text(r['paper_numbers'], r['paper_note'])})" if r["paper_numbers"] or r["paper_note"] else "")}
+        for r in results])
+    return render("claims.md.j2", n=len(results), rows=rows,
+                  summary=", ".join(f"{n} {v}" for v, n in counts.items() if n)) + "\n"
 
 
 def write_claims(frame: Optional[pd.DataFrame], out_dir, files: dict) -> List[dict]:

@@ -68,6 +68,13 @@ def axis_label(name: str, unit: str) -> str:
     return f"{name} [{unit}]" if unit else name
 
 
+def names(meta: dict, key: str, n: int, sym: str = "") -> List[str]:
+    """The file's `key` list (output_names, input_units, ...) padded to n: `<sym><i>` for a
+    missing name, "" for a missing unit (no `sym`)."""
+    values = [str(v) for v in np.atleast_1d(meta.get(key, []))]
+    return [values[i] if i < len(values) and values[i] else (f"{sym}{i + 1}" if sym else "") for i in range(n)]
+
+
 def finite(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a[~np.isfinite(a)] = np.nan
@@ -127,38 +134,35 @@ def _side(frame: pd.DataFrame, rows: pd.DataFrame) -> dict:
     m = channels(frame, rows)
     ok = rows[rows["status"] == "ok"]
     rep = representative(rows)
-
-    def padded(key: str, sym: str, fill: bool) -> List[str]:
-        values = [str(v) for v in np.atleast_1d(meta.get(key, []))]
-        return [values[i] if i < len(values) and values[i] else (f"{sym}{i + 1}" if fill else "") for i in range(m)]
     return {"m": m, "ok": traces_of(ok), "rep": traces_of(rep)[0], "rep_ok": bool((rep["status"] == "ok").all()),
             "diverged": len(rows) - len(ok), "horizon": horizon(frame, rows),
-            "names": {"output": padded("output_names", "y", True), "input": padded("input_names", "u", True)},
-            "units": {"output": padded("output_units", "", False), "input": padded("input_units", "", False)}}
+            "names": {"output": names(meta, "output_names", m, "y"), "input": names(meta, "input_names", m, "u")},
+            "units": {"output": names(meta, "output_units", m), "input": names(meta, "input_units", m)}}
+
+
+def _stack(side: dict, kind: str, i: int):
+    """(t, runs x samples) of channel i over the ok runs, None for fewer than two or other grids."""
+    runs = side["ok"]
+    if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
+        return None
+    return runs[0]["t"], np.stack([finite(_series(r, kind)[:, i]) for r in runs])
 
 
 def _envelope(side: dict, kind: str, i: int):
     """(t, min, max) pointwise over the ok runs, None for fewer than two, other grids or no spread."""
-    runs = side["ok"]
-    if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
-        return None
-    stack = np.stack([finite(_series(r, kind)[:, i]) for r in runs])
-    if np.isnan(stack).all():
+    t, stack = _stack(side, kind, i) or (None, None)
+    if stack is None or np.isnan(stack).all():
         return None
     lo, hi = np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
     if not np.nanmax(hi - lo) > 0:  # identical runs: a band would add nothing but a legend entry
         return None
-    return runs[0]["t"], lo, hi
+    return t, lo, hi
 
 
 def _median_band(side: dict, kind: str, i: int):
     """(t, median, p5, p95) pointwise over the ok replicas, or None when fewer than two share a grid."""
-    runs = side["ok"]
-    if len(runs) < 2 or any(r["t"].shape != runs[0]["t"].shape for r in runs):
-        return None
-    stack = np.stack([finite(_series(r, kind)[:, i]) for r in runs])
-    lo, hi = np.nanpercentile(stack, BAND, axis=0)
-    return runs[0]["t"], np.nanmedian(stack, axis=0), lo, hi
+    t, stack = _stack(side, kind, i) or (None, None)
+    return None if stack is None else (t, np.nanmedian(stack, axis=0), *np.nanpercentile(stack, BAND, axis=0))
 
 
 def slug(text: str) -> str:

@@ -266,6 +266,12 @@ def cells(frame: pd.DataFrame) -> pd.DataFrame:
     return out.loc[order]
 
 
+def integral_metrics(frame: pd.DataFrame) -> List[str]:
+    """IAE_1.., IAU_1..: the per-output integrals stored, IAE first, by channel."""
+    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
+    return sorted(cols, key=lambda c: (c[:3] != "IAE", int(c[4:])))
+
+
 def channels(frame: pd.DataFrame, rows: pd.DataFrame) -> int:
     """m, the outputs of a cell's runs: the output names of its file, else its IAE columns."""
     if rows.empty:

@@ -32,8 +32,8 @@ import pandas as pd
 
 from .. import stats
 from . import cfg_get
-from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
-from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
+from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
+from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
 from .render import MISSING, interval, md_table, pct, png, render, shown, sig as g
 
@@ -52,16 +52,10 @@ COMPARISONS = (
 
 # --------------------------------------------------------------------------- the frame
 def load(paths: Sequence) -> pd.DataFrame:
-    """The runs of the study below `paths`, IAE_i/IAU_i NaN where a run diverged."""
-    frame = one_config_per_cell(runs(paths))
+    """The runs of the study below `paths` (`frame.load`), IAE_i/IAU_i NaN where a run diverged."""
+    frame = frame_load(paths, check_datasets=False)
     frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
     return frame
-
-
-def _metrics(frame: pd.DataFrame) -> List[str]:
-    """IAE_1.., IAU_1..: the per-output integral metrics present."""
-    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
-    return sorted(cols, key=lambda c: (split_metric_column(c)[0] != "IAE", split_metric_column(c)[1]))
 
 
 def _cell(frame: pd.DataFrame, case: str, cell) -> pd.DataFrame:

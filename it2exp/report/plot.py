@@ -13,11 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Dict, List
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from . import ReportError, cfg_get
-from .figures import axis_label, finite, save, slug
+from .figures import axis_label, finite, names, save, slug
 from .frame import find_traces, runs, traces_of
 from .output import Output
 
@@ -47,17 +46,11 @@ def _seeds(text, available: List[int]) -> List[int]:
     return list(dict.fromkeys(seeds))
 
 
-def _names(meta: dict, key: str, n: int, sym: str = "") -> List[str]:
-    """The file's `key` list padded to n: `<sym><i>` for a missing name, "" for a missing unit."""
-    values = [str(v) for v in np.atleast_1d(meta.get(key, []))]
-    return [values[i] if i < len(values) and values[i] else (f"{sym}{i + 1}" if sym else "") for i in range(n)]
-
-
 def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
     """Columns outputs | errors | controls, a row per channel; `rows` the runs' frame rows."""
     m, r = traces[0]["y"].shape[1], traces[0]["u"].shape[1]
-    out_names, in_names = _names(meta, "output_names", m, "y"), _names(meta, "input_names", r, "u")
-    out_units, in_units = _names(meta, "output_units", m), _names(meta, "input_units", r)
+    out_names, in_names = names(meta, "output_names", m, "y"), names(meta, "input_names", r, "u")
+    out_units, in_units = names(meta, "output_units", m), names(meta, "input_units", r)
     n = max(m, r)
     fig = Figure(figsize=(13.0, 1.2 + 2.3 * n), layout="constrained")
     axes = fig.subplots(n, 3, squeeze=False)

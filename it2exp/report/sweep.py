@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 
 from .. import runner, stats
 from . import ReportError, cfg_get
-from .frame import CELL, config_of, runs
+from .frame import CELL, config_of, integral_metrics as metrics, runs
 from .output import Output
 from .render import interval, png, render, shown, sig
 
@@ -132,12 +132,6 @@ def random_text(frame: pd.DataFrame):
 
 
 # --------------------------------------------------------------------------- analysis
-def metrics(frame: pd.DataFrame) -> List[str]:
-    """IAE_1.., IAU_1..: the per-output integrals stored."""
-    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
-    return sorted(cols, key=lambda c: (c[:3] != "IAE", int(c[4:])))
-
-
 def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
     """One row per (setting, cell) of the frame's `keys` columns: runs, diverged, its share and
     Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean

@@ -43,11 +43,6 @@ ERRATIC_NOTE = (f"{ERRATIC_MARK} erratic cell: its replicas (x(0) moved by ~1e-1
                 "and the runs column counts the ok replicas.")
 
 
-def fmt(x: Optional[float], decimals: int = VALUE_DECIMALS) -> str:
-    """A measured value at the tables' decimals (`render.fixed`)."""
-    return fixed(x, decimals)
-
-
 def ratio(ours: Optional[float], paper: Optional[float]) -> Optional[float]:
     if ours is None or paper is None or paper == 0 or math.isnan(ours):
         return None
@@ -64,9 +59,9 @@ def ratio_decimals(value_decimals: int, paper: Optional[float]) -> int:
 
 def value_text(v: dict, mark: str = ERRATIC_MARK) -> str:
     """A measured value for Markdown/TeX: the median, and for an erratic cell its mark and band."""
-    text = fmt(v["ours"], v["decimals"])
+    text = fixed(v["ours"], v["decimals"])
     if text and v["band"] is not None:
-        lo, hi = (fmt(b, v["decimals"]) for b in v["band"])
+        lo, hi = (fixed(b, v["decimals"]) for b in v["band"])
         text += f"{mark} [{lo}, {hi}]"
     return text
 
@@ -113,45 +108,33 @@ def table1_rows(frame: pd.DataFrame, reps: dict) -> List[dict]:
         for side in SIDES:
             cell = _cell(frame, case, PAIR[side])
             klass = _klass(reps, cell)
-            row = {"case": case, "side": side, "cell": cell, "klass": klass, "values": {}}
-            for col in cols:
-                kind, i = _split(col)
-                samples = (table_values(frame, cell, kind)[:, i]
-                           if cell is not None and i < channels(frame, cell) else None)
-                v = _measured(samples, klass)
+            values = _values(frame, cell, klass, [(c, *_split(c)) for c in cols])
+            for col, v in values.items():
                 paper = paper_values.value(case, side, col)
                 v.update(paper=paper, paper_printed=paper_values.printed(case, side, col),
                          ratio=ratio(v["ours"], paper), ratio_decimals=ratio_decimals(v["decimals"], paper))
-                row["values"][col] = v
-            rows.append(row)
+            rows.append({"case": case, "side": side, "cell": cell, "klass": klass, "values": values})
     return rows
 
 
-def _n_ok(cell: pd.DataFrame) -> int:
-    return int((cell["status"] == "ok").sum())
-
-
-def _runs_text(cell: Optional[pd.DataFrame]) -> Optional[str]:
-    return None if cell is None else f"{_n_ok(cell)}/{len(cell)}"
-
-
-def _share(cell: Optional[pd.DataFrame]) -> str:
-    return "" if cell is None else f"{(len(cell) - _n_ok(cell)) / len(cell):.4g}"
-
-
-def _klass_text(klass: Optional[str]) -> Optional[str]:
-    return f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass
+def _counts(cell: Optional[pd.DataFrame], klass: Optional[str]) -> dict:
+    """A cell's ok and total runs, diverged share and class, as the CSVs ("csv") and the
+    Markdown tables ("runs", "replicas") print them; None/"" for a cell without runs."""
+    ok = None if cell is None else int((cell["status"] == "ok").sum())
+    return {"runs_ok": "" if cell is None else ok, "runs_total": "" if cell is None else len(cell),
+            "class": klass or "", "diverged_share": "" if cell is None else f"{(len(cell) - ok) / len(cell):.4g}",
+            "runs": None if cell is None else f"{ok}/{len(cell)}",
+            "replicas": f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass}
 
 
 def _csv_head(cell: Optional[pd.DataFrame], klass: Optional[str]) -> dict:
-    return {"runs_ok": "" if cell is None else _n_ok(cell), "runs_total": "" if cell is None else len(cell),
-            "class": klass or "", "diverged_share": _share(cell)}
+    return {k: v for k, v in _counts(cell, klass).items() if k not in ("runs", "replicas")}
 
 
 def _csv_value(col: str, v: dict) -> dict:
     """A measured column for CSV: the median and, for an erratic cell, its p5 and p95."""
-    band = [fmt(b, v["decimals"]) for b in v["band"]] if v["band"] is not None else ["", ""]
-    return {col: fmt(v["ours"], v["decimals"]), f"{col}_p5": band[0], f"{col}_p95": band[1]}
+    band = [fixed(b, v["decimals"]) for b in v["band"]] if v["band"] is not None else ["", ""]
+    return {col: fixed(v["ours"], v["decimals"]), f"{col}_p5": band[0], f"{col}_p95": band[1]}
 
 
 def table1_frame(rows: List[dict], form: str) -> pd.DataFrame:
@@ -163,11 +146,12 @@ def table1_frame(rows: List[dict], form: str) -> pd.DataFrame:
         if form == "csv":
             line.update(approximator_kind=approx, controller_kind=ctrl, **_csv_head(cell, r["klass"]))
         else:
-            line.update({"Case": line.pop("case"), "Controller": line.pop("controller"), "Runs ok": _runs_text(cell)})
+            line.update({"Case": line.pop("case"), "Controller": line.pop("controller"),
+                         "Runs ok": _counts(cell, r["klass"])["runs"]})
             if form == "md":
-                line["Replicas"] = _klass_text(r["klass"])
+                line["Replicas"] = _counts(cell, r["klass"])["replicas"]
         for col, v in r["values"].items():
-            ratio = fmt(v["ratio"], v["ratio_decimals"])
+            ratio = fixed(v["ratio"], v["ratio_decimals"])
             if form == "csv":
                 line.update({**_csv_value(col, v), f"{col}_paper": v["paper_printed"] or "", f"{col}_ratio": ratio})
             elif form == "md":
@@ -194,9 +178,12 @@ def table1_markdown(rows: List[dict], reading: str = "integral") -> str:
 
 def table1_latex(rows: List[dict]) -> str:
     frame = table1_frame(rows, "tex")
-    frame.columns = pd.MultiIndex.from_tuples([c if isinstance(c, tuple) else ("", c) for c in frame.columns])
+    frame.columns = pd.MultiIndex.from_tuples([c if isinstance(c, tuple) else (c, "") for c in frame.columns])
     tex = frame.astype(object).where(frame.notna() & (frame != ""), MISSING_TEX).to_latex(
         index=False, column_format="llr" + "r" * (frame.shape[1] - 3), multicolumn_format="c")
+    # a rule under each metric's three columns (booktabs), which to_latex does not draw
+    rules = " ".join(f"\\cmidrule(lr){{{k}-{k + 2}}}" for k in range(4, frame.shape[1] + 1, 3))
+    tex = tex.replace("\\\\\n", f"\\\\\n{rules}\n", 1)  # after the header's first row
     return (f"% Generated by it2exp-report from traces.h5; do not edit. Needs \\usepackage{{booktabs}}.\n% {ROUNDING_NOTE}\n"
             + f"% {ERRATIC_NOTE}\n".replace(ERRATIC_MARK, "dagger:") + tex)
 
@@ -229,9 +216,10 @@ def _2x2_cols(frame: pd.DataFrame) -> List[tuple]:
     return cols
 
 
-def _2x2_values(frame: pd.DataFrame, cell: Optional[pd.DataFrame], klass: Optional[str],
+def _values(frame: pd.DataFrame, cell: Optional[pd.DataFrame], klass: Optional[str],
                 cols: List[tuple]) -> Dict[str, dict]:
-    """Per column {ours, decimals, band} over the cell's ok runs (RMSE and max_err_last5 too)."""
+    """Per column {ours, decimals, band} over the cell's ok runs (Table 1's columns and the 2x2's,
+    RMSE and max_err_last5 too)."""
     out = {}
     ok = cell[cell["status"] == "ok"] if cell is not None else None
     for col, attr, i in cols:
@@ -258,7 +246,7 @@ def table_2x2_frame(frame: pd.DataFrame, reps: dict, form: str) -> pd.DataFrame:
     for r in table_2x2_rows(frame):
         cell = r["cell"]
         klass = _klass(reps, cell)
-        vals = _2x2_values(frame, cell, klass, cols)
+        vals = _values(frame, cell, klass, cols)
         if form == "csv":
             line = {"case": r["case"], "approximator": r["approximator"], "controller": r["controller"],
                     "paper_pair": SIDE_LABEL.get(r["side"], ""), **_csv_head(cell, klass)}
@@ -266,8 +254,8 @@ def table_2x2_frame(frame: pd.DataFrame, reps: dict, form: str) -> pd.DataFrame:
                 line.update(_csv_value(c[0], vals[c[0]]))
         else:
             line = {"case": r["case"], "approximator": f"`{r['approximator']}`", "controller": f"`{r['controller']}`",
-                    "paper pair": SIDE_LABEL.get(r["side"], ""), "runs ok": _runs_text(cell),
-                    "replicas": _klass_text(klass), "erratic": klass == replicas_mod.ERRATIC,
+                    "paper pair": SIDE_LABEL.get(r["side"], ""), "runs ok": _counts(cell, klass)["runs"],
+                    "replicas": _counts(cell, klass)["replicas"], "erratic": klass == replicas_mod.ERRATIC,
                     **{c[0]: value_text(vals[c[0]]) for c in cols}}
         out.append(line)
     return pd.DataFrame(out)
