@@ -118,23 +118,26 @@ montecarlo: $(STAMP)
 # resumes); then reports/comparators/. A cell's directory is named by the controller option
 # chosen, so the two readings of [24] stay apart.
 # The cells also run as REPRO_REPLICAS replicas (x(0) moved by 1e-12, as `make reproduce`)
-# into CMP_REPLICAS, which classifies each stable or erratic.
+# into CMP_REPLICAS, which classifies each stable or erratic. Each of the two multiruns (the
+# fuzzy controllers, the classical ones) has its own sweep directory below CMP_DIR and
+# CMP_REPLICAS: the runner refuses a second sweep of other overrides into one directory.
+# $(call CMP_MC,<sweep>) and $(call CMP_REP,<sweep>) name that directory.
 CMP_OUT ?= reports/comparators
 CMP_DIR ?= experiments/comparators
 CMP_REPLICAS ?= experiments/comparators-replicas
 CMP_CELL = 'hydra.sweep.subdir=$${name}/$${approximator.kind}-$${hydra:runtime.choices.controller}'
 CMP_MC = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) \
 	    'experiment=[case1,montecarlo],[case2,montecarlo],[case3,montecarlo]' seeds=$(MC_SEEDS) \
-	    hydra.sweep.dir=$(CMP_DIR) $(CMP_CELL)
+	    hydra.sweep.dir=$(CMP_DIR)/$(1) $(CMP_CELL)
 CMP_REP = $(RUN) --multirun hydra/launcher=$(MC_LAUNCHER) experiment=case1,case2,case3 \
-	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(CMP_REPLICAS) $(CMP_CELL)
+	    seeds=$(REPRO_REPLICAS) perturbation=replicas hydra.sweep.dir=$(CMP_REPLICAS)/$(1) $(CMP_CELL)
 
 .PHONY: comparators
 comparators: check-replicas $(STAMP)
-	$(CMP_MC) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
-	$(CMP_MC) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
-	$(CMP_REP) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
-	$(CMP_REP) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
+	$(call CMP_MC,fuzzy) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
+	$(call CMP_MC,classical) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
+	$(call CMP_REP,fuzzy) approximator=it2,type1 controller=iait2f,baseline,baseline_projected $(MC_ARGS)
+	$(call CMP_REP,classical) controller=pd,computed_torque,slotine_li,sliding_mode $(MC_ARGS)
 	$(REPORT) comparators $(CMP_DIR) --replicas $(CMP_REPLICAS) --out $(CMP_OUT)
 
 # `make ablations`: every ablation sweep (conf/experiment/ablation_<name>.yaml, one Hydra
