@@ -15,6 +15,7 @@ from it2exp.report import comparators
 from it2exp.report.output import Output
 
 from conftest import TINY, run_cli
+from test_report import md_rows
 
 SEEDS = np.arange(40)
 
@@ -99,7 +100,8 @@ def test_a_comparator_runs_through_an_ablation_sweep_and_its_page(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert report_cli.main(["ablation", "dt", "--dir", str(sweep), "--out", str(tmp_path / "page"), "--no-figures"]) == 0
     page = (tmp_path / "page" / "dt.md").read_text()
-    assert page.count("| none+pd | 1/1 |") == 5  # one point per dt of the sweep, each finished
+    values = [r for r in md_rows(page) if r[1:3] == ["none+pd", "1/1"]]  # the Values table: setting, cell, ok runs
+    assert sorted(float(r[0].split()[0]) for r in values) == [0.0025, 0.005, 0.01, 0.02, 0.04]  # each dt, finished
 
 
 def test_a_controller_of_the_users_gets_a_row_without_a_list_to_edit():

@@ -36,9 +36,8 @@ from .. import stats
 from ..control.plugins import CONTROLLERS as PLUGINS
 from . import ReportError, paper_values
 from .cells import TYPE2
-from .frame import config_value, one_config_per_cell
+from .frame import config_value, one_config_per_cell, runs as load_runs
 from .output import Output
-from .frame import runs as load_runs
 from .render import MISSING, interval, png, render, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
 
@@ -170,13 +169,12 @@ def shown(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot(table: pd.DataFrame) -> bytes:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no global backend, nothing to close
     from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
     cases = sorted(table.case.unique())
-    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.6), squeeze=False)
+    fig = Figure(figsize=(5 * len(cases), 4.6))
+    axes = fig.subplots(1, len(cases), squeeze=False)
     style = {name: (f"C{k % 10}", "osDv^PX<>*h"[k % 11]) for k, name in enumerate(order(table.controller.unique()))}
     for ax, case in zip(axes[0], cases):
         for r in table[table.case == case].itertuples():
@@ -198,10 +196,7 @@ def plot(table: pd.DataFrame) -> bytes:
     fig.suptitle("Mean over the Monte Carlo seeds that finished, 95 % bootstrap intervals (lower left is better; "
                  "open marks: type-1)")
     fig.tight_layout(rect=(0, 0.12, 1, 1))
-    try:
-        return png(fig)
-    finally:
-        plt.close(fig)
+    return png(fig)
 
 
 def write(paths, out: Path, figures: bool = True, replicas=None) -> pd.DataFrame:

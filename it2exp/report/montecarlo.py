@@ -35,7 +35,7 @@ from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
 from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
-from .render import MISSING, interval, md_table, pct, png, render, shown, sig as g
+from .render import MISSING, interval, md_table, pct, plain_log_ticks, png, render, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -204,16 +204,6 @@ def page(frame: pd.DataFrame, summary: List[dict], paired: List[dict], sources: 
 
 
 # --------------------------------------------------------------------------- figures
-def _plain_log_ticks(ax) -> None:
-    from matplotlib.ticker import FuncFormatter, LogLocator
-
-    ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-    fmt = FuncFormatter(lambda v, _: f"{v:g}")
-    ax.yaxis.set_major_formatter(fmt)
-    ax.yaxis.set_minor_formatter(fmt)
-    ax.tick_params(axis="y", which="both", labelsize=7)
-
-
 def boxes_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
@@ -250,7 +240,7 @@ def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
     the title on the top row and the y label on the left column."""
     if log:
         ax.set_yscale("log")
-        _plain_log_ticks(ax)
+        plain_log_ticks(ax)
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(True, axis="y", alpha=0.3)
     if title is not None:

@@ -72,6 +72,18 @@ def png(fig, dpi: int = PNG_DPI) -> bytes:
     return buf.getvalue()
 
 
+def plain_log_ticks(ax) -> None:
+    """A log y axis labelled in plain numbers (0.5, 2, 50, not 5e-1), minor ticks at 2 and 5 only
+    (every minor tick labelled would overprint its neighbours)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+    fmt = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(fmt)
+    ax.yaxis.set_minor_formatter(fmt)
+    ax.tick_params(axis="y", which="both", labelsize=7)
+
+
 def shown(p) -> str:
     """A path relative to the working directory when below it (as the pages cite their sources)."""
     try:

@@ -26,7 +26,7 @@ from .. import runner, stats
 from . import ReportError, cfg_get
 from .frame import CELL, config_of, integral_metrics as metrics, runs
 from .output import Output
-from .render import interval, png, render, shown, sig
+from .render import interval, plain_log_ticks, png, render, shown, sig
 
 COMMAND = "sweep"
 ORDER = 25
@@ -174,7 +174,6 @@ def figure(points: pd.DataFrame, keys: List[str], names: List[str], title: str =
     medians span more than a factor 20); and the diverged share. `marks`: a vertical line at
     each named setting (its label: the words beside it)."""
     from matplotlib.figure import Figure
-    from matplotlib.ticker import FuncFormatter
 
     labels = list(dict.fromkeys(", ".join(str(v) for v in r) for r in points[keys].itertuples(index=False)))
     fig = Figure(figsize=(3.4 * (len(names) + 1), 3.6), layout="constrained")
@@ -190,8 +189,7 @@ def figure(points: pd.DataFrame, keys: List[str], names: List[str], title: str =
         finite = points[m].to_numpy(float)[np.isfinite(points[m].to_numpy(float))] if m in points else []
         if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 20:
             ax.set_yscale("log")
-            for axis in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
-                axis(FuncFormatter(lambda v, _: f"{v:g}"))
+            plain_log_ticks(ax)
         for label, words in marks.items():
             if label in labels:
                 ax.axvline(labels.index(label), color="0.4", linestyle="--", linewidth=1.0)
