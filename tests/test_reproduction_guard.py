@@ -376,7 +376,7 @@ def test_guard_command_passes_on_the_same_replicas_and_fails_on_a_moved_stable_n
 
 
 def test_erratic_digits_follow_the_band_width_and_replicas_csv_digits_the_spread():
-    from it2exp.report.table1 import fmt
+    from it2exp.report.render import fixed as fmt  # the tables print every measured value through it
     # a band [13, 1467] is 1454 wide, 1500 to two significant digits: rounded to hundreds
     assert replicas_mod.band_decimals(13.0, 1467.0, 3) == -2
     assert (fmt(953.0, -2), fmt(13.0, -2), fmt(1467.0, -2)) == ("1000", "0", "1500")
