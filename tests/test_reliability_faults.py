@@ -63,6 +63,17 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")  # a zombie has exited (only its parent has not reaped it)
 
 
+#: The engine's notice of a kernel compile, printed when loading the kernel takes over 3 s
+#: (compiled/engine._ready): on a loaded machine a mere cache load does, so it is no part
+#: of the one line a test expects of an interrupted job.
+COMPILING = "it2exp: compiling the closed loop ("
+
+
+def _own_lines(err: str) -> list[str]:
+    """The job's stderr lines but the engine's compile notice (which the machine's load decides)."""
+    return [line for line in err.strip().splitlines() if not line.startswith(COMPILING)]
+
+
 def _wait_dead(pids, timeout: float = 20) -> list[int]:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
@@ -161,8 +172,8 @@ def test_sigterm_ends_the_job_in_one_line_and_it_resumes_bit_exact(tmp_path, cli
     out_log, err = job.communicate(timeout=600)  # a bound for a hung job, not an expected duration
     assert "on 2 threads" in out_log
     assert job.returncode == 128 + signal.SIGTERM
-    assert err.strip() == (f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; "
-                           "rerun the same command to resume")
+    assert _own_lines(err) == [f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; "
+                               "rerun the same command to resume"]
     assert _wait_dead(workers) == []
     assert len(traces_completed(out / "traces.h5.tmp")) == 2 and not (out / "traces.h5").exists()
     assert _leftovers(out) == []
@@ -176,8 +187,8 @@ def test_ctrl_c_to_the_process_group_is_one_line(tmp_path, cli_env, reference):
     os.killpg(job.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: every process of the group
     _, err = job.communicate(timeout=60)
     assert job.returncode == 128 + signal.SIGINT
-    assert err.strip().splitlines() == [f"interrupted (SIGINT): the complete runs are kept in "
-                                        f"{out / 'traces.h5.tmp'}; rerun the same command to resume"]
+    assert _own_lines(err) == [f"interrupted (SIGINT): the complete runs are kept in "
+                               f"{out / 'traces.h5.tmp'}; rerun the same command to resume"]
     resumed = run_cli(*JOB, "n_jobs=1", f"hydra.run.dir={out}")
     assert resumed.returncode == 0, resumed.stderr
     _assert_same_runs(out / "traces.h5", reference)
