@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +23,12 @@ from it2exp.report import cli, figures, reproduce
 from it2exp.report.frame import load
 from it2exp.report.frame import cell_runs
 from it2exp.report.output import Output
+
+
+def md_rows(text: str) -> list:
+    """The stripped cells of every Markdown table row in `text` (header and rule rows too)."""
+    return [[c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
+            for line in text.splitlines() if line.startswith("|")]
 
 H = 2.0   # horizon [s]
 DT = 0.05
@@ -139,7 +146,9 @@ def test_table1_values_paper_columns_and_ratios(tmp_path):
     for text in (md, tex):
         assert f"{abs(e[1]) * H:.3f}" in text and "1.99" in text and "62.0" in text
     assert "\\begin{tabular}" in tex and "\\bottomrule" in tex
-    assert md.count("\n| ") >= 7  # header + 6 rows
+    rows = md_rows(md)
+    assert rows[0][:3] == ["Case", "Controller", "Runs ok"] and [r[:2] for r in rows[2:]] == [
+        [str(c), side] for c in (1, 2, 3) for side in ("Type-1", "Type-2")]
 
 
 def test_table1_shows_paper_rows_without_traces_and_mean_reading(tmp_path):
@@ -324,12 +333,16 @@ def test_unreadable_file_is_a_one_line_error(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
-def test_stored_iae_that_disagrees_with_the_trace_is_noted(tmp_path):
-    write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
-                 e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
-    out = tmp_path / "r"
-    assert cli.main([str(tmp_path / "a"), "--out", str(out), "--no-figures"]) == 0
-    assert "matches neither the trapezoid integral" in (out / "REPRODUCTION.md").read_text()
+def test_stored_iae_that_disagrees_with_the_trace_is_refused(tmp_path, capsys):
+    """A writer whose IAE (5, 5) is not the integral of its traces (0.2, 0.4), in a file that
+    records dt as it2exp-run does: the loader recomputes every metric and refuses the file."""
+    path = write_traces(tmp_path / "a/traces.h5", name="case1", approximator="it2", controller="iait2f",
+                        e=[0.1, 0.2], u=[3.0, 4.0], iae=[5.0, 5.0])
+    with h5py.File(path, "a") as f:
+        f.attrs["dt"] = DT
+    assert cli.main([str(tmp_path / "a"), "--out", str(tmp_path / "r"), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "IAE is [5.0, 5.0]" in err and not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize("edit", ["IAE", "status", "seed", "delete"])

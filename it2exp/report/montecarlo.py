@@ -32,10 +32,10 @@ import pandas as pd
 
 from .. import stats
 from . import cfg_get
-from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name, split_metric_column
-from .frame import CELL, case_names, cell_runs, config_of, one_config_per_cell, runs
+from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
+from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
-from .render import MISSING, csv_text, interval, md_table, pct, png, render, shown, sig as g
+from .render import MISSING, interval, md_table, pct, plain_log_ticks, png, render, shown, sig as g
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -52,16 +52,10 @@ COMPARISONS = (
 
 # --------------------------------------------------------------------------- the frame
 def load(paths: Sequence) -> pd.DataFrame:
-    """The runs of the study below `paths`, IAE_i/IAU_i NaN where a run diverged."""
-    frame = one_config_per_cell(runs(paths))
+    """The runs of the study below `paths` (`frame.load`), IAE_i/IAU_i NaN where a run diverged."""
+    frame = frame_load(paths, check_datasets=False)
     frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
     return frame
-
-
-def _metrics(frame: pd.DataFrame) -> List[str]:
-    """IAE_1.., IAU_1..: the per-output integral metrics present."""
-    cols = [c for c in frame.columns if c.startswith(("IAE_", "IAU_")) and c[4:].isdigit()]
-    return sorted(cols, key=lambda c: (split_metric_column(c)[0] != "IAE", split_metric_column(c)[1]))
 
 
 def _cell(frame: pd.DataFrame, case: str, cell) -> pd.DataFrame:
@@ -124,9 +118,9 @@ PAIRED_FIELDS = ("case", "comparison", "a", "b", "metric", "seeds_common", "n", 
 
 
 def _csv(rows: List[dict], fields: Sequence[str]) -> str:
-    def cell(v):  # 10 decimals: a CSV that diffs cleanly between regenerations
-        return repr(round(v, 10)) if isinstance(v, float) and not np.isnan(v) else v
-    return csv_text(fields, [[cell(r.get(k)) for k in fields] for r in rows])
+    """The rows' `fields`, floats to 10 decimals: a CSV that diffs cleanly between regenerations."""
+    frame = pd.DataFrame(rows, columns=list(fields), dtype=object)
+    return frame.map(lambda v: round(v, 10) if isinstance(v, float) else v).to_csv(index=False)
 
 
 def _paired_table(rows: List[dict]) -> str:
@@ -210,16 +204,6 @@ def page(frame: pd.DataFrame, summary: List[dict], paired: List[dict], sources: 
 
 
 # --------------------------------------------------------------------------- figures
-def _plain_log_ticks(ax) -> None:
-    from matplotlib.ticker import FuncFormatter, LogLocator
-
-    ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-    fmt = FuncFormatter(lambda v, _: f"{v:g}")
-    ax.yaxis.set_major_formatter(fmt)
-    ax.yaxis.set_minor_formatter(fmt)
-    ax.tick_params(axis="y", which="both", labelsize=7)
-
-
 def boxes_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
@@ -256,7 +240,7 @@ def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
     the title on the top row and the y label on the left column."""
     if log:
         ax.set_yscale("log")
-        _plain_log_ticks(ax)
+        plain_log_ticks(ax)
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(True, axis="y", alpha=0.3)
     if title is not None:

@@ -7,17 +7,16 @@ from the runs below the inputs (default experiments/reproduce), written together
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import List
 
-import numpy as np
 import pandas as pd
 
-from . import cfg_get
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
-from .frame import case_names, cell_runs, cells, channels, config_of, config_value, load, metric_values, traces_of
+from .frame import case_names, cells, config_value, load
 from .output import Output
-from .render import shown
+from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold
 
 COMMAND = "reproduce"
@@ -36,37 +35,6 @@ def arguments(p) -> None:
                    help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
                         f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
     p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
-
-
-def consistency_notes(frame: pd.DataFrame) -> List[str]:
-    """Cross-check stored IAE against the trace: which reading (integral or mean) it matches."""
-    notes = []
-    for key in sorted(cells(frame).index):
-        rows = cell_runs(frame, key[0], key[1:])
-        ok = rows[rows["status"] == "ok"].iloc[:1]
-        if ok.empty:
-            continue
-        rep = traces_of(ok)[0]
-        if len(rep["t"]) < 2:
-            continue
-        name = "/".join(key)
-        stored = metric_values(ok, "IAE", channels(frame, rows))[0]
-        if not np.isfinite(stored).all():
-            notes.append(f"{name}: run {ok['run_id'].iloc[0]} has no finite stored IAE")
-            continue
-        e, t = np.abs(rep["y"] - rep["y_ref"]), rep["t"]
-        integral = np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)[:, None], axis=0)
-        span = t[-1] - t[0]
-        readings = {"integral": integral, "mean": integral / span if span > 0 else integral}
-        match = [k for k, v in readings.items() if np.allclose(stored, v, rtol=0.02, atol=1e-9)]
-        declared = cfg_get(config_of(frame, ok["path"].iloc[0]), "errata.metric")
-        if not match:
-            notes.append(f"{name}: stored IAE {np.round(stored, 4).tolist()} matches neither "
-                         f"the trapezoid integral of |e| {np.round(integral, 4).tolist()} nor its time mean")
-        elif declared is not None and declared not in match:
-            notes.append(f"{name}: config says errata.metric={declared} but the stored IAE "
-                         f"matches the {match[0]} reading of the trace")
-    return notes
 
 
 def _grid_notes(frame: pd.DataFrame) -> List[str]:
@@ -89,11 +57,32 @@ def _sources(frame: pd.DataFrame) -> List[str]:
             for (case, a, c), cell in cells(frame).iterrows()]
 
 
+def _rel(target, start) -> str:
+    return Path(os.path.relpath(Path(target).resolve(), Path(start).resolve())).as_posix()
+
+
+def page(out_dir, tables: dict, claims_md: str, reps: dict, figures: List[dict], sources: List[str], errata_path,
+         notes: List[str], threshold: float) -> str:
+    """REPRODUCTION.md: templates/reproduction.md.j2 filled with the tables, figures and notes."""
+    replicas = list(reps["replicas"].values())
+    runs = sorted({r.runs for r in replicas})
+    moves = sorted({r.x0_move for r in replicas if r.runs > 1})
+    count = {k: sum(r.klass == k for r in replicas) for k in ("stable", "erratic", "single")}
+    return render(
+        "reproduction.md.j2", errata=_rel(errata_path, out_dir), notes=notes, replicas=bool(replicas),
+        findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out_dir), threshold=threshold,
+        runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
+        moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
+        n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"], table1_md=tables["table1.md"],
+        figures=[{"title": f["title"], "png": _rel(f["png"], out_dir), "pdf": _rel(f["pdf"], out_dir)} for f in figures],
+        table_2x2_md=tables["table_2x2.md"], claims_md=claims_md, sources=sources)
+
+
 def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         stable_threshold: float = STABLE_THRESHOLD) -> dict:
     """Build the whole report; returns what was written. Raises ReportError on bad inputs."""
     from . import claims as claims_mod
-    from . import markdown, replicas, table1
+    from . import replicas, table1
 
     threshold = check_threshold(stable_threshold)
     out = Path(out_dir)
@@ -110,12 +99,8 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
                 notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
-        notes += consistency_notes(frame)
-        files[out / "REPRODUCTION.md"] = markdown.reproduction_markdown(
-            out_dir=out, table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"],
-            claims_md=files[out / "claims.md"],
-            replicas_md=reps["markdown"], replicas=list(reps["replicas"].values()),
-            figures=figs, sources=_sources(frame), errata_path=errata_path, notes=notes)
+        files[out / "REPRODUCTION.md"] = page(out, tables, files[out / "claims.md"], reps, figs, _sources(frame),
+                                              errata_path, notes, threshold)
         output.publish(files)
     return {"frame": frame, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
             "reproduction": out / "REPRODUCTION.md", "notes": notes}

@@ -29,22 +29,18 @@ from . import paper_values, replicas as replicas_mod
 from .cells import (APPROXIMATORS, CONTROLLERS, PAIR, SIDE_LABEL, SIDES, case_number, metric_column, side_of,
                     split_metric_column, table_columns as metric_columns)
 from .frame import CELL, case_names, cell_runs, channels, reading, table_values
-from .render import MISSING_TEX, csv_text, fixed, md_table, tex_escape
+from .render import fixed, table
 
 VALUE_DECIMALS = 3
 RATIO_DECIMALS = 2
 ERRATIC_MARK = "†"
 ERRATIC_MARK_TEX = "$^\\dagger$"
+MISSING_TEX = "--"
 ROUNDING_NOTE = (f"Measured values rounded to {VALUE_DECIMALS} decimal places (erratic cells: to the last "
                  f"digit of their p5-p95 band's width to 2 significant digits), ratios ours/paper to {RATIO_DECIMALS}; paper values as printed.")
 ERRATIC_NOTE = (f"{ERRATIC_MARK} erratic cell: its replicas (x(0) moved by ~1e-12) disagree by more than "
                 "the stable threshold, or some diverged; the value is their median, [p5, p95] their band, "
                 "and the runs column counts the ok replicas.")
-
-
-def fmt(x: Optional[float], decimals: int = VALUE_DECIMALS) -> str:
-    """A measured value at the tables' decimals (`render.fixed`)."""
-    return fixed(x, decimals)
 
 
 def ratio(ours: Optional[float], paper: Optional[float]) -> Optional[float]:
@@ -63,9 +59,9 @@ def ratio_decimals(value_decimals: int, paper: Optional[float]) -> int:
 
 def value_text(v: dict, mark: str = ERRATIC_MARK) -> str:
     """A measured value for Markdown/TeX: the median, and for an erratic cell its mark and band."""
-    text = fmt(v["ours"], v["decimals"])
+    text = fixed(v["ours"], v["decimals"])
     if text and v["band"] is not None:
-        lo, hi = (fmt(b, v["decimals"]) for b in v["band"])
+        lo, hi = (fixed(b, v["decimals"]) for b in v["band"])
         text += f"{mark} [{lo}, {hi}]"
     return text
 
@@ -112,116 +108,84 @@ def table1_rows(frame: pd.DataFrame, reps: dict) -> List[dict]:
         for side in SIDES:
             cell = _cell(frame, case, PAIR[side])
             klass = _klass(reps, cell)
-            row = {"case": case, "side": side, "cell": cell, "klass": klass, "values": {}}
-            for col in cols:
-                kind, i = _split(col)
-                samples = (table_values(frame, cell, kind)[:, i]
-                           if cell is not None and i < channels(frame, cell) else None)
-                v = _measured(samples, klass)
+            values = _values(frame, cell, klass, [(c, *_split(c)) for c in cols])
+            for col, v in values.items():
                 paper = paper_values.value(case, side, col)
                 v.update(paper=paper, paper_printed=paper_values.printed(case, side, col),
                          ratio=ratio(v["ours"], paper), ratio_decimals=ratio_decimals(v["decimals"], paper))
-                row["values"][col] = v
-            rows.append(row)
+            rows.append({"case": case, "side": side, "cell": cell, "klass": klass, "values": values})
     return rows
 
 
-def _n_ok(cell: pd.DataFrame) -> int:
-    return int((cell["status"] == "ok").sum())
+def _counts(cell: Optional[pd.DataFrame], klass: Optional[str]) -> dict:
+    """A cell's ok and total runs, diverged share and class, as the CSVs ("csv") and the
+    Markdown tables ("runs", "replicas") print them; None/"" for a cell without runs."""
+    ok = None if cell is None else int((cell["status"] == "ok").sum())
+    return {"runs_ok": "" if cell is None else ok, "runs_total": "" if cell is None else len(cell),
+            "class": klass or "", "diverged_share": "" if cell is None else f"{(len(cell) - ok) / len(cell):.4g}",
+            "runs": None if cell is None else f"{ok}/{len(cell)}",
+            "replicas": f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass}
 
 
-def _runs_text(cell: Optional[pd.DataFrame]) -> Optional[str]:
-    return None if cell is None else f"{_n_ok(cell)}/{len(cell)}"
+def _csv_head(cell: Optional[pd.DataFrame], klass: Optional[str]) -> dict:
+    return {k: v for k, v in _counts(cell, klass).items() if k not in ("runs", "replicas")}
 
 
-def _band_csv(v: dict) -> List[str]:
-    if v["band"] is None:
-        return ["", ""]
-    return [fmt(b, v["decimals"]) for b in v["band"]]
+def _csv_value(col: str, v: dict) -> dict:
+    """A measured column for CSV: the median and, for an erratic cell, its p5 and p95."""
+    band = [fixed(b, v["decimals"]) for b in v["band"]] if v["band"] is not None else ["", ""]
+    return {col: fixed(v["ours"], v["decimals"]), f"{col}_p5": band[0], f"{col}_p95": band[1]}
 
 
-def _share(cell: Optional[pd.DataFrame]) -> str:
-    return "" if cell is None else f"{(len(cell) - _n_ok(cell)) / len(cell):.4g}"
-
-
-def table1_csv(rows: List[dict]) -> str:
-    cols = list(rows[0]["values"]) if rows else []
-    headers = ["case", "controller", "approximator_kind", "controller_kind", "runs_ok", "runs_total",
-               "class", "diverged_share"]
-    for col in cols:
-        headers += [col, f"{col}_p5", f"{col}_p95", f"{col}_paper", f"{col}_ratio"]
-    body = []
+def table1_frame(rows: List[dict], form: str) -> pd.DataFrame:
+    """Table 1 as `form` prints it: "csv" (a column per number), "md" or "tex" (values with their band)."""
+    out = []
     for r in rows:
-        cell = r["cell"]
-        approx, ctrl = PAIR[r["side"]]
-        line = [r["case"], SIDE_LABEL[r["side"]], approx, ctrl,
-                "" if cell is None else _n_ok(cell), "" if cell is None else len(cell),
-                r["klass"] or "", _share(cell)]
-        for col in cols:
-            v = r["values"][col]
-            line += [fmt(v["ours"], v["decimals"])] + _band_csv(v) + [
-                v["paper_printed"] or "", fmt(v["ratio"], v["ratio_decimals"])]
-        body.append(line)
-    return csv_text(headers, body)
+        cell, (approx, ctrl) = r["cell"], PAIR[r["side"]]
+        line = {"case": r["case"], "controller": SIDE_LABEL[r["side"]]}
+        if form == "csv":
+            line.update(approximator_kind=approx, controller_kind=ctrl, **_csv_head(cell, r["klass"]))
+        else:
+            line.update({"Case": line.pop("case"), "Controller": line.pop("controller"),
+                         "Runs ok": _counts(cell, r["klass"])["runs"]})
+            if form == "md":
+                line["Replicas"] = _counts(cell, r["klass"])["replicas"]
+        for col, v in r["values"].items():
+            ratio = fixed(v["ratio"], v["ratio_decimals"])
+            if form == "csv":
+                line.update({**_csv_value(col, v), f"{col}_paper": v["paper_printed"] or "", f"{col}_ratio": ratio})
+            elif form == "md":
+                line.update({f"{col} ours": value_text(v), f"{col} paper": v["paper_printed"], f"{col} ours/paper": ratio})
+            else:
+                kind, i = _split(col)
+                head = f"{kind}$_{{{i + 1}}}$"
+                line.update({(head, "ours"): value_text(v, ERRATIC_MARK_TEX), (head, "paper"): v["paper_printed"],
+                             (head, "ratio"): ratio})
+        out.append(line)
+    return pd.DataFrame(out)
 
 
 def table1_markdown(rows: List[dict], reading: str = "integral") -> str:
-    cols = list(rows[0]["values"]) if rows else []
-    headers = ["Case", "Controller", "Runs ok", "Replicas"]
-    for col in cols:
-        headers += [f"{col} ours", f"{col} paper", f"{col} ours/paper"]
-    body = []
-    for r in rows:
-        line = [str(r["case"]), SIDE_LABEL[r["side"]], _runs_text(r["cell"]),
-                _klass_text(r["klass"])]
-        for col in cols:
-            v = r["values"][col]
-            line += [value_text(v), v["paper_printed"],
-                     fmt(v["ratio"], v["ratio_decimals"])]
-        body.append(line)
-    text = md_table(headers, body, ["l", "l", "r", "l"] + ["r"] * (3 * len(cols)))
+    frame = table1_frame(rows, "md")
+    text = table(frame, "llrl" + "r" * (frame.shape[1] - 4))
     if any(r["klass"] == replicas_mod.ERRATIC for r in rows):
         text += "\n" + ERRATIC_NOTE + "\n"
-    text += ("\nType-1 = approximator `type1` + controller `baseline` (our reading of [24]); "
-             "Type-2 = approximator `it2` + controller `iait2f`. Ours = median over the ok runs of "
-             f"the per-run IAE/IAU stored in `traces.h5`, in the `{reading}` reading (config "
-             "`errata.metric`, errata item 8: integral over the run, or its time mean). "
-             + ROUNDING_NOTE + "\n")
-    return text
-
-
-def _klass_text(klass: Optional[str]) -> Optional[str]:
-    return f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass
+    return text + ("\nType-1 = approximator `type1` + controller `baseline` (our reading of [24]); "
+                   "Type-2 = approximator `it2` + controller `iait2f`. Ours = median over the ok runs of "
+                   f"the per-run IAE/IAU stored in `traces.h5`, in the `{reading}` reading (config "
+                   "`errata.metric`, errata item 8: integral over the run, or its time mean). " + ROUNDING_NOTE + "\n")
 
 
 def table1_latex(rows: List[dict]) -> str:
-    cols = list(rows[0]["values"]) if rows else []
-    n = len(cols)
-    lines = ["% Generated by it2exp-report from traces.h5; do not edit. Needs \\usepackage{booktabs}.",
-             f"% {ROUNDING_NOTE}",
-             f"% {ERRATIC_NOTE}".replace(ERRATIC_MARK, "dagger:"),
-             "\\begin{tabular}{llr" + "rrr" * n + "}",
-             "\\toprule"]
-    head = ["Case", "Controller", "Runs ok"]
-    rules = []
-    for k, col in enumerate(cols):
-        kind, i = _split(col)
-        head.append(f"\\multicolumn{{3}}{{c}}{{{kind}$_{{{i + 1}}}$}}")
-        rules.append(f"\\cmidrule(lr){{{4 + 3 * k}-{6 + 3 * k}}}")
-    lines.append(" & ".join(head) + " \\\\")
-    if rules:
-        lines.append(" ".join(rules))
-    lines.append(" & ".join(["", "", ""] + ["ours", "paper", "ratio"] * n) + " \\\\")
-    lines.append("\\midrule")
-    for r in rows:
-        line = [str(r["case"]), SIDE_LABEL[r["side"]], tex_escape(_runs_text(r["cell"]) or MISSING_TEX)]
-        for col in cols:
-            v = r["values"][col]
-            line += [value_text(v, ERRATIC_MARK_TEX) or MISSING_TEX, v["paper_printed"] or MISSING_TEX,
-                     fmt(v["ratio"], v["ratio_decimals"]) or MISSING_TEX]
-        lines.append(" & ".join(line) + " \\\\")
-    lines += ["\\bottomrule", "\\end{tabular}", ""]
-    return "\n".join(lines)
+    frame = table1_frame(rows, "tex")
+    frame.columns = pd.MultiIndex.from_tuples([c if isinstance(c, tuple) else (c, "") for c in frame.columns])
+    tex = frame.astype(object).where(frame.notna() & (frame != ""), MISSING_TEX).to_latex(
+        index=False, column_format="llr" + "r" * (frame.shape[1] - 3), multicolumn_format="c")
+    # a rule under each metric's three columns (booktabs), which to_latex does not draw
+    rules = " ".join(f"\\cmidrule(lr){{{k}-{k + 2}}}" for k in range(4, frame.shape[1] + 1, 3))
+    tex = tex.replace("\\\\\n", f"\\\\\n{rules}\n", 1)  # after the header's first row
+    return (f"% Generated by it2exp-report from traces.h5; do not edit. Needs \\usepackage{{booktabs}}.\n% {ROUNDING_NOTE}\n"
+            + f"% {ERRATIC_NOTE}\n".replace(ERRATIC_MARK, "dagger:") + tex)
 
 
 # --------------------------------------------------------------------------- 2x2
@@ -252,9 +216,10 @@ def _2x2_cols(frame: pd.DataFrame) -> List[tuple]:
     return cols
 
 
-def _2x2_values(frame: pd.DataFrame, cell: Optional[pd.DataFrame], klass: Optional[str],
+def _values(frame: pd.DataFrame, cell: Optional[pd.DataFrame], klass: Optional[str],
                 cols: List[tuple]) -> Dict[str, dict]:
-    """Per column {ours, decimals, band} over the cell's ok runs (RMSE and max_err_last5 too)."""
+    """Per column {ours, decimals, band} over the cell's ok runs (Table 1's columns and the 2x2's,
+    RMSE and max_err_last5 too)."""
     out = {}
     ok = cell[cell["status"] == "ok"] if cell is not None else None
     for col, attr, i in cols:
@@ -275,47 +240,32 @@ def _readings(frame: pd.DataFrame) -> str:
     return ", ".join(sorted({reading(frame, rows) for _, rows in frame.groupby(CELL)})) or "integral"
 
 
-def table_2x2_csv(frame: pd.DataFrame, reps: dict) -> str:
-    cols = _2x2_cols(frame)
-    headers = ["case", "approximator", "controller", "paper_pair", "runs_ok", "runs_total", "class",
-               "diverged_share"]
-    for c in cols:
-        headers += [c[0], f"{c[0]}_p5", f"{c[0]}_p95"]
-    body = []
+def table_2x2_frame(frame: pd.DataFrame, reps: dict, form: str) -> pd.DataFrame:
+    """The 2x2 tables of every case as `form` ("csv" or "md") prints them."""
+    cols, out = _2x2_cols(frame), []
     for r in table_2x2_rows(frame):
         cell = r["cell"]
         klass = _klass(reps, cell)
-        vals = _2x2_values(frame, cell, klass, cols)
-        line = [r["case"], r["approximator"], r["controller"], SIDE_LABEL.get(r["side"], ""),
-                "" if cell is None else _n_ok(cell), "" if cell is None else len(cell),
-                klass or "", _share(cell)]
-        for c in cols:
-            v = vals[c[0]]
-            line += [fmt(v["ours"], v["decimals"])] + _band_csv(v)
-        body.append(line)
-    return csv_text(headers, body)
+        vals = _values(frame, cell, klass, cols)
+        if form == "csv":
+            line = {"case": r["case"], "approximator": r["approximator"], "controller": r["controller"],
+                    "paper_pair": SIDE_LABEL.get(r["side"], ""), **_csv_head(cell, klass)}
+            for c in cols:
+                line.update(_csv_value(c[0], vals[c[0]]))
+        else:
+            line = {"case": r["case"], "approximator": f"`{r['approximator']}`", "controller": f"`{r['controller']}`",
+                    "paper pair": SIDE_LABEL.get(r["side"], ""), "runs ok": _counts(cell, klass)["runs"],
+                    "replicas": _counts(cell, klass)["replicas"], "erratic": klass == replicas_mod.ERRATIC,
+                    **{c[0]: value_text(vals[c[0]]) for c in cols}}
+        out.append(line)
+    return pd.DataFrame(out)
 
 
 def table_2x2_markdown(frame: pd.DataFrame, reps: dict) -> str:
-    cols = _2x2_cols(frame)
-    rows = table_2x2_rows(frame)
-    parts = []
-    erratic = False
-    for case_name in case_names(frame):
-        parts.append(f"### {case_name}\n")
-        body = []
-        for r in (r for r in rows if r["case"] == case_name):
-            cell = r["cell"]
-            klass = _klass(reps, cell)
-            erratic |= klass == replicas_mod.ERRATIC
-            vals = _2x2_values(frame, cell, klass, cols)
-            body.append([f"`{r['approximator']}`", f"`{r['controller']}`",
-                         SIDE_LABEL.get(r["side"], ""), _runs_text(cell),
-                         _klass_text(klass)]
-                        + [value_text(vals[c[0]]) for c in cols])
-        parts.append(md_table(["approximator", "controller", "paper pair", "runs ok", "replicas"]
-                              + [c[0] for c in cols], body, ["l", "l", "l", "r", "l"] + ["r"] * len(cols)))
-    if erratic:
+    shown = table_2x2_frame(frame, reps, "md")
+    parts = [f"### {case}\n\n" + table(g.drop(columns=["case", "erratic"]), "lllrl" + "r" * (g.shape[1] - 7))
+             for case, g in shown.groupby("case", sort=False)]
+    if shown["erratic"].any():
         parts.append(ERRATIC_NOTE + "\n")
     parts.append(f"Median over the ok runs of each cell's stored metrics; IAE/IAU in the `{_readings(frame)}` "
                  f"reading (config `errata.metric`). Values rounded to {VALUE_DECIMALS} decimal places "
@@ -332,10 +282,10 @@ def write_tables(frame: pd.DataFrame, out_dir, files: dict, reps: Optional[dict]
     rows = table1_rows(frame, reps)
     tables = {
         "table1.md": table1_markdown(rows, _readings(frame)),
-        "table1.csv": table1_csv(rows),
+        "table1.csv": table1_frame(rows, "csv").to_csv(index=False),
         "table1.tex": table1_latex(rows),
         "table_2x2.md": table_2x2_markdown(frame, reps),
-        "table_2x2.csv": table_2x2_csv(frame, reps),
+        "table_2x2.csv": table_2x2_frame(frame, reps, "csv").to_csv(index=False),
     }
     for name, text in tables.items():
         files[out / name] = text
