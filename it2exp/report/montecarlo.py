@@ -53,7 +53,7 @@ COMPARISONS = (
 # --------------------------------------------------------------------------- the frame
 def load(paths: Sequence) -> pd.DataFrame:
     """The runs of the study below `paths` (`frame.load`), IAE_i/IAU_i NaN where a run diverged."""
-    frame = frame_load(paths, check_datasets=False)
+    frame = frame_load(paths)
     frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
     return frame
 
