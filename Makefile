@@ -9,6 +9,11 @@ TEST_STAMP := $(VENV)/.installed-test
 # most of a cold install); Python compiles what it imports, once, on first use. The venv's
 # own pip (23.2 with Python 3.11) installs a pyproject project in editable mode as it is.
 PIP_INSTALL = $(PY) -m pip install -q --no-compile
+# That cache needs Python to be allowed to write it: with PYTHONDONTWRITEBYTECODE set (some
+# sandboxes and CI images set it), every process would compile ~900 imported sources again,
+# about 3.4 s of each it2exp-run's start here. Make's commands write it (into .venv and the
+# tree's __pycache__/, which git ignores).
+unexport PYTHONDONTWRITEBYTECODE
 
 # `make reproduce`: the paper's three cases x {it2, type1} x {iait2f, baseline}, one fixed
 # directory per cell, experiments/reproduce/<case>/<approximator>-<controller>/, so a rerun
