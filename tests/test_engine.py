@@ -308,14 +308,19 @@ def test_the_loops_plants_are_the_plants_drift_and_gain(name):
     each lane) give what its numpy evaluation gives; the definition itself is checked
     against independent oracles in tests/test_plants.py."""
     from it2exp.compiled.engine import coefficient_records
-    from it2exp.compiled.kernel import _COPY, _rebind
+    from it2exp.compiled.kernel import _COPY, STANDALONE, _rebind
 
     plant = PLANTS[name]()
     lanes = _rebind(loop.plant_lanes, {"plant_definition": _COPY(type(plant).drift_and_gain)}, {}, "test")
+
+    @STANDALONE  # the kernel's copies have no CPython wrapper: called from compiled code only, as in the loop
+    def call(records, x, F, G):
+        lanes(records, x, 0, F, G)
+
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.5, (300, plant.n))
     F, G = np.empty((plant.m, len(x))), np.empty((plant.m, plant.m, len(x)))
-    lanes(coefficient_records(plant, len(x)), np.ascontiguousarray(x.T), 0, F, G)
+    call(coefficient_records(plant, len(x)), np.ascontiguousarray(x.T), F, G)
     np.testing.assert_allclose(F.T, plant.drift(x), rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(G.transpose(2, 0, 1), plant.input_gain(x), rtol=1e-13, atol=1e-13)
 
