@@ -34,7 +34,7 @@ SLURM = ["-m", "hydra/launcher=submitit_slurm", "hydra.launcher.partition=cpu", 
 # simulated and flushed one by one (batch_size=1), that cannot finish within a minute's
 # time limit (its first time-limit signal arrives within ~30 s of the start).
 LONG = ["experiment=case3", "approximator=it2", "sim.horizon=400", "sim.record_every=100"]
-LONG_SEEDS = 80
+LONG_SEEDS = 160  # ~100 s of work on 2 cores here: past the 1-min time limit with a margin (80 finished in one attempt once start-up got 3 s faster)
 
 
 @pytest.fixture(scope="module")
