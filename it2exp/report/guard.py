@@ -118,20 +118,23 @@ def claim_changes(fresh: List[dict], committed: List[dict]) -> list[str]:
             for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
 
 
+def _read_option(option: str, path, read):
+    """`read(path)`, or one line naming the option and the path (missing, or not the report's file)."""
+    try:
+        return read(path)
+    except (OSError, KeyError, ValueError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
+        raise ReportError(f"{option} {path}: {why}") from None
+
+
 def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], int]:
     """(violations, cells checked) of the fresh replicas below `paths` against the committed
     replicas.csv and, unless `claims_json` is empty, the committed claim verdicts."""
     from . import claims as claims_mod
 
-    for option, path, read in (("--committed", committed_csv, load_committed),
-                               ("--claims", claims_json,
-                                lambda p: json.loads(Path(p).read_text(encoding="utf-8")) if p else None)):
-        try:
-            value = read(path)
-        except (OSError, KeyError, ValueError) as exc:  # missing, or not the files the report writes
-            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
-            raise ReportError(f"{option} {path}: {why}") from None
-        committed, committed_claims = (value, None) if option == "--committed" else (committed, value)
+    committed = _read_option("--committed", committed_csv, load_committed)
+    committed_claims = _read_option("--claims", claims_json,
+                                    lambda p: json.loads(Path(p).read_text(encoding="utf-8")) if p else None)
     frame = load(paths)
     reps = classify_all(frame)
     found = violations(reps, committed)
