@@ -1,13 +1,8 @@
 """`it2exp-report [SUBCOMMAND] ...`: the report pages from trace files; it never simulates.
 
-One parser, a subcommand per page module: every module of this package that names a
-`COMMAND` is one (with `HELP`, `ORDER`, `arguments(parser)` and `main(args)`), so adding
-a page is adding a module. Without a subcommand, `reproduce`.
-
-Errors in the inputs give one line on stderr and exit status 2 (the guard: 1 when a fresh
-number leaves its committed band). Every page writes through `output.Output`: only into a
-directory that is new, empty, or one the report wrote before (its manifest `.it2exp-report`
-lists what it wrote), all files or none, one report at a time.
+A subcommand per module of this package that names a `COMMAND` (with `HELP`, `ORDER`,
+`arguments(parser)` and `main(args)`); without one, `reproduce`. Bad input: one line on stderr
+and exit 2 (the guard: 1 when a fresh number leaves its band). Every page writes through `output`.
 """
 from __future__ import annotations
 
@@ -31,21 +26,16 @@ def pages() -> Dict[str, object]:
     return {m.COMMAND: m for m in sorted((m for m in found if hasattr(m, "COMMAND")), key=lambda m: m.ORDER)}
 
 
-def _parser(modules: Dict[str, object]) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", metavar="{" + ",".join(modules) + "}")
-    for name, module in modules.items():
-        module.arguments(sub.add_parser(name, help=module.HELP, description=module.__doc__.split("\n\n")[0]))
-    return p
-
-
 def main(argv: Optional[List[str]] = None) -> int:
     """`it2exp-report [SUBCOMMAND] ...`: one line on stdout, or one error line on stderr and 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
     modules = pages()
     if not argv or argv[0] not in (*modules, "-h", "--help"):
         argv = [DEFAULT] + argv  # the paper's pages need no subcommand
-    parser = _parser(modules)
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", metavar="{" + ",".join(modules) + "}")
+    for name, module in modules.items():
+        module.arguments(sub.add_parser(name, help=module.HELP, description=module.__doc__.split("\n\n")[0]))
     args = parser.parse_args(argv)
     prog = PROG if args.command == DEFAULT else f"{PROG} {args.command}"
     try:

@@ -1,19 +1,6 @@
-"""The report's one loader: every run below some paths as one pandas DataFrame.
-
-`runs(paths)` reads the attributes of every `traces.h5` below `paths` (the contract in
-docs/design.md), not the traces themselves, and returns one row per complete run:
-
-  path, run_id, seed, status, diverged_time      where the run is
-  case, approximator, controller                 its cell, from the config stored in the file
-  <dotted config keys>                           those that differ between the loaded files
-  IAE_1, ..., IAU_1, ..., RMSE_1, ...            every stored metric (`metrics_frame`'s columns)
-
-Every file is verified first (`traces.verify`: its datasets' checksums, each run's digest,
-its metrics against its traces, the root seeds against its runs): the stored metrics,
-statuses and seeds are a cache of the data, believed by no page before they are checked.
-Each file's config and root attributes are in `frame.attrs["files"][path]`. The traces are
-read only by the pages that draw or recompute from them, with `traces_of`.
-"""
+"""The report's one loader: every run below some paths as one pandas DataFrame (`runs`), and the
+per-cell views the pages take of it. What a row holds and why every file is verified first:
+docs/report.md, "The frame of runs"."""
 from __future__ import annotations
 
 import functools
@@ -37,12 +24,14 @@ TRACES_NAME = "traces.h5"
 CELL = ["case", "approximator", "controller"]
 #: Config keys that are the cell or never change a run (left out of the varying columns).
 NOT_SETTINGS = ("name", "approximator.kind", "controller.kind") + tuple(traces.HASH_IGNORED_KEYS)
+#: The switches that make the paper's cases (Sec. 5.1-5.3) what they are: case 1 neither,
+#: case 2 the delay, case 3 both; their values are those of conf/experiment/case<N>.yaml.
+CASE_SWITCHES = ("delay.kind", "hysteresis.enabled")
 
 
 def find_traces(paths: Iterable) -> List[Path]:
-    """Every `traces.h5` at or below the given paths (files are taken as given), sorted;
-    symlinked directories are followed (each real directory once), and a file reached by
-    two paths is read once."""
+    """Every `traces.h5` at or below `paths`, sorted; symlinked directories are followed, each real
+    directory and each file once."""
     found, seen = {}, set()
     for p in map(Path, paths):
         if p.is_file():
@@ -58,11 +47,6 @@ def find_traces(paths: Iterable) -> List[Path]:
     return sorted(found.values())
 
 
-#: The switches that make the paper's cases (Sec. 5.1-5.3) what they are: case 1 neither,
-#: case 2 the delay, case 3 both; their values are those of conf/experiment/case<N>.yaml.
-CASE_SWITCHES = ("delay.kind", "hysteresis.enabled")
-
-
 @functools.lru_cache(maxsize=None)
 def paper_case_switches(number: int) -> tuple:
     """The CASE_SWITCHES of `experiment=case<number>`, as composed by Hydra."""
@@ -75,9 +59,8 @@ def paper_case_switches(number: int) -> tuple:
 
 
 def case_of(cfg: dict, path) -> str:
-    """A file's case, taken from its config: its `name`, refused (ReportError) when the name
-    says a paper case N (1-3) that its delay and hysteresis are not (`name` is outside the
-    config hash, so `name=case1` on a case-3 run would file case-3 runs as case 1)."""
+    """A file's case, its config's `name`; ReportError when the name says paper case N (1-3) and
+    its switches are not case N's (`name` is outside the config hash, so it could mislabel runs)."""
     name = str(cfg.get("name", "default"))
     number = case_number(name)
     if number not in (1, 2, 3) or is_case(cfg, number):
@@ -88,8 +71,7 @@ def case_of(cfg: dict, path) -> str:
 
 
 def is_case(cfg: dict, number: int) -> bool:
-    """Whether a config's CASE_SWITCHES are those of the paper's case `number`; a switch the
-    config lacks (a file not written by it2exp-run) cannot be checked on it."""
+    """Whether a config's CASE_SWITCHES are case `number`'s; a switch it lacks is not checked."""
     return all(o is None or o == p for o, p in zip((cfg_get(cfg, k) for k in CASE_SWITCHES),
                                                     paper_case_switches(number)))
 
@@ -108,8 +90,7 @@ def _hashable(value):
 
 
 def _read_file(path: Path) -> tuple[dict, pd.DataFrame]:
-    """(root attributes with `config` parsed, metrics frame) of one verified file; ReportError
-    if it is unreadable, or damaged or edited (`traces.verify`)."""
+    """(root attributes with `config` parsed, metrics frame) of one file, verified (`traces.verify`)."""
     try:
         with h5py.File(path, "r") as h5:
             meta = traces.read_meta(h5)
@@ -130,25 +111,10 @@ def _read_file(path: Path) -> tuple[dict, pd.DataFrame]:
 
 
 def runs(paths: Sequence) -> pd.DataFrame:
-    """One row per complete run below `paths`, every file verified (see the module docstring).
-
-    Parameters
-    ----------
-    paths : sequence of path-like
-        Run or sweep directories, or `traces.h5` files.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Sorted by cell, the varying config keys and seed; `attrs["files"]` maps each path
-        (str) to its root attributes, `attrs["settings"]` lists the varying config keys.
-
-    Raises
-    ------
-    ReportError
-        A path does not exist, no trace file is found, a file is unreadable or damaged, or
-        two files hold the same run (same cell, settings and seed).
-    """
+    """One row per complete run below `paths` (run or sweep directories, or traces.h5 files), sorted
+    by cell and seed; `attrs["files"]` maps each path to its root attributes, `attrs["settings"]`
+    lists the config keys that differ between the files (each a column). ReportError: a path is
+    missing, no file is found, a file is unreadable or damaged, or two files hold the same run."""
     paths = list(paths)
     missing = [str(p) for p in paths if not Path(p).exists()]
     if missing:
@@ -160,32 +126,20 @@ def runs(paths: Sequence) -> pd.DataFrame:
                           if q.is_symlink() and not q.exists())
         why = f" ({len(dangling)} symlinks below point nowhere, e.g. {dangling[0]})" if dangling else ""
         raise ReportError(f"no {TRACES_NAME} found under {shown}{why}")
-    metas, frames, flat, raw = {}, [], {}, {}
+    metas, frames, flat = {}, [], {}
     for f in files:
         meta, frame = _read_file(f)
-        cfg = meta["config"]
-        metas[str(f)] = meta
-        raw[str(f)] = flatten(cfg)
-        flat[str(f)] = {k: json.dumps(v) for k, v in raw[str(f)].items() if k not in NOT_SETTINGS}
+        metas[str(f)], cfg = meta, meta["config"]
+        flat[str(f)] = flatten(cfg)
         frames.append(frame.assign(path=str(f), case=case_of(cfg, f), code_fingerprint=meta.get("code_fingerprint"),
                                    approximator=str((cfg.get("approximator") or {}).get("kind", "?")),
                                    controller=str((cfg.get("controller") or {}).get("kind", "?"))))
-    keys = sorted(set().union(*flat.values()))
-    settings = [k for k in keys if len({flat[p].get(k) for p in flat}) > 1]
-    for frame, f in zip(frames, files):
-        for k in settings:
-            frame[k] = [_hashable(raw[str(f)].get(k))] * len(frame)
-    frame = pd.concat(frames, ignore_index=True)
+    shown = pd.DataFrame([{k: json.dumps(v) for k, v in c.items() if k not in NOT_SETTINGS} for c in flat.values()])
+    settings = [k for k in sorted(shown.columns) if shown[k].nunique(dropna=False) > 1]
+    frame = pd.concat([fr.assign(**{k: [_hashable(flat[str(f)].get(k))] * len(fr) for k in settings})
+                       for fr, f in zip(frames, files)], ignore_index=True)
     lead = ["path", "run_id", "seed", "status", "diverged_time"] + CELL + settings
     frame = frame[lead + [c for c in frame.columns if c not in lead]]
-    _refuse_duplicate_runs(frame, settings)
-    frame = frame.sort_values(CELL + ["seed", "path"], kind="stable", ignore_index=True)
-    frame.attrs["files"] = metas
-    frame.attrs["settings"] = settings
-    return frame
-
-
-def _refuse_duplicate_runs(frame: pd.DataFrame, settings: List[str]) -> None:
     key = CELL + settings + ["seed"]
     dup = frame[frame.duplicated(key, keep=False)]
     if len(dup):
@@ -193,6 +147,9 @@ def _refuse_duplicate_runs(frame: pd.DataFrame, settings: List[str]) -> None:
         where = sorted(dup[(dup[key] == first[key]).all(axis=1)]["path"].unique())
         raise ReportError(f"two trace files are the same cell {'/'.join(first[CELL])} (seed {first['seed']}): "
                           f"{' and '.join(where)}; pass a narrower directory")
+    frame = frame.sort_values(CELL + ["seed", "path"], kind="stable", ignore_index=True)
+    frame.attrs["files"], frame.attrs["settings"] = metas, settings
+    return frame
 
 
 def config_of(frame: pd.DataFrame, path: Optional[str] = None) -> dict:
@@ -216,20 +173,27 @@ def _datasets(path: str, stamp: tuple, names: tuple) -> dict:
 
 def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u")) -> List[dict]:
     """The datasets `names` of each run in `rows`, in row order (read once per file and cached)."""
-    def stamp(path: str) -> tuple:
-        st = Path(path).stat()
-        return st.st_mtime_ns, st.st_size
-    return [_datasets(path, stamp(path), tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
+    stamps = {p: (Path(p).stat().st_mtime_ns, Path(p).stat().st_size) for p in rows["path"].unique()}
+    return [_datasets(path, stamps[path], tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
+
+
+def _mixed(frame: pd.DataFrame, by: List[str], columns: List[str]):
+    """(key, values, rows) of the first group of `by` in which a column of `columns` takes
+    several values (`values`: how many), or None."""
+    counts = frame.groupby(by, dropna=False)[columns].nunique(dropna=False).max(axis=1)
+    if not (counts > 1).any():
+        return None
+    key = counts[counts > 1].index[0]
+    key = key if isinstance(key, tuple) else (key,)
+    return key, int(counts[counts > 1].iloc[0]), frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
 
 
 def one_code_per_group(frame: pd.DataFrame, by: List[str], what: str = "cell") -> None:
     """ReportError when the runs of one group of `by` (a cell, a sweep's point) were computed
     by different code (`code_fingerprint`): one number of the page would mix code versions."""
-    versions = frame.groupby(by, dropna=False)["code_fingerprint"].nunique(dropna=False)
-    if (versions > 1).any():
-        key, count = versions[versions > 1].index[0], int(versions[versions > 1].iloc[0])
-        key = key if isinstance(key, tuple) else (key,)
-        rows = frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
+    mixed = _mixed(frame, by, ["code_fingerprint"])
+    if mixed:
+        key, count, rows = mixed
         files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
         raise ReportError(f"{' and '.join(files.iloc[:2])} are both {what} {'/'.join(map(str, key))} but were "
                           f"computed by {count} code versions (code_fingerprint); rerun the "
@@ -237,19 +201,20 @@ def one_code_per_group(frame: pd.DataFrame, by: List[str], what: str = "cell") -
 
 
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
-    """`frame`, refused (ReportError) when the files of one cell hold different configs or
-    were computed by different code (`code_fingerprint`): a page of one study over several
-    files (seed batches) needs them to be one cell."""
+    """`frame`, refused (ReportError) when the files of one cell hold different configs or code:
+    a page of one study over several files (seed batches) needs them to be one cell."""
     one_code_per_group(frame, CELL)
-    settings = frame.attrs["settings"]
-    if settings:
-        mixed = frame.groupby(CELL)[settings].nunique(dropna=False).max(axis=1) > 1
-        if mixed.any():
-            key = mixed[mixed].index[0]
-            files = sorted(frame.loc[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1), "path"].unique())
-            raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(key)} but hold different "
-                              "configs; pass directories of one study")
+    mixed = _mixed(frame, CELL, frame.attrs["settings"]) if frame.attrs["settings"] else None
+    if mixed:
+        files = sorted(mixed[2]["path"].unique())
+        raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(mixed[0])} but hold different "
+                          "configs; pass directories of one study")
     return frame
+
+
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` as the pages of one study read them: one config per cell."""
+    return one_config_per_cell(runs(paths))
 
 
 # --------------------------------------------------------------------------- per cell
@@ -259,10 +224,14 @@ def config_value(frame: pd.DataFrame, dotted: str, default=None) -> pd.Series:
     return frame["path"].map(lambda p: cfg_get(files[p]["config"], dotted, default))
 
 
+def _paper_first(name: str) -> tuple:
+    """The sort key of a case name: paper cases first, in numeric order."""
+    return case_number(name) is None, case_number(name) or 0
+
+
 def case_names(frame: pd.DataFrame) -> List[str]:
     """The frame's case names, paper cases first in numeric order, then the others alphabetically."""
-    names = frame["case"].unique().tolist()
-    return sorted(names, key=lambda n: (case_number(n) is None, case_number(n) or 0, n))
+    return sorted(frame["case"].unique().tolist(), key=lambda n: (*_paper_first(n), n))
 
 
 def cell_runs(frame: pd.DataFrame, case, cell) -> pd.DataFrame:
@@ -272,13 +241,11 @@ def cell_runs(frame: pd.DataFrame, case, cell) -> pd.DataFrame:
 
 
 def cells(frame: pd.DataFrame) -> pd.DataFrame:
-    """One row per cell (indexed by case, approximator, controller): its file, runs, ok runs and
-    diverged runs, ordered as the pages list them (paper cases first)."""
+    """One row per cell (indexed by CELL): its file, runs, ok and diverged runs, paper cases first."""
     out = frame.assign(ok=frame["status"] == "ok").groupby(CELL, sort=False).agg(
         path=("path", "first"), runs=("seed", "size"), ok=("ok", "sum"))
     out["diverged"] = out["runs"] - out["ok"]
-    order = sorted(out.index, key=lambda k: (case_number(k[0]) is None, case_number(k[0]) or 0, k))
-    return out.loc[order]
+    return out.loc[sorted(out.index, key=lambda k: (*_paper_first(k[0]), k))]
 
 
 def integral_metrics(frame: pd.DataFrame) -> List[str]:
@@ -291,32 +258,25 @@ def channels(frame: pd.DataFrame, rows: pd.DataFrame) -> int:
     """m, the outputs of a cell's runs: the output names of its file, else its IAE columns."""
     if rows.empty:
         return 0
-    names = frame.attrs["files"][rows["path"].iloc[0]].get("output_names")
-    if names is not None and len(np.atleast_1d(names)):
-        return len(np.atleast_1d(names))
+    names = np.atleast_1d(frame.attrs["files"][rows["path"].iloc[0]].get("output_names", []))
+    if len(names):
+        return len(names)
     return sum(1 for c in rows.columns if c.startswith("IAE_") and c[4:].isdigit() and rows[c].notna().any())
 
 
 def reading(frame: pd.DataFrame, rows: pd.DataFrame) -> str:
     """What Table 1's IAE/IAU are taken to be for a cell (config `errata.metric`, errata item 8)."""
-    if rows.empty:
-        return "integral"
-    return str(cfg_get(config_of(frame, rows["path"].iloc[0]), "errata.metric", "integral"))
+    return "integral" if rows.empty else str(cfg_get(config_of(frame, rows["path"].iloc[0]), "errata.metric",
+                                                     "integral"))
 
 
 def table_values(frame: pd.DataFrame, rows: pd.DataFrame, kind: str) -> np.ndarray:
-    """IAE or IAU of every ok run of a cell, (ok runs, m), in the config's reading: the
-    integral (`IAE_i`) or its time mean (`IAE_mean_i`)."""
+    """IAE or IAU of every ok run of a cell, (ok runs, m), in the config's reading: the integral
+    (`IAE_i`) or its time mean (`IAE_mean_i`); NaN where it is not stored."""
     m = channels(frame, rows)
     name = kind if reading(frame, rows) != "mean" else f"{kind}_mean"
-    return metric_values(rows, name, m)
-
-
-def metric_values(rows: pd.DataFrame, name: str, m: int) -> np.ndarray:
-    """A per-output metric of every ok run, (ok runs, m); NaN where it is not stored."""
-    ok = rows[rows["status"] == "ok"]
     cols = [metric_column(name, i + 1) for i in range(m)]
-    return ok.reindex(columns=cols).to_numpy(dtype=float).reshape(-1, m)
+    return rows[rows["status"] == "ok"].reindex(columns=cols).to_numpy(dtype=float).reshape(-1, m)
 
 
 def horizon(frame: pd.DataFrame, rows: pd.DataFrame) -> float:
@@ -329,8 +289,3 @@ def representative(rows: pd.DataFrame) -> pd.DataFrame:
     """The run a figure draws for a cell: the lowest seed among its ok runs (else among all), one row."""
     ok = rows[rows["status"] == "ok"]
     return (ok if len(ok) else rows).sort_values(["seed", "run_id"]).iloc[:1]
-
-
-def load(paths) -> pd.DataFrame:
-    """The runs below `paths` as the pages of one study read them: one config per cell."""
-    return one_config_per_cell(runs(paths))

@@ -1,25 +1,10 @@
 """CI guard on the committed reproduction: fresh replicas of the 12 cells against reports/replicas.csv.
 
-reports/replicas.csv holds, per cell, its class and, per metric (IAE_i, IAU_i), the median,
-p5, p95, min, max and relative spread over the committed replicas (x(0) moved by 1e-12 per
-seed, see `replicas`). A fresh set of replicas, on any machine or with another 1e-12 draw,
-is checked cell by cell:
-
-  - stable cell (its replicas agreed to the stable threshold): no fresh replica may diverge,
-    and every fresh median must lie within STABLE_FACTOR x the committed spread, plus one unit
-    of the last significant digit replicas.csv prints, of the committed median (relative).
-    The committed spread is what a 1e-12 move of x(0) does; another machine's last-bit
-    differences are such a move, so twice the spread covers them, while a change of the
-    method that moves a number by more fails.
-  - erratic cell: one run is a sample, so only its distribution is guarded. The fresh median
-    (over the ok replicas) must lie in the committed [p5, p95]: for R >= 32 replicas of the
-    same distribution, the sample median sits within ~0.1 of the population's 50th percentile
-    in quantile, far inside p5-p95. The fresh share of diverged replicas must lie in the
-    exact (Clopper-Pearson) DIVERGED_CONFIDENCE binomial interval of the committed share.
-
 `it2exp-report guard FRESH_DIR [--committed reports/replicas.csv] [--claims reports/claims.json]`
-runs the check on the trace files below FRESH_DIR (`make reproduce-check` writes them), and
-compares the fresh claim verdicts with the committed ones: exit 0 if all hold, 1 if not.
+checks the fresh replicas below FRESH_DIR (`make reproduce-check` writes them) cell by cell, and
+the fresh claim verdicts against the committed ones: exit 0 if all hold, 1 if not. The bands (a
+stable cell's STABLE_FACTOR x spread, an erratic cell's p5-p95 and Clopper-Pearson interval) and
+why they hold across machines: docs/report.md, "The reproduction guard".
 """
 from __future__ import annotations
 
@@ -31,7 +16,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from scipy.stats import binomtest
 
-from . import ReportError, paper_values
+from . import ReportError, claims as claims_mod, paper_values
 from .frame import load
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
@@ -43,31 +28,19 @@ MIN_OK_FOR_BAND = 16  # ok replicas on each side for an erratic cell's medians t
 Key = Tuple[str, str, str]
 
 
-def _float(text: str) -> float:
-    return float(text) if text else math.nan
-
-
 def load_committed(path) -> Dict[Key, dict]:
     """{(case, approximator, controller): {class, runs, diverged, metrics: {metric: {stat: value}}}}."""
     with open(Path(path), newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    out = {}
-    for r in rows:
-        metrics = {m: {s: _float(r[f"{m}_{s}"]) for s in STATS + ("spread",)} for m in METRICS}
-        out[(r["case"], r["approximator"], r["controller"])] = {
-            "class": r["class"], "runs": int(r["runs"]), "diverged": int(r["diverged"]), "metrics": metrics}
-    return out
+        return {(r["case"], r["approximator"], r["controller"]): {
+            "class": r["class"], "runs": int(r["runs"]), "diverged": int(r["diverged"]),
+            "metrics": {m: {s: float(r[f"{m}_{s}"] or "nan") for s in STATS + ("spread",)} for m in METRICS}}
+            for r in csv.DictReader(fh)}
 
 
 def stable_tolerance(spread: float) -> float:
     """Relative tolerance of a stable cell's median: STABLE_FACTOR x spread + a unit of the last
     significant digit replicas.csv prints for that spread (it was rounded to it)."""
     return STABLE_FACTOR * spread + 10.0 ** (1 - supported_digits(spread))
-
-
-def diverged_interval(diverged: int, runs: int) -> Tuple[float, float]:
-    ci = binomtest(diverged, runs).proportion_ci(confidence_level=DIVERGED_CONFIDENCE, method="exact")
-    return float(ci.low), float(ci.high)
 
 
 def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> list[str]:
@@ -81,10 +54,10 @@ def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> li
             continue
         ref, new = committed[key], fresh[key]
         erratic = ref["class"] == ERRATIC
-        share = new.diverged / new.runs
         if erratic:
-            lo, hi = diverged_interval(ref["diverged"], ref["runs"])
-            if not lo <= share <= hi:
+            ci = binomtest(ref["diverged"], ref["runs"]).proportion_ci(DIVERGED_CONFIDENCE, method="exact")
+            lo, hi = float(ci.low), float(ci.high)  # exact (Clopper-Pearson)
+            if not lo <= new.diverged / new.runs <= hi:
                 out.append(f"{name}: {new.diverged}/{new.runs} replicas diverged, outside the "
                            f"{DIVERGED_CONFIDENCE:g} interval [{lo:.3g}, {hi:.3g}] of the committed "
                            f"{ref['diverged']}/{ref['runs']}")
@@ -130,8 +103,6 @@ def _read_option(option: str, path, read):
 def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], int]:
     """(violations, cells checked) of the fresh replicas below `paths` against the committed
     replicas.csv and, unless `claims_json` is empty, the committed claim verdicts."""
-    from . import claims as claims_mod
-
     committed = _read_option("--committed", committed_csv, load_committed)
     committed_claims = _read_option("--claims", claims_json,
                                     lambda p: json.loads(Path(p).read_text(encoding="utf-8")) if p else None)

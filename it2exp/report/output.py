@@ -1,28 +1,12 @@
-"""Where a report writes: guarded, locked and all or nothing.
-
-A command declares its targets before any work: directories it fills (`--out DIR`) and
-single files (`--out FILE`). `Output` then, for each directory concerned,
-
-1. takes its lock: an flock on the directory itself, released by the kernel however the
-   process ends; a second report into the same directory is refused, not interleaved;
-2. finishes or drops what a killed report left (`recover`);
-3. refuses what the report did not write: a directory target that holds files but no
-   manifest, a file target that exists and is not in its directory's manifest.
-
-`publish(files)` writes every file into a staging directory inside the target directory,
-marks the set complete (the commit point), then renames each file into place and adds
-its name to the manifest. A report killed before the commit point leaves the old files
-(its staging is dropped by the next report); one killed after it leaves the new files
-once the next report into the directory, or `recover`, has moved the rest. A full disk
-fails before the commit point. Files are created with the user's umask (0644 under 022).
-"""
+"""Where a report writes: declared targets, locked, guarded against foreign files, all or nothing.
+The protocol (lock, manifest, staging and its commit point, recovery): docs/report.md, "Output"."""
 from __future__ import annotations
 
 import fcntl
 import os
 import shutil
 from pathlib import Path
-from typing import Dict, Iterable, List, Tuple, Union
+from typing import Dict, Iterable, List, Union
 
 from . import ReportError, atomic_write_text
 
@@ -65,56 +49,44 @@ class Output:
     """The targets of one command: `dirs` filled by it, `files` written by it (see the module)."""
 
     def __init__(self, dirs: Iterable = (), files: Iterable = ()):
-        self.dirs = [Path(d) for d in dirs]
-        self.files = [Path(f) for f in files]
+        self.dirs, self.files = [Path(d) for d in dirs], [Path(f) for f in files]
         self._fds: List[int] = []
         self._made: List[Path] = []
 
-    # ------------------------------------------------------------------ opening
-    def _check_shapes(self) -> None:
+    def __enter__(self) -> "Output":
+        """Check the targets' shapes, then per directory make it, lock it and recover it; then
+        refuse a directory of foreign files or a foreign file target."""
         for d in self.dirs:
             if d.exists() and not d.is_dir():
                 raise ReportError(f"--out {d}: exists and is not a directory")
         for f in self.files:
             if f.is_dir():
                 raise ReportError(f"--out {f}: is a directory; name the file to write")
-
-    def _make(self, directory: Path) -> None:
-        missing = [p for p in [directory, *directory.parents] if not p.exists()]
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ReportError(f"--out {directory}: cannot create the directory ({exc.strerror or exc})") from None
-        self._made += missing
-
-    def _lock(self, directory: Path) -> None:
-        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise ReportError(f"--out {directory}: another it2exp-report is writing into it; "
-                              "wait for it to end or choose another --out") from None
-        self._fds.append(fd)
-
-    def _check_foreign(self) -> None:
-        for d in self.dirs:
-            others = [p.name for p in d.iterdir() if p.name not in OURS]
-            if others and not (d / MANIFEST).is_file():
-                raise ReportError(f"--out {d}: holds files the report did not write ({_shown(others)}); "
-                                  "choose a new or empty directory")
-        for f in self.files:
-            if f.exists() and f.name not in written(f.parent):
-                raise ReportError(f"--out {f}: a file the report did not write; choose another name")
-
-    def __enter__(self) -> "Output":
-        self._check_shapes()
         try:
             for d in dict.fromkeys(p.resolve() for p in self.dirs + [f.parent for f in self.files]):
-                self._make(d)
-                self._lock(d)
+                missing = [p for p in [d, *d.parents] if not p.exists()]
+                try:
+                    d.mkdir(parents=True, exist_ok=True)
+                except OSError as exc:
+                    raise ReportError(f"--out {d}: cannot create the directory ({exc.strerror or exc})") from None
+                self._made += missing
+                fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # released by the kernel however we end
+                except BlockingIOError:
+                    os.close(fd)
+                    raise ReportError(f"--out {d}: another it2exp-report is writing into it; "
+                                      "wait for it to end or choose another --out") from None
+                self._fds.append(fd)
                 recover(d)
-            self._check_foreign()
+            for d in self.dirs:
+                others = [p.name for p in d.iterdir() if p.name not in OURS]
+                if others and not (d / MANIFEST).is_file():
+                    raise ReportError(f"--out {d}: holds files the report did not write ({_shown(others)}); "
+                                      "choose a new or empty directory")
+            for f in self.files:
+                if f.exists() and f.name not in written(f.parent):
+                    raise ReportError(f"--out {f}: a file the report did not write; choose another name")
         except BaseException:
             self.__exit__(*([None] * 3))
             self._remove_made()
@@ -136,23 +108,16 @@ class Output:
                 break
         self._made = []
 
-    # ------------------------------------------------------------------ writing
-    def _place(self, path: Path) -> Tuple[Path, str]:
-        """(directory, name) of an output file, refused when it is outside the targets."""
-        path = Path(path)
-        if path in self.files or any(path.parent == d for d in self.dirs):
-            return path.parent.resolve(), path.name
-        raise ReportError(f"{path}: not below the outputs this command declared")
-
     def publish(self, files: Dict[Path, Content]) -> None:
-        """Write `files` ({path: text or bytes}) all or nothing (see the module docstring)."""
+        """Write `files` ({path: text or bytes}) all or nothing: staged, committed, then moved."""
         by_dir: Dict[Path, Dict[str, Content]] = {}
         for path, content in files.items():
-            d, name = self._place(path)
-            by_dir.setdefault(d, {})[name] = content
+            path = Path(path)
+            if path not in self.files and not any(path.parent == d for d in self.dirs):
+                raise ReportError(f"{path}: not below the outputs this command declared")
+            by_dir.setdefault(path.parent.resolve(), {})[path.name] = content
         for d, named in by_dir.items():
-            ours = written(d)
-            clash = [n for n in named if (d / n).exists() and n not in ours]
+            clash = [n for n in named if (d / n).exists() and n not in written(d)]
             if clash:
                 raise ReportError(f"--out {d}: holds {_shown(clash)}, which the report did not write; "
                                   "choose another --out")
@@ -162,7 +127,7 @@ class Output:
                 stage.mkdir()
                 for name, content in named.items():
                     (stage / name).write_bytes(content.encode("utf-8") if isinstance(content, str) else content)
-                atomic_write_text(stage / COMMITTED, "".join(f"{n}\n" for n in sorted(named)))
+                atomic_write_text(stage / COMMITTED, "".join(f"{n}\n" for n in sorted(named)))  # the commit point
             except BaseException:
                 shutil.rmtree(stage, ignore_errors=True)
                 raise

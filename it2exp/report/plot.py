@@ -1,17 +1,14 @@
 """`it2exp-report plot RUN_DIR [--seeds 0,1] [--out plots/]`: one run's picture.
 
-The panels of the paper's Figs. 6-8 for any plant and any cell: per output, y_i against
-its reference y_ref,i, and the error e_i = y_i - y_ref,i; per input, the commanded u_j.
-Names and units come from the trace file (`output_names`, `output_units`, `input_names`,
-`input_units`); each selected seed is one line (default: the file's lowest seed), a run
-that diverged is drawn up to its last finite sample and marked in the legend. Written as
-`<stem>.png` and `<stem>.pdf` into --out (stem: `<case>_<approximator>-<controller>`),
+The panels of Figs. 6-8 for any plant: y_i against y_ref,i, e_i = y_i - y_ref,i and u_j, named
+and in the units of the trace file; a line per seed (default: the lowest), a diverged run drawn to
+its last finite sample. Written as `<case>_<approximator>-<controller>.png` and `.pdf` into --out,
 never into the run directory, which it2exp-run keeps for its own files.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, List
+from typing import List
 
 from matplotlib.figure import Figure
 
@@ -51,9 +48,8 @@ def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
     m, r = traces[0]["y"].shape[1], traces[0]["u"].shape[1]
     out_names, in_names = names(meta, "output_names", m, "y"), names(meta, "input_names", r, "u")
     out_units, in_units = names(meta, "output_units", m), names(meta, "input_units", r)
-    n = max(m, r)
-    fig = Figure(figsize=(13.0, 1.2 + 2.3 * n), layout="constrained")
-    axes = fig.subplots(n, 3, squeeze=False)
+    fig = Figure(figsize=(13.0, 1.2 + 2.3 * max(m, r)), layout="constrained")
+    axes = fig.subplots(max(m, r), 3, squeeze=False)
     for (_, row), run in zip(rows.iterrows(), traces):
         label = f"seed {row['seed']}" + ("" if row["status"] == "ok" else f" (diverged at t = {row['diverged_time']:g} s)")
         for i in range(m):
@@ -70,13 +66,11 @@ def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
         axes[j][2].set_ylabel(axis_label(in_names[j], in_units[j]))
     for column, (count, what) in enumerate(((m, "outputs and reference"), (m, "tracking errors"), (r, "control signals"))):
         axes[0][column].set_title(what, fontsize=9)
-        for k in range(n):
-            ax = axes[k][column]
-            if k >= count:
-                ax.set_axis_off()
-                continue
+        for ax in axes[:count, column]:
             ax.grid(True, alpha=0.3)
             ax.set_xlabel("t [s]")
+        for ax in axes[count:, column]:
+            ax.set_axis_off()
     axes[0][0].legend(loc="best", fontsize=7)
     fig.suptitle(title, fontsize=10)
     return fig
@@ -96,16 +90,11 @@ def build(run_dir, seeds=None):
     return figure(rows, traces_of(rows), meta, title), slug(f"{case}_{approximator}-{controller}")
 
 
-def write(run_dir, out, seeds=None) -> Dict[str, Path]:
-    """`<out>/<stem>.png` and `.pdf` of the run in `run_dir`; their paths by extension."""
-    with Output(dirs=[out]) as output:
-        files: dict = {}
-        fig, stem = build(run_dir, seeds)
-        paths = save(fig, Path(out), stem, files)
-        output.publish(files)
-    return paths
-
-
 def main(args) -> str:
-    paths = write(args.run_dir, args.out, args.seeds)
+    """`<out>/<stem>.png` and `.pdf` of the run in `args.run_dir`."""
+    with Output(dirs=[args.out]) as output:
+        files: dict = {}
+        fig, stem = build(args.run_dir, args.seeds)
+        paths = save(fig, Path(args.out), stem, files)
+        output.publish(files)
     return f"{paths['png']} and {paths['pdf'].name}"

@@ -1,9 +1,7 @@
 """What the pages share: one number format, one mark for a missing value, tables by pandas, templates.
 
-Numbers print through `fixed` (decimal places) or `sig` (significant digits); both give ""
-for a missing value and "inf"/"-inf" for infinities. Tables are DataFrames rendered by
-`DataFrame.to_markdown` (tabulate), every empty cell printed as MISSING.
-"""
+`fixed` and `sig` give "" for a missing value and "inf"/"-inf" for infinities; an empty table
+cell prints as MISSING."""
 from __future__ import annotations
 
 import io
@@ -27,27 +25,22 @@ def _special(x):
 
 def fixed(x, decimals: int) -> str:
     """x to `decimals` decimal places (negative: rounded to tens, hundreds, ...)."""
-    special = _special(x)
-    return f"{round(float(x), decimals) + 0.0:.{max(decimals, 0)}f}" if special is None else special
+    return _special(x) if _special(x) is not None else f"{round(float(x), decimals) + 0.0:.{max(decimals, 0)}f}"
 
 
 def sig(x, digits: int = 4) -> str:
     """x to `digits` significant digits (%g)."""
-    special = _special(x)
-    return f"{float(x):.{digits}g}" if special is None else special
+    return _special(x) if _special(x) is not None else f"{float(x):.{digits}g}"
 
 
 def pct(x) -> str:
     """A share as a percentage with one decimal."""
-    special = _special(x)
-    return f"{100 * float(x):.1f} %" if special is None else special
+    return _special(x) if _special(x) is not None else f"{100 * float(x):.1f} %"
 
 
 def interval(lo, hi, text=sig, *args) -> str:
     """`[lo, hi]` with both ends printed by `text`; "" when either is missing."""
-    if _special(lo) == "" or _special(hi) == "":
-        return ""
-    return f"[{text(lo, *args)}, {text(hi, *args)}]"
+    return "" if "" in (_special(lo), _special(hi)) else f"[{text(lo, *args)}, {text(hi, *args)}]"
 
 
 def table(frame: pd.DataFrame, align: str = "") -> str:
@@ -78,9 +71,8 @@ def plain_log_ticks(ax) -> None:
     from matplotlib.ticker import FuncFormatter, LogLocator
 
     ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-    fmt = FuncFormatter(lambda v, _: f"{v:g}")
-    ax.yaxis.set_major_formatter(fmt)
-    ax.yaxis.set_minor_formatter(fmt)
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(ax.yaxis.get_major_formatter())
     ax.tick_params(axis="y", which="both", labelsize=7)
 
 
