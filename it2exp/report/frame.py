@@ -134,8 +134,8 @@ def runs(paths: Sequence) -> pd.DataFrame:
         frames.append(frame.assign(path=str(f), case=case_of(cfg, f), code_fingerprint=meta.get("code_fingerprint"),
                                    approximator=str((cfg.get("approximator") or {}).get("kind", "?")),
                                    controller=str((cfg.get("controller") or {}).get("kind", "?"))))
-    shown = pd.DataFrame([{k: json.dumps(v) for k, v in c.items() if k not in NOT_SETTINGS} for c in flat.values()])
-    settings = [k for k in sorted(shown.columns) if shown[k].nunique(dropna=False) > 1]
+    leaves = pd.DataFrame([{k: json.dumps(v) for k, v in c.items() if k not in NOT_SETTINGS} for c in flat.values()])
+    settings = [k for k in sorted(leaves.columns) if leaves[k].nunique(dropna=False) > 1]
     frame = pd.concat([fr.assign(**{k: [_hashable(flat[str(f)].get(k))] * len(fr) for k in settings})
                        for fr, f in zip(frames, files)], ignore_index=True)
     lead = ["path", "run_id", "seed", "status", "diverged_time"] + CELL + settings
@@ -224,14 +224,9 @@ def config_value(frame: pd.DataFrame, dotted: str, default=None) -> pd.Series:
     return frame["path"].map(lambda p: cfg_get(files[p]["config"], dotted, default))
 
 
-def _paper_first(name: str) -> tuple:
-    """The sort key of a case name: paper cases first, in numeric order."""
-    return case_number(name) is None, case_number(name) or 0
-
-
 def case_names(frame: pd.DataFrame) -> List[str]:
     """The frame's case names, paper cases first in numeric order, then the others alphabetically."""
-    return sorted(frame["case"].unique().tolist(), key=lambda n: (*_paper_first(n), n))
+    return sorted(frame["case"].unique().tolist(), key=lambda n: (case_number(n) is None, case_number(n) or 0, n))
 
 
 def cell_runs(frame: pd.DataFrame, case, cell) -> pd.DataFrame:
@@ -245,7 +240,8 @@ def cells(frame: pd.DataFrame) -> pd.DataFrame:
     out = frame.assign(ok=frame["status"] == "ok").groupby(CELL, sort=False).agg(
         path=("path", "first"), runs=("seed", "size"), ok=("ok", "sum"))
     out["diverged"] = out["runs"] - out["ok"]
-    return out.loc[sorted(out.index, key=lambda k: (*_paper_first(k[0]), k))]
+    rank = {name: i for i, name in enumerate(case_names(frame))}
+    return out.loc[sorted(out.index, key=lambda k: (rank[k[0]], k))]
 
 
 def integral_metrics(frame: pd.DataFrame) -> List[str]:
@@ -266,8 +262,9 @@ def channels(frame: pd.DataFrame, rows: pd.DataFrame) -> int:
 
 def reading(frame: pd.DataFrame, rows: pd.DataFrame) -> str:
     """What Table 1's IAE/IAU are taken to be for a cell (config `errata.metric`, errata item 8)."""
-    return "integral" if rows.empty else str(cfg_get(config_of(frame, rows["path"].iloc[0]), "errata.metric",
-                                                     "integral"))
+    if rows.empty:
+        return "integral"
+    return str(cfg_get(config_of(frame, rows["path"].iloc[0]), "errata.metric", "integral"))
 
 
 def table_values(frame: pd.DataFrame, rows: pd.DataFrame, kind: str) -> np.ndarray:

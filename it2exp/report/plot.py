@@ -51,7 +51,8 @@ def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
     fig = Figure(figsize=(13.0, 1.2 + 2.3 * max(m, r)), layout="constrained")
     axes = fig.subplots(max(m, r), 3, squeeze=False)
     for (_, row), run in zip(rows.iterrows(), traces):
-        label = f"seed {row['seed']}" + ("" if row["status"] == "ok" else f" (diverged at t = {row['diverged_time']:g} s)")
+        diverged = "" if row["status"] == "ok" else f" (diverged at t = {row['diverged_time']:g} s)"
+        label = f"seed {row['seed']}{diverged}"
         for i in range(m):
             axes[i][0].plot(run["t"], finite(run["y"][:, i]), label=label)
             axes[i][1].plot(run["t"], finite(run["y"][:, i] - run["y_ref"][:, i]), label=label)
@@ -64,7 +65,8 @@ def figure(rows, traces: List[dict], meta: dict, title: str) -> Figure:
         axes[i][1].set_ylabel(axis_label(f"e{i + 1} = {out_names[i]} - ref", out_units[i]))
     for j in range(r):
         axes[j][2].set_ylabel(axis_label(in_names[j], in_units[j]))
-    for column, (count, what) in enumerate(((m, "outputs and reference"), (m, "tracking errors"), (r, "control signals"))):
+    panels = ((m, "outputs and reference"), (m, "tracking errors"), (r, "control signals"))
+    for column, (count, what) in enumerate(panels):
         axes[0][column].set_title(what, fontsize=9)
         for ax in axes[:count, column]:
             ax.grid(True, alpha=0.3)
