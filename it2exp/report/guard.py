@@ -63,23 +63,20 @@ def violations(fresh: Mapping[Key, object], committed: Mapping[Key, dict]) -> li
                            f"{ref['diverged']}/{ref['runs']}")
         elif new.diverged:
             out.append(f"{name}: {new.diverged}/{new.runs} replicas diverged; the committed stable cell had none")
+        # too few ok replicas on either side to estimate an erratic cell's band or median
+        few = min(ref["runs"] - ref["diverged"], new.runs - new.diverged) < MIN_OK_FOR_BAND
         for metric in METRICS:
             c, ours = ref["metrics"][metric], new.metrics[metric]["median"]
             if math.isnan(c["median"]) or math.isnan(ours):
                 if math.isnan(c["median"]) != math.isnan(ours):
                     out.append(f"{name} {metric}: fresh median {ours}, committed {c['median']} "
                                "(no ok replica in one of them)")
-            elif erratic:
-                if min(ref["runs"] - ref["diverged"], new.runs - new.diverged) < MIN_OK_FOR_BAND:
-                    continue  # too few ok replicas to estimate the band or the median
-                if not c["p5"] <= ours <= c["p95"]:
-                    out.append(f"{name} {metric}: fresh median {ours:.6g} outside the committed "
-                               f"p5-p95 [{c['p5']:.6g}, {c['p95']:.6g}] (erratic)")
-            else:
-                tol = stable_tolerance(c["spread"])
-                if abs(ours - c["median"]) > tol * abs(c["median"]):
-                    out.append(f"{name} {metric}: fresh median {ours:.10g}, committed {c['median']:.10g} "
-                               f"(stable, relative tolerance {tol:.2g})")
+            elif erratic and not few and not c["p5"] <= ours <= c["p95"]:
+                out.append(f"{name} {metric}: fresh median {ours:.6g} outside the committed "
+                           f"p5-p95 [{c['p5']:.6g}, {c['p95']:.6g}] (erratic)")
+            elif not erratic and abs(ours - c["median"]) > (tol := stable_tolerance(c["spread"])) * abs(c["median"]):
+                out.append(f"{name} {metric}: fresh median {ours:.10g}, committed {c['median']:.10g} "
+                           f"(stable, relative tolerance {tol:.2g})")
     return out
 
 
