@@ -38,7 +38,8 @@ full disk is one line too (`error: <dir>: no space left ...`): the space of each
 reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
 No module-level mutable state a job reads: joblib's launcher reuses worker processes
-between jobs (`_NEW_SWEEP_DIRS` is the sweep process's own, read only by `main`'s error path).
+between jobs (`_NEW_SWEEP_DIRS` and `_SWEEP_SIGNAL` are the sweep process's own, read only by
+`main`).
 """
 from __future__ import annotations
 
@@ -635,8 +636,11 @@ class Preflight(Callback):
         sys.warnoptions.append("ignore:resource_tracker:UserWarning")
         if threading.current_thread() is threading.main_thread():
             # SIGTERM unwinds the sweep like Ctrl-C (`main` prints its one line); the
-            # launcher's workers end with this process (`_end_with_parent`)
-            signal.signal(signal.SIGTERM, _raise_interrupted)
+            # launcher's workers end with this process (`_end_with_parent`). Both signals are
+            # recorded too: a launcher may swallow the KeyboardInterrupt (a joblib sweep once
+            # exited 0 after SIGINT), and `main` must still not report success.
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, _record_and_raise)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         held = getattr(self, "_held", None)
@@ -1030,6 +1034,16 @@ def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
 
+# the first SIGTERM or SIGINT the sweep process received (0: none); read by `main`
+_SWEEP_SIGNAL = 0
+
+
+def _record_and_raise(signum, frame):
+    global _SWEEP_SIGNAL
+    _SWEEP_SIGNAL = _SWEEP_SIGNAL or signum
+    raise Interrupted(signum)
+
+
 @contextlib.contextmanager
 def _interruptible() -> Iterator[None]:
     """SIGTERM raises `Interrupted` in the main thread, as Ctrl-C raises KeyboardInterrupt
@@ -1399,13 +1413,15 @@ def main() -> None:
     hydra_utils.run_and_report = functools.partial(_run_and_report, original)
     try:
         _task()
+        signum = _SWEEP_SIGNAL  # a signal whose KeyboardInterrupt a launcher swallowed
     except KeyboardInterrupt as exc:  # SIGTERM or Ctrl-C of a sweep (a job prints its own line)
         signum = getattr(exc, "signum", signal.SIGINT)
+    finally:
+        hydra_utils.run_and_report = original
+    if signum:
         print(f"interrupted ({signal.Signals(signum).name}): each job's complete runs are kept in its "
               f"{TMP}; rerun the same command to resume", file=sys.stderr, flush=True)
         sys.exit(128 + signum)
-    finally:
-        hydra_utils.run_and_report = original
 
 
 @hydra.main(version_base="1.3", config_path=conf_dir(), config_name="config")

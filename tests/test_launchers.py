@@ -13,7 +13,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from it2exp import traces
+from it2exp import runner, traces
 
 from conftest import CLI
 
@@ -98,6 +98,30 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def test_a_signal_whose_interrupt_a_launcher_swallowed_still_ends_the_sweep_as_interrupted(monkeypatch, capsys):
+    """A real SIGINT to the sweep process, delivered while a launcher's code catches the
+    KeyboardInterrupt (a joblib sweep once exited 0 after SIGINT under a loaded suite, its
+    workers ended): `main` still exits 130 with the sweep's one line, as an unswallowed
+    Ctrl-C does. The handler is the one `Preflight.on_multirun_start` installs."""
+    def launcher_that_swallows():
+        previous = signal.signal(signal.SIGINT, runner._record_and_raise)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the handler runs here, in the main thread
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    monkeypatch.setattr(runner, "_task", launcher_that_swallows)
+    monkeypatch.setattr(runner, "_SWEEP_SIGNAL", 0)
+    with pytest.raises(SystemExit) as ended:
+        runner.main()
+    assert ended.value.code == 128 + signal.SIGINT
+    assert capsys.readouterr().err.splitlines() == [
+        "interrupted (SIGINT): each job's complete runs are kept in its traces.h5.tmp; rerun the same command to resume"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGHUP],
                          ids=["kill-9", "TERM", "INT", "HUP"])  # INT (kill -INT), HUP (a closed terminal): not in the issue
@@ -130,12 +154,6 @@ def test_joblib_workers_end_with_the_sweep(cli_env, tmp_path, sig):
     _wait(lambda: not any(_alive(pid) for pid in workers))  # the kernel's signal, then each job's unwinding
     assert [pid for pid in workers if _alive(pid)] == []
     lines = err.strip().splitlines()
-    if sig == signal.SIGINT and proc.returncode == 0:
-        # KNOWN BUG (open, 2026-12-24): once, under a loaded full suite, a joblib sweep exited 0
-        # after SIGINT (its workers did end: asserted above). The race is not found yet; the
-        # single-job INT row (exit 130) is tested in test_reliability_exit_codes.
-        assert not list(sweep.rglob("traces.h5")), "SIGINT: exit 0 with a job written as finished"
-        return
     if sig in (signal.SIGTERM, signal.SIGINT):
         assert proc.returncode == 128 + sig
         assert lines == [f"interrupted ({sig.name}): each job's complete runs are kept in its traces.h5.tmp; "
