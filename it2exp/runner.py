@@ -1039,8 +1039,19 @@ _SWEEP_SIGNAL = 0
 
 
 def _record_and_raise(signum, frame):
+    """The sweep process's SIGTERM/SIGINT: record it for `main`, pass it on to the launcher's
+    workers as SIGTERM (each job stops as on its own SIGTERM, its complete runs kept), then
+    unwind. Python drops an exception raised while a finaliser runs ("Exception ignored
+    in"), so a Ctrl-C landing there would let the sweep run on and exit 0 (seen once with
+    joblib under load); the workers' own signal and the record make it end as interrupted."""
+    import multiprocessing
+
     global _SWEEP_SIGNAL
-    _SWEEP_SIGNAL = _SWEEP_SIGNAL or signum
+    if not _SWEEP_SIGNAL:
+        _SWEEP_SIGNAL = signum
+        for worker in multiprocessing.active_children():  # loky's workers are multiprocessing's
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(worker.pid, signal.SIGTERM)
     raise Interrupted(signum)
 
 

@@ -2,6 +2,7 @@
 with the config of its own overrides."""
 from __future__ import annotations
 
+import multiprocessing
 import os
 import re
 import signal
@@ -100,9 +101,15 @@ def _alive(pid: int) -> bool:
 
 def test_a_signal_whose_interrupt_a_launcher_swallowed_still_ends_the_sweep_as_interrupted(monkeypatch, capsys):
     """A real SIGINT to the sweep process, delivered while a launcher's code catches the
-    KeyboardInterrupt (a joblib sweep once exited 0 after SIGINT under a loaded suite, its
-    workers ended): `main` still exits 130 with the sweep's one line, as an unswallowed
-    Ctrl-C does. The handler is the one `Preflight.on_multirun_start` installs."""
+    KeyboardInterrupt (as Python drops one raised in a finaliser; a joblib sweep once exited
+    0 after SIGINT under a loaded suite): `main` still exits 130 with the sweep's one line, as
+    an unswallowed Ctrl-C does, and the launcher's worker (here a sleeping multiprocessing
+    child) is sent SIGTERM, so its job stops too. The handler is the one
+    `Preflight.on_multirun_start` installs."""
+    worker = multiprocessing.get_context("spawn").Process(target=time.sleep, args=(600,))
+    worker.start()
+    monkeypatch.setattr(multiprocessing, "active_children", lambda: [worker])
+
     def launcher_that_swallows():
         previous = signal.signal(signal.SIGINT, runner._record_and_raise)
         try:
@@ -120,6 +127,10 @@ def test_a_signal_whose_interrupt_a_launcher_swallowed_still_ends_the_sweep_as_i
     assert ended.value.code == 128 + signal.SIGINT
     assert capsys.readouterr().err.splitlines() == [
         "interrupted (SIGINT): each job's complete runs are kept in its traces.h5.tmp; rerun the same command to resume"]
+    worker.join(60)
+    if worker.is_alive():
+        worker.kill()
+    assert worker.exitcode == -signal.SIGTERM
 
 
 @pytest.mark.slow
