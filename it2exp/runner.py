@@ -150,7 +150,7 @@ def _exit_on_config_error(key: str = "config"):
     try:
         yield
     except Exception as exc:  # noqa: BLE001 - see above
-        report_error(as_config_error(exc, key))
+        report_error(_interpolating_override(exc, sys.argv[1:], as_config_error(exc, key)))
         sys.exit(EXIT_CONFIG_ERROR)
 
 
@@ -1361,7 +1361,7 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         merging = re.match(r"Error merging override ([+~]*)([^=\s]+)=", str(exc))
         if merging and not found.key.startswith(merging.group(2)):
             found = ConfigError(merging.group(2), found.constraint)
-        return found
+        return _interpolating_override(cause, argv, found)
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     if mark is not None:  # a YAML syntax error (a tab, an unclosed bracket)
         return ConfigError(str(mark.name), f"is not valid YAML: {_first_line(exc)} (line {mark.line + 1}, "
@@ -1372,6 +1372,27 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         if sep and key in groups and value in ("null", "None", ""):
             return ConfigError(key, f"must name an option of conf/{key}/, got {value or 'nothing'!r}")
     return ConfigError("overrides", _one_line(str(exc)))
+
+
+def _interpolating_override(cause: Exception, argv: list[str], found: ConfigError) -> ConfigError:
+    """`found`, or the override that holds the failing interpolation when it is another key's
+    (`name=${oc.env:UNSET}` fails while Hydra resolves hydra.run.dir, which reads ${name}):
+    the one override whose `${...}` value alone fails with the same kind of error."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    culprits = []
+    for arg in argv:
+        key, sep, value = arg.lstrip("+~").partition("=")
+        if sep and "${" in value and key != found.key:
+            try:
+                OmegaConf.create({"v": value}).v
+            except OmegaConfBaseException as exc:
+                if type(exc) is type(cause):
+                    culprits.append(key)
+    if len(culprits) != 1:
+        return found
+    read_by = f" (read by {found.key})" if found.key not in ("config", "overrides") else ""
+    return ConfigError(culprits[0], found.constraint + read_by)
 
 
 # [the sweep directory, then the directories this process made for it, deepest first] when

@@ -40,6 +40,10 @@ REFUSED = [
     ("yaml-bracket", ["--config-dir", "{case}/conf", "experiment=bracket"], {}, "{case}/conf/experiment/bracket.yaml"),
     ("sweep-dir-oc.env", ["-m", "approximator=it2,type1", "hydra.sweep.dir=${oc.env:IT2EXP_UNSET}"], {},
      "hydra.sweep.dir"),
+    # the failing interpolation is in the override the directory reads, which is named
+    ("name-read-by-run-dir", ["name=${oc.decode:'[1,'}", "hydra.run.dir={case}/out/${name}"], {}, "name"),
+    ("name-read-by-sweep-dir", ["-m", "approximator=it2,type1", "name=${oc.env:IT2EXP_UNSET}",
+                                "hydra.sweep.dir={case}/sw/${name}"], {}, "name"),
 ]
 
 
