@@ -1,20 +1,5 @@
-"""Replicas: how much each cell's numbers move when x(0) moves by a last-bit amount.
-
-`make reproduce` runs every cell as R seeds with `perturbation=replicas`, which moves x(0)
-by N(0, (1e-12)^2) per seed. A loop that contracts gives R numbers that agree to ~1e-12
-relative; a loop on the edge of divergence amplifies the move to O(1) within seconds
-(reports/FINDINGS.md), and then no single run is *the* number: another CPU (vector width,
-libm, BLAS kernel) is such a move. So each cell is classified:
-
-  - stable:  no replica diverged and every metric's relative spread
-             (max - min) / |median| over the replicas is below the threshold
-             (STABLE_THRESHOLD = 1e-3 unless `it2exp-report --stable-threshold` says otherwise);
-  - erratic: a larger spread, or some replica diverged;
-  - single:  one run only, so its sensitivity was not measured.
-
-The classified metrics are IAE_i and IAU_i (Table 1's columns) in the config's reading.
-Statistics are over the ok replicas: median, p5, p95 (numpy's linear interpolation), min, max.
-"""
+"""Replicas: each cell's numbers over R runs whose x(0) moved by ~1e-12, and its class
+(stable | erratic | single); the method is in docs/report-paper.md ("Replicas")."""
 from __future__ import annotations
 
 import math
@@ -23,7 +8,6 @@ from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
-
 import pandas as pd
 
 from . import ReportError, cfg_get
@@ -34,8 +18,7 @@ from .render import MISSING, fixed, sig
 STABLE_THRESHOLD = 1e-3
 STABLE, ERRATIC, SINGLE = "stable", "erratic", "single"
 BAND = (5.0, 95.0)  # percentiles of the band printed for erratic cells
-# significant digits written to replicas.csv: those the spread supports, within these bounds
-MIN_DIGITS, MAX_DIGITS = 2, 10
+MIN_DIGITS, MAX_DIGITS = 2, 10  # bounds of the significant digits replicas.csv prints
 STATS = ("median", "p5", "p95", "min", "max")
 
 
@@ -44,11 +27,8 @@ def relative_spread(values: np.ndarray) -> float:
     values = np.asarray(values, float)
     if values.size == 0:
         return math.nan
-    width = float(np.max(values) - np.min(values))
-    if width == 0.0:
-        return 0.0
-    med = abs(float(np.median(values)))
-    return width / med if med > 0 else math.inf
+    width, med = float(np.ptp(values)), abs(float(np.median(values)))
+    return 0.0 if width == 0.0 else width / med if med > 0 else math.inf
 
 
 def summary(values: np.ndarray) -> Dict[str, float]:
@@ -78,26 +58,21 @@ class Replicas:
     @property
     def spread(self) -> float:
         """The largest metric spread (NaN when no replica is ok)."""
-        spreads = [s["spread"] for s in self.metrics.values() if not math.isnan(s["spread"])]
-        return max(spreads) if spreads else math.nan
+        return max((s["spread"] for s in self.metrics.values() if not math.isnan(s["spread"])), default=math.nan)
 
 
 def classify(frame: pd.DataFrame, key: Tuple[str, str, str], threshold: float = STABLE_THRESHOLD) -> Replicas:
     """The replica statistics and class of the cell `key` of the runs frame."""
     rows = cell_runs(frame, key[0], key[1:])
-    m = channels(frame, rows)
-    metrics = {}
+    m, metrics = channels(frame, rows), {}
     for kind in ("IAE", "IAU"):
         samples = table_values(frame, rows, kind)  # (ok runs, m)
-        for i in range(m):
-            metrics[metric_column(kind, i + 1)] = summary(samples[:, i])
+        metrics.update({metric_column(kind, i + 1): summary(samples[:, i]) for i in range(m)})
     diverged = int((rows["status"] != "ok").sum())
     if diverged or any(not metrics[c]["spread"] < threshold for c in metric_columns(m)):
         klass = ERRATIC
-    elif len(rows) < 2:
-        klass = SINGLE
     else:
-        klass = STABLE
+        klass = SINGLE if len(rows) < 2 else STABLE
     x0_move = cfg_get(config_of(frame, rows["path"].iloc[0]), "plant.x0_noise_std", 0.0)
     return Replicas(tuple(key), klass, len(rows), diverged, metrics, float(x0_move or 0.0))
 
@@ -118,36 +93,26 @@ def check_threshold(value) -> float:
     return x
 
 
-# --------------------------------------------------------------------------- printing
 def supported_digits(spread: float) -> int:
     """Significant digits a relative spread supports: 1 + floor(-log10 spread), in [MIN, MAX]."""
     if math.isnan(spread) or math.isinf(spread):
         return MIN_DIGITS
-    if spread == 0.0:
-        return MAX_DIGITS
-    return int(min(MAX_DIGITS, max(MIN_DIGITS, 1 + math.floor(-math.log10(spread)))))
+    return MAX_DIGITS if spread == 0.0 else int(np.clip(1 + math.floor(-math.log10(spread)), MIN_DIGITS, MAX_DIGITS))
 
 
 def band_decimals(p5: float, p95: float, at_most: int) -> int:
     """Decimals an erratic value may print with (negative: rounded to tens, hundreds, ...): the
     last digit of the p5-p95 width to two significant digits, at most `at_most`."""
     width = p95 - p5
-    if not width > 0 or math.isinf(width):
-        return at_most
-    return int(min(at_most, 1 - math.floor(math.log10(width))))
+    return int(min(at_most, 1 - math.floor(math.log10(width)))) if width > 0 and not math.isinf(width) else at_most
 
 
 def _plain(x: float, digits: int) -> str:
     """x to `digits` significant digits in positional notation (950, not 9.5e+02)."""
     if math.isnan(x) or math.isinf(x) or x == 0.0:
         return sig(x, digits)
-    decimals = max(0, digits - 1 - math.floor(math.log10(abs(x))))
-    return f"{round(x, digits - 1 - math.floor(math.log10(abs(x)))) + 0.0:.{decimals}f}"
-
-
-def _prints_alike(s: Dict[str, float], decimals: int) -> bool:
-    """Whether every replica prints the same at `decimals` (its min and max round alike)."""
-    return fixed(s["min"], decimals) == fixed(s["max"], decimals)
+    decimals = digits - 1 - math.floor(math.log10(abs(x)))
+    return f"{round(x, decimals) + 0.0:.{max(0, decimals)}f}"
 
 
 def replicas_csv(reps: Sequence[Replicas]) -> str:
@@ -166,9 +131,10 @@ def replicas_csv(reps: Sequence[Replicas]) -> str:
 
 
 def replicas_table(reps: Sequence[Replicas], decimals: int) -> pd.DataFrame:
-    """The replica table; `decimals`: those the tables print a stable value with."""
+    """The replica table; `decimals`: those the tables print a stable value with. A metric "prints
+    alike" when its replicas' min and max round alike."""
     def alike(r) -> str:
-        differ = [c for c, s in r.metrics.items() if not _prints_alike(s, decimals)]
+        differ = [c for c, s in r.metrics.items() if fixed(s["min"], decimals) != fixed(s["max"], decimals)]
         return MISSING if r.klass == ERRATIC else "all" if not differ else "all but " + ", ".join(differ)
 
     def spreads(r, kind) -> str:
@@ -194,5 +160,4 @@ def display(values: np.ndarray, klass: Optional[str], decimals: int) -> Dict[str
     s = summary(values)
     if klass != ERRATIC or math.isnan(s["median"]):
         return {"median": s["median"], "decimals": decimals, "band": None}
-    return {"median": s["median"], "decimals": band_decimals(s["p5"], s["p95"], decimals),
-            "band": (s["p5"], s["p95"])}
+    return {"median": s["median"], "decimals": band_decimals(s["p5"], s["p95"], decimals), "band": (s["p5"], s["p95"])}
