@@ -342,7 +342,9 @@ def _clean(x):
 
 def _show(x) -> str:
     x = _clean(x)
-    return "[" + ", ".join(map(_show, x)) + "]" if isinstance(x, list) else f"{x:.4g}" if isinstance(x, float) else str(x)
+    if isinstance(x, list):
+        return "[" + ", ".join(map(_show, x)) + "]"
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
 def evaluate(frame: Optional[pd.DataFrame], claims: Sequence[Claim] = None) -> List[dict]:
@@ -371,9 +373,8 @@ def claims_markdown(results: List[dict]) -> str:
         "id": r["id"], "section": r["section"], "the paper says": f"\"{r['statement']}\"",
         "test and thresholds": r["test"], "verdict (ours)": f"**{r['verdict']}**", "decided on": r["statistic"],
         "numbers that decided it": _numbers_text(r["numbers"], r["note"]),
-        "same test on the paper's own Table 1": r["paper_verdict"] + (
-            f" ({_numbers_text(r['paper_numbers'], r['paper_note'])})" if r["paper_numbers"] or r["paper_note"] else "")}
-        for r in results])
+        "same test on the paper's own Table 1": r["paper_verdict"] + (f" ({paper})" if paper else "")}
+        for r, paper in ((r, _numbers_text(r["paper_numbers"], r["paper_note"])) for r in results)])
     return render("claims.md.j2", n=len(results), rows=rows,
                   summary=", ".join(f"{n} {v}" for v, n in counts.items() if n)) + "\n"
 

@@ -142,7 +142,8 @@ def replicas_table(reps: Sequence[Replicas], decimals: int) -> pd.DataFrame:
     return pd.DataFrame([{"case": r.key[0], "approximator": f"`{r.key[1]}`", "controller": f"`{r.key[2]}`",
                           "class": f"**{r.klass}**", "largest spread": sig(r.spread, 2),
                           "spread IAE": spreads(r, "IAE"), "spread IAU": spreads(r, "IAU"),
-                          "diverged": f"{r.diverged}/{r.runs}", f"replicas print alike at {decimals} decimals": alike(r)}
+                          "diverged": f"{r.diverged}/{r.runs}",
+                          f"replicas print alike at {decimals} decimals": alike(r)}
                          for r in reps])
 
 
@@ -155,9 +156,9 @@ def write_replicas(frame: pd.DataFrame, out_dir, files: dict, threshold: float =
 
 
 def display(values: np.ndarray, klass: Optional[str], decimals: int) -> Dict[str, object]:
-    """How a cell's column prints: stable/single, the median at `decimals`; erratic, the median
-    and its p5-p95 band at the decimals the band supports (see band_decimals)."""
+    """How a cell's column prints (`ours` its median): stable/single, at `decimals`; erratic, with its
+    p5-p95 band, at the decimals the band supports (see band_decimals)."""
     s = summary(values)
     if klass != ERRATIC or math.isnan(s["median"]):
-        return {"median": s["median"], "decimals": decimals, "band": None}
-    return {"median": s["median"], "decimals": band_decimals(s["p5"], s["p95"], decimals), "band": (s["p5"], s["p95"])}
+        return {"ours": s["median"], "decimals": decimals, "band": None}
+    return {"ours": s["median"], "decimals": band_decimals(s["p5"], s["p95"], decimals), "band": (s["p5"], s["p95"])}

@@ -13,11 +13,12 @@ from typing import List
 
 import pandas as pd
 
+from . import claims as claims_mod, figures as figures_mod, table1
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
 from .frame import case_names, cells, config_value, load
 from .output import Output
 from .render import render, shown
-from .replicas import STABLE_THRESHOLD, check_threshold
+from .replicas import STABLE_THRESHOLD, check_threshold, write_replicas
 
 COMMAND = "reproduce"
 ORDER = 0
@@ -51,56 +52,39 @@ def _grid_notes(frame: pd.DataFrame) -> List[str]:
     return notes
 
 
-def _sources(frame: pd.DataFrame) -> List[str]:
-    """One line per cell: the cell, its trace file (relative to the working directory when below it), runs."""
-    return [f"{case} {cell_name(a, c)}: `{shown(cell['path'])}` ({cell['ok']}/{cell['runs']} runs ok)"
-            for (case, a, c), cell in cells(frame).iterrows()]
-
-
 def _rel(target, start) -> str:
     return Path(os.path.relpath(Path(target).resolve(), Path(start).resolve())).as_posix()
-
-
-def page(out_dir, tables: dict, claims_md: str, reps: dict, figures: List[dict], sources: List[str], errata_path,
-         notes: List[str], threshold: float) -> str:
-    """REPRODUCTION.md: templates/reproduction.md.j2 filled with the tables, figures and notes."""
-    replicas = list(reps["replicas"].values())
-    runs = sorted({r.runs for r in replicas})
-    moves = sorted({r.x0_move for r in replicas if r.runs > 1})
-    count = {k: sum(r.klass == k for r in replicas) for k in ("stable", "erratic", "single")}
-    return render(
-        "reproduction.md.j2", errata=_rel(errata_path, out_dir), notes=notes, replicas=bool(replicas),
-        findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out_dir), threshold=threshold,
-        runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
-        moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
-        n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"], table1_md=tables["table1.md"],
-        figures=[{"title": f["title"], "png": _rel(f["png"], out_dir), "pdf": _rel(f["pdf"], out_dir)} for f in figures],
-        table_2x2_md=tables["table_2x2.md"], claims_md=claims_md, sources=sources)
 
 
 def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         stable_threshold: float = STABLE_THRESHOLD) -> dict:
     """Build the whole report; returns what was written. Raises ReportError on bad inputs."""
-    from . import claims as claims_mod
-    from . import replicas, table1
-
     threshold = check_threshold(stable_threshold)
     out = Path(out_dir)
     with Output(dirs=[out]) as output:
-        frame = load(paths)
-        files = {}
+        frame, files = load(paths), {}
         notes = _grid_notes(frame)
-        reps = replicas.write_replicas(frame, out, files, threshold, table1.VALUE_DECIMALS)
-        figs = []
-        if figures:
-            from . import figures as figures_mod
-            figs = figures_mod.write_figures(frame, out, files, backlash_fn=backlash_fn, reps=reps["replicas"])
-            if not any(f["number"] == 1 for f in figs):
-                notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
+        reps = write_replicas(frame, out, files, threshold, table1.VALUE_DECIMALS)
+        figs = figures_mod.write_figures(frame, out, files, backlash_fn, reps["replicas"]) if figures else []
+        if figures and not any(f["number"] == 1 for f in figs):
+            notes.append("Fig. 1 not drawn: it2exp.hysteresis.backlash is not available")
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
-        files[out / "REPRODUCTION.md"] = page(out, tables, files[out / "claims.md"], reps, figs, _sources(frame),
-                                              errata_path, notes, threshold)
+        classified = list(reps["replicas"].values())
+        runs = sorted({r.runs for r in classified})
+        moves = sorted({r.x0_move for r in classified if r.runs > 1})
+        count = {k: sum(r.klass == k for r in classified) for k in ("stable", "erratic", "single")}
+        files[out / "REPRODUCTION.md"] = render(
+            "reproduction.md.j2", errata=_rel(errata_path, out), notes=notes, replicas=bool(classified),
+            findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out), threshold=threshold,
+            runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
+            moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
+            n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"],
+            table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"], claims_md=files[out / "claims.md"],
+            figures=[{"title": f["title"], "png": _rel(f["png"], out), "pdf": _rel(f["pdf"], out)} for f in figs],
+            # one line per cell: its trace file (relative to the working directory when below it), its runs
+            sources=[f"{case} {cell_name(a, c)}: `{shown(cell['path'])}` ({cell['ok']}/{cell['runs']} runs ok)"
+                     for (case, a, c), cell in cells(frame).iterrows()])
         output.publish(files)
     return {"frame": frame, "figures": figs, "tables": tables, "claims": cl, "replicas": reps["replicas"],
             "reproduction": out / "REPRODUCTION.md", "notes": notes}

@@ -1,8 +1,6 @@
 """`it2exp-report theory [--paper-cases] [--out FILE] [--config-dir DIR] [OVERRIDE ...]`: Theorem 1's conditions.
 
-The sufficient conditions of Theorem 1 (it2exp.control.theory) for the config the Hydra
-overrides compose, or for the paper's cases 1-3 in one page (reports/THEORY.md); no runs
-are read. Printed, or written to --out (a file the report wrote before, or a new one).
+Theorem 1's sufficient conditions (it2exp.control.theory) from the configs alone; no runs are read.
 """
 from __future__ import annotations
 
@@ -17,7 +15,8 @@ HELP = "Theorem 1's sufficient conditions for a config, or the paper's cases"
 
 
 def arguments(p) -> None:
-    p.add_argument("overrides", nargs="*", metavar="OVERRIDE", help="Hydra overrides of it2exp-run, e.g. experiment=case2")
+    p.add_argument("overrides", nargs="*", metavar="OVERRIDE",
+                   help="Hydra overrides of it2exp-run, e.g. experiment=case2")
     p.add_argument("--paper-cases", action="store_true", help="cases 1-3 in one page (reports/THEORY.md)")
     p.add_argument("--out", help="write the page here (default: print it)")
     p.add_argument("--config-dir", action="append", default=[], metavar="DIR",
@@ -42,6 +41,7 @@ def _page(args) -> str:
 
 
 def main(args) -> str:
+    """The page printed, or written to --out (a file the report wrote before, or a new one)."""
     if not args.out:
         print(_page(args), end="")
         return "printed"
