@@ -310,13 +310,8 @@ def _type2_robust_delay_hyst(S) -> Result:
     return Result(REPRODUCED if stable and kept else PARTLY if stable else NOT_REPRODUCED, nums)
 
 
-MEASURES = {"tracking_case1": _tracking_case1, "similar_case1": _similar_case1,
-            "effort_first_second": _effort_first_second, "retains": _retains, "type1_errors": _type1_errors,
-            "less_effort": _less_effort, "type2_robust_case3": _type2_robust_case3,
-            "much_less_effort_case3": _much_less_effort_case3, "orderings": _orderings,
-            "effort_every_case": _effort_every_case, "magnitude": _magnitude, "type1_unstable": _type1_unstable,
-            "type2_robust_delay_hyst": _type2_robust_delay_hyst}
-# a measure with an `argument` is made for one case or one metric
+# claims.yaml's `measure: x` is the function `_x` above; one with an `argument` is made for one case or metric
+MEASURES = {e["measure"]: globals()["_" + e["measure"]] for e in REGISTER["claims"]}
 CLAIMS: List[Claim] = [
     Claim(e["id"], e["section"], e["statement"], e["test"], {k: V[name] for k, name in e["thresholds"].items()},
           MEASURES[e["measure"]](e["argument"]) if "argument" in e else MEASURES[e["measure"]])
@@ -328,15 +323,9 @@ def _clean(x):
     """JSON-safe, rounded (JSON_DIGITS significant digits) copy of a number / array / str."""
     if isinstance(x, (np.ndarray, list, tuple)):
         return [_clean(v) for v in np.asarray(x, dtype=object).ravel().tolist()]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        if math.isnan(x) or math.isinf(x):
-            return "nan" if math.isnan(x) else "inf" if x > 0 else "-inf"
-        return float(f"{x:.{JSON_DIGITS}g}")
+    x = x.item() if isinstance(x, np.generic) else x  # numpy's bool, int and float as Python's
+    if isinstance(x, float):
+        return float(f"{x:.{JSON_DIGITS}g}") if math.isfinite(x) else str(x)  # "nan", "inf", "-inf"
     return x
 
 

@@ -51,16 +51,13 @@ def _columns(m: int, extras=()) -> List[tuple]:
 
 
 def _cell(frame: pd.DataFrame, reps: dict, case, pair, cols: List[tuple]) -> dict:
-    """A cell's runs (None without any), class, counts as the CSVs and Markdown print them, and per
-    column {ours, decimals, band} over its ok runs."""
+    """A cell's class, counts as the CSVs and Markdown print them (none for a cell without runs), and
+    per column {ours, decimals, band} over its ok runs."""
     rows = cell_runs(frame, case, pair)
-    rows = None if rows.empty else rows
-    rep = reps.get(tuple(rows.iloc[0][CELL])) if rows is not None else None
-    klass = rep.klass if rep is not None else None
-    ok = None if rows is None else rows[rows["status"] == "ok"]
-    values = {}
+    klass = getattr(reps.get(tuple(rows.iloc[0][CELL])) if not rows.empty else None, "klass", None)
+    ok, values = rows[rows["status"] == "ok"], {}
     for col, attr, i in cols:
-        if ok is None or ok.empty or (i is not None and i >= channels(frame, rows)):
+        if ok.empty or (i is not None and i >= channels(frame, rows)):
             values[col] = {"ours": None, "decimals": VALUE_DECIMALS, "band": None}
             continue
         if attr in ("IAE", "IAU"):
@@ -70,12 +67,11 @@ def _cell(frame: pd.DataFrame, reps: dict, case, pair, cols: List[tuple]) -> dic
         else:
             samples = ok[col].to_numpy(dtype=float)
         values[col] = replicas_mod.display(samples.ravel(), klass, VALUE_DECIMALS)
-    n_ok = None if rows is None else len(ok)
-    return {"values": values, "klass": klass, "runs": None if rows is None else f"{n_ok}/{len(rows)}",
-            "replicas": f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass,
-            "csv": {"runs_ok": "" if rows is None else n_ok, "runs_total": "" if rows is None else len(rows),
-                    "class": klass or "",
-                    "diverged_share": "" if rows is None else f"{(len(rows) - n_ok) / len(rows):.4g}"}}
+    n, n_ok = len(rows), len(ok)
+    csv = {"runs_ok": n_ok, "runs_total": n, "class": klass or "", "diverged_share": f"{(n - n_ok) / n:.4g}"} \
+        if n else dict.fromkeys(("runs_ok", "runs_total", "class", "diverged_share"), "")
+    return {"values": values, "klass": klass, "runs": f"{n_ok}/{n}" if n else None, "csv": csv,
+            "replicas": f"{klass} {ERRATIC_MARK}" if klass == replicas_mod.ERRATIC else klass}
 
 
 def _csv_value(col: str, v: dict) -> dict:
