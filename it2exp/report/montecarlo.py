@@ -1,25 +1,8 @@
 """Monte Carlo report: per-cell statistics and paired comparisons over seeds.
 
-`it2exp-report montecarlo [DIR ...] [--out reports/montecarlo]` reads every `traces.h5` below
-DIR (default experiments/montecarlo, what `make montecarlo` writes) into the runs frame
-(`frame.runs`): several files of one cell (seed batches of a cluster sweep) are one cell when
-they hold the same config. It writes into --out:
-
-  README.md     the page: setup, resources, the paired comparisons, the per-cell table
-  summary.csv   per cell and metric: n, diverged, mean, std, 95 % bootstrap CI of the mean
-  paired.csv    per case, comparison and metric: paired differences (b - a) with their CI,
-                ratio of means with its CI, share of seeds where b is lower (Wilson CI)
-  boxes.png     per case and metric, the distribution over seeds of each of the 4 cells
-  paired.png    per case and comparison, the per-seed ratios b/a of each metric
-
-Comparisons, all on the same seeds (a seed fixes the disturbance, the noise, the plant
-parameters and x(0) whatever the cell): the paper pair, type-1 [24] (type1 + baseline)
-vs IT2 (it2 + iait2f), and each factor alone: the approximator at a fixed controller and
-the controller at a fixed approximator. Lower IAE/IAU is better, so "b wins" means b < a.
-
-The page shows the wall time and peak memory that `benchmarks/measure.py` logged for the
-sweep in DIR/resources.json. The report never simulates; statistics come from
-`it2exp.stats` (deterministic: fixed RNG seed).
+`it2exp-report montecarlo [DIR ...] [--out reports/montecarlo]`: the page, its CSVs and figures of the
+`traces.h5` below DIR (default experiments/montecarlo, `make montecarlo`); what each file holds, the
+comparisons and the statistics (`it2exp.stats`): docs/report-beyond.md, "Monte Carlo".
 """
 from __future__ import annotations
 
@@ -35,7 +18,7 @@ from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
 from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
-from .render import MISSING, interval, md_table, pct, plain_log_ticks, png, render, shown, sig as g
+from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -75,40 +58,24 @@ def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
 # --------------------------------------------------------------------------- statistics
 def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
                  seed=stats.DEFAULT_SEED) -> List[dict]:
-    rows = []
-    for case in case_names(frame):
-        for ak in CELLS:
-            cell = _cell(frame, case, ak)
-            if cell.empty:
-                continue
-            for metric in _metrics(frame):
-                d = stats.describe(cell[metric].to_numpy(), level, B, seed)
-                rows.append({"case": case, "approximator": ak[0], "controller": ak[1], "metric": metric,
-                             "runs": len(cell), "diverged": int((cell["status"] != "ok").sum()), **d})
-    return rows
+    """Per case, cell and metric: the runs, the diverged ones and `stats.describe` over the seeds."""
+    cells = [(case, ak, _cell(frame, case, ak)) for case in case_names(frame) for ak in CELLS]
+    return [{"case": case, "approximator": ak[0], "controller": ak[1], "metric": m, "runs": len(cell),
+             "diverged": int((cell["status"] != "ok").sum()), **stats.describe(cell[m].to_numpy(), level, B, seed)}
+            for case, ak, cell in cells if not cell.empty for m in _metrics(frame)]
 
 
 def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
                 seed=stats.DEFAULT_SEED) -> List[dict]:
-    rows = []
-    for case in case_names(frame):
-        for cid, title, a_key, b_key in COMPARISONS:
-            pair = _pairs(frame, case, a_key, b_key)
-            if pair is None:
-                continue
-            a, b = pair
-            for metric in _metrics(frame):
-                p = stats.paired(a[metric].to_numpy(), b[metric].to_numpy(), level, B, seed)
-                rows.append({"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key),
-                             "b": cell_name(*b_key), "metric": metric, "seeds_common": len(a), **p})
-    return rows
+    """Per case, comparison and metric: `stats.paired` of b against a over their common seeds."""
+    pairs = [(case, c, _pairs(frame, case, c[2], c[3])) for case in case_names(frame) for c in COMPARISONS]
+    return [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key), "b": cell_name(*b_key),
+             "metric": m, "seeds_common": len(p[0]),
+             **stats.paired(p[0][m].to_numpy(), p[1][m].to_numpy(), level, B, seed)}
+            for case, (cid, title, a_key, b_key), p in pairs if p is not None for m in _metrics(frame)]
 
 
 # --------------------------------------------------------------------------- text
-def _ci(lo, hi, digits=4) -> str:
-    return interval(lo, hi, g, digits)
-
-
 SUMMARY_FIELDS = ("case", "approximator", "controller", "metric", "runs", "diverged", "n", "n_missing",
                   "mean", "std", "median", "ci_low", "ci_high")
 PAIRED_FIELDS = ("case", "comparison", "a", "b", "metric", "seeds_common", "n", "n_dropped", "mean_a", "mean_b",
@@ -124,86 +91,75 @@ def _csv(rows: List[dict], fields: Sequence[str]) -> str:
 
 
 def _paired_table(rows: List[dict]) -> str:
-    body = []
-    for r in rows:
-        body.append([r["case"], r["metric"], g(r["mean_a"]), g(r["mean_b"]),
-                     f"{g(r['diff'])} {_ci(r['diff_low'], r['diff_high'])}",
-                     f"{g(r['ratio'], 3)} {_ci(r['ratio_low'], r['ratio_high'], 3)}",
-                     f"{pct(r['wins'])} [{pct(r['wins_low'])}, {pct(r['wins_high'])}]",
-                     f"{r['n']}" + (f" ({r['n_dropped']} dropped)" if r["n_dropped"] else ""),
-                     f"{pct(r['wins_all'])} [{pct(r['wins_all_low'])}, {pct(r['wins_all_high'])}]",
-                     f"{r['n_a_failed']} / {r['n_b_failed']}"])
-    return md_table(["case", "metric", "mean a", "mean b", "b − a [95 % CI]", "b / a [95 % CI]",
-                     "b wins [95 % CI]", "pairs", "b wins, diverged = loss [95 % CI]", "diverged a / b"],
-                    body, ["l", "l", "r", "r", "r", "r", "r", "r", "r", "r"])
+    def ci(r, key, digits=4):  # the value with its interval
+        return f"{g(r[key], digits)} {interval(r[f'{key}_low'], r[f'{key}_high'], g, digits)}"
+
+    def share(r, key):  # a share with its interval, both ends printed even when missing
+        return f"{pct(r[key])} [{pct(r[f'{key}_low'])}, {pct(r[f'{key}_high'])}]"
+    return table(pd.DataFrame([{
+        "case": r["case"], "metric": r["metric"], "mean a": g(r["mean_a"]), "mean b": g(r["mean_b"]),
+        "b − a [95 % CI]": ci(r, "diff"), "b / a [95 % CI]": ci(r, "ratio", 3), "b wins [95 % CI]": share(r, "wins"),
+        "pairs": f"{r['n']}" + (f" ({r['n_dropped']} dropped)" if r["n_dropped"] else ""),
+        "b wins, diverged = loss [95 % CI]": share(r, "wins_all"),
+        "diverged a / b": f"{r['n_a_failed']} / {r['n_b_failed']}"}
+        for r in rows]), "llrrrrrrrr")
 
 
 def _summary_table(rows: List[dict], metrics: List[str]) -> str:
-    by = {}
-    for r in rows:
-        by.setdefault((r["case"], r["approximator"], r["controller"]), {})[r["metric"]] = r
-    body = []
-    for (case, ap, ct), ms in by.items():
-        first = next(iter(ms.values()))
-        line = [case, f"{ap}+{ct}", f"{first['runs'] - first['diverged']}/{first['runs']}"]
-        for m in metrics:
-            r = ms.get(m)
-            line.append("" if r is None else f"{g(r['mean'])} ± {g(r['std'], 3)} {_ci(r['ci_low'], r['ci_high'])}"
-                        f"; median {g(r['median'])}")
-        body.append(line)
-    return md_table(["case", "cell", "ok runs"] + [f"{m} mean ± std [95 % CI]; median" for m in metrics], body,
-                    ["l", "l", "r"] + ["r"] * len(metrics))
-
-
-
-def _range(rows, comparison, case) -> str:
-    r = [x["ratio"] for x in rows if x["comparison"] == comparison and x["case"] == case and np.isfinite(x["ratio"])]
-    return f"{g(min(r), 3)}–{g(max(r), 3)}" if r else MISSING
+    s = pd.DataFrame(rows)
+    s = s.assign(ok=(s.runs - s.diverged).astype(str) + "/" + s.runs.astype(str), text=[
+        f"{g(r.mean)} ± {g(r.std, 3)} {interval(r.ci_low, r.ci_high, g, 4)}; median {g(r.median)}"
+        for r in s.itertuples()])
+    wide = s.pivot_table(index=["case", "approximator", "controller", "ok"], columns="metric", values="text",
+                         aggfunc="first", sort=False).reindex(columns=metrics)
+    cell = wide.index.to_frame(index=False)
+    head = pd.DataFrame({"case": cell.case, "cell": cell.approximator + "+" + cell.controller, "ok runs": cell.ok})
+    wide.columns = [f"{m} mean ± std [95 % CI]; median" for m in metrics]
+    return table(pd.concat([head, wide.reset_index(drop=True)], axis=1), "llr" + "r" * len(metrics))
 
 
 def headlines(frame: pd.DataFrame, paired: List[dict]) -> List[dict]:
-    """Per case: the paper pair's ratios and wins, then what each factor alone changes."""
-    out = []
-    for case in case_names(frame):
-        rows = [r for r in paired if r["case"] == case and r["comparison"] == "paper_pair"]
-        if rows:
-            out.append({"case": case, "ratios": ", ".join(f"{g(r['ratio'], 3)} ({r['metric']})" for r in rows),
-                        "wins": pct(min(r["wins_all"] for r in rows)), "a_fail": rows[0]["n_a_failed"],
-                        "b_fail": rows[0]["n_b_failed"], "n": rows[0]["seeds_common"],
-                        "approximator": _range(paired, "approximator@iait2f", case),
-                        "controller": _range(paired, "controller@type1", case)})
-    return out
+    """Per case: the paper pair's ratios and wins, then the range of the ratios each factor alone gives."""
+    def span(case, comparison) -> str:
+        r = [x["ratio"] for x in paired if (x["comparison"], x["case"]) == (comparison, case)]
+        r = [v for v in r if np.isfinite(v)]
+        return f"{g(min(r), 3)}–{g(max(r), 3)}" if r else MISSING
+    pairs = {c: [r for r in paired if (r["case"], r["comparison"]) == (c, "paper_pair")] for c in case_names(frame)}
+    return [{"case": case, "ratios": ", ".join(f"{g(r['ratio'], 3)} ({r['metric']})" for r in rows),
+             "wins": pct(min(r["wins_all"] for r in rows)), "a_fail": rows[0]["n_a_failed"],
+             "b_fail": rows[0]["n_b_failed"], "n": rows[0]["seeds_common"],
+             "approximator": span(case, "approximator@iait2f"), "controller": span(case, "controller@type1")}
+            for case, rows in pairs.items() if rows]
 
 
-def _records(log_path: Path):
-    """The resources log's records, None without one, "unreadable" for a broken one."""
-    if not log_path.is_file():
-        return None
+def resource_records(log_path: Path):
+    """The resources log's records (None without one, "unreadable" for a broken one) and those that simulated runs
+    (benchmarks/measure.py writes it)."""
     try:
-        return json.loads(log_path.read_text())
+        records = json.loads(log_path.read_text()) if log_path.is_file() else None
     except (OSError, ValueError):
-        return "unreadable"
-
-
-def page(frame: pd.DataFrame, summary: List[dict], paired: List[dict], sources: Sequence, resources: Path,
-         figures: Sequence[str]) -> str:
-    """README.md: templates/montecarlo.md.j2 filled from the frame and the statistics."""
-    records = _records(resources)
+        records = "unreadable"
     listed = records if isinstance(records, list) else []
-    simulating = [r for r in listed if r.get("runs_after", 0) > r.get("runs_before", 0)]
-    comparisons = [{"id": cid, "title": title, "a": "+".join(a), "b": "+".join(b),
-                    "table": _paired_table([r for r in paired if r["comparison"] == cid])}
-                   for cid, title, a, b in COMPARISONS if any(r["comparison"] == cid for r in paired)]
-    return render(
-        "montecarlo.md.j2", c=config_of(frame), get=cfg_get, n_cells=frame.groupby(CELL).ngroups,
-        cases=case_names(frame), per_cell=sorted(set(frame.groupby(CELL).size().tolist())),
-        seeds=sorted(frame["seed"].unique().tolist()), B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED,
-        records=records, shown_records=simulating[-1:] or listed[-1:], log_name=resources.name, log_path=resources,
-        headlines=headlines(frame, paired), comparisons=comparisons,
-        summary_table=_summary_table(summary, _metrics(frame)), figures=figures, sources=sources)
+    return records, [r for r in listed if r.get("runs_after", 0) > r.get("runs_before", 0)]
 
 
 # --------------------------------------------------------------------------- figures
+def _boxes(ax, data, labels, title, log, one=False, **style):
+    """One box-plot panel (`one`: a dashed line at 1, drawn before the log scale as it widens the limits): log y
+    when asked, small x labels, y grid, the title where given."""
+    bp = ax.boxplot(data, tick_labels=labels, widths=0.6, flierprops=dict(markersize=2), **style)
+    if one:
+        ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
+    if log:
+        ax.set_yscale("log")
+        plain_log_ticks(ax)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(True, axis="y", alpha=0.3)
+    if title is not None:
+        ax.set_title(title)
+    return bp
+
+
 def boxes_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
@@ -212,41 +168,19 @@ def boxes_figure(frame: pd.DataFrame):
     axes = fig.subplots(len(metrics), len(cases), squeeze=False)
     colors = {TYPE1: "tab:blue", TYPE2: "tab:red"}
     for j, case in enumerate(cases):
+        cells = {ak: cell for ak in CELLS if not (cell := _cell(frame, case, ak)).empty}
         for i, metric in enumerate(metrics):
-            ax = axes[i][j]
-            data, labels, cols = [], [], []
-            for ak in CELLS:
-                cell = _cell(frame, case, ak)
-                if cell.empty:
-                    continue
-                v = cell[metric].to_numpy()
-                data.append(v[np.isfinite(v)])
-                labels.append(f"{ak[0]}\n{ak[1]}")
-                cols.append(colors.get(ak, "0.6"))
-            if not data:
+            if not cells:
                 continue
-            bp = ax.boxplot(data, tick_labels=labels, patch_artist=True, widths=0.6,
-                            flierprops=dict(markersize=2))
-            for patch, col in zip(bp["boxes"], cols):
-                patch.set_facecolor(col)
+            data = [c[metric][np.isfinite(c[metric])].to_numpy() for c in cells.values()]
+            bp = _boxes(axes[i][j], data, [f"{a}\n{c}" for a, c in cells], case if i == 0 else None,
+                        all(d.size and np.all(d > 0) for d in data), patch_artist=True)
+            for patch, ak in zip(bp["boxes"], cells):
+                patch.set_facecolor(colors.get(ak, "0.6"))
                 patch.set_alpha(0.45)
-            _style_box_axis(ax, all(d.size and np.all(d > 0) for d in data), case if i == 0 else None,
-                            metric if j == 0 else None)
+            if j == 0:
+                axes[i][j].set_ylabel(metric)
     return fig
-
-
-def _style_box_axis(ax, log, title=None, ylabel=None, ylabel_size=None):
-    """The shared look of the box-plot panels: log y when asked, small x labels, y grid;
-    the title on the top row and the y label on the left column."""
-    if log:
-        ax.set_yscale("log")
-        plain_log_ticks(ax)
-    ax.tick_params(axis="x", labelsize=7)
-    ax.grid(True, axis="y", alpha=0.3)
-    if title is not None:
-        ax.set_title(title)
-    if ylabel is not None:
-        ax.set_ylabel(ylabel, **({} if ylabel_size is None else {"fontsize": ylabel_size}))
 
 
 def paired_figure(frame: pd.DataFrame):
@@ -258,51 +192,45 @@ def paired_figure(frame: pd.DataFrame):
     axes = fig.subplots(max(1, len(comps)), len(cases), squeeze=False)
     for i, (cid, title, a_key, b_key) in enumerate(comps):
         for j, case in enumerate(cases):
-            ax = axes[i][j]
             pair = _pairs(frame, case, a_key, b_key)
             if pair is None:
-                ax.set_axis_off()
+                axes[i][j].set_axis_off()
                 continue
-            a, b = pair
-            data = []
-            for m in metrics:
-                r = b[m].to_numpy() / a[m].to_numpy()
-                data.append(r[np.isfinite(r) & (r > 0)])
-            ax.boxplot(data, tick_labels=metrics, widths=0.6, flierprops=dict(markersize=2))
-            ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
-            _style_box_axis(ax, all(d.size for d in data), case if i == 0 else None,
-                            f"{cell_name(*b_key)}\n/ {cell_name(*a_key)}" if j == 0 else None, ylabel_size=8)
+            ratios = [(pair[1][m] / pair[0][m]).to_numpy() for m in metrics]
+            data = [r[np.isfinite(r) & (r > 0)] for r in ratios]
+            _boxes(axes[i][j], data, metrics, case if i == 0 else None, all(d.size for d in data), one=True)
+            if j == 0:
+                axes[i][j].set_ylabel(f"{cell_name(*b_key)}\n/ {cell_name(*a_key)}", fontsize=8)
     return fig
 
 
 # --------------------------------------------------------------------------- entry point
 def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
-    """Write the Monte Carlo page and its CSVs and figures into `out_dir`; what was written."""
-    out = Path(out_dir)
+    """The page README.md (templates/montecarlo.md.j2), its CSVs and its figures into `out_dir`."""
+    out, roots = Path(out_dir), [Path(p) for p in paths]
     with Output(dirs=[out]) as output:
         frame = load(paths)
         summary, paired = summary_rows(frame), paired_rows(frame)
-        output.publish(_files(frame, summary, paired, paths, out, figures))
+        files = {out / "summary.csv": _csv(summary, SUMMARY_FIELDS), out / "paired.csv": _csv(paired, PAIRED_FIELDS)}
+        figs = ["boxes.png", "paired.png"] if figures else []
+        files.update({out / name: png(draw(frame)) for name, draw in zip(figs, (boxes_figure, paired_figure))})
+        resources = next((r / RESOURCES for r in roots if (r / RESOURCES).is_file()), roots[0] / RESOURCES)
+        records, simulating = resource_records(resources)
+        cells = frame.assign(n=1).groupby(CELL, sort=False).agg(files=("path", "unique"), n=("n", "sum"))
+        sources = [f"{'/'.join(k)}: {', '.join(shown(f) for f in cells.loc[k, 'files'])} ({cells.loc[k, 'n']} runs)"
+                   for k in sorted(cells.index, key=lambda k: (case_number(k[0]) or 0, k))]
+        comparisons = [{"id": cid, "title": title, "a": "+".join(a), "b": "+".join(b),
+                        "table": _paired_table([r for r in paired if r["comparison"] == cid])}
+                       for cid, title, a, b in COMPARISONS if any(r["comparison"] == cid for r in paired)]
+        files[out / "README.md"] = render(
+            "montecarlo.md.j2", c=config_of(frame), get=cfg_get, n_cells=frame.groupby(CELL).ngroups,
+            cases=case_names(frame), per_cell=sorted(set(frame.groupby(CELL).size().tolist())),
+            seeds=sorted(frame["seed"].unique().tolist()), B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED,
+            records=records, shown_records=simulating[-1:] or (records[-1:] if isinstance(records, list) else []),
+            log_name=resources.name, log_path=resources, headlines=headlines(frame, paired), comparisons=comparisons,
+            summary_table=_summary_table(summary, _metrics(frame)), figures=figs, sources=sources)
+        output.publish(files)
     return {"frame": frame, "cells": frame.groupby(CELL).ngroups, "summary": summary, "paired": paired, "out": out}
-
-
-def _files(frame: pd.DataFrame, summary: List[dict], paired: List[dict], paths: Sequence, out: Path,
-           figures: bool) -> dict:
-    """The page's files by path: the CSVs, the figures (unless not `figures`) and README.md."""
-    files = {out / "summary.csv": _csv(summary, SUMMARY_FIELDS), out / "paired.csv": _csv(paired, PAIRED_FIELDS)}
-    figs = []
-    if figures:
-        files[out / "boxes.png"] = png(boxes_figure(frame))
-        files[out / "paired.png"] = png(paired_figure(frame))
-        figs = ["boxes.png", "paired.png"]
-    roots = [Path(p) for p in paths]
-    resources = next((r / RESOURCES for r in roots if (r / RESOURCES).is_file()), roots[0] / RESOURCES)
-    cells = frame.assign(n=1).groupby(CELL, sort=False).agg(files=("path", "unique"), n=("n", "sum"))
-    order = sorted(cells.index, key=lambda k: (case_number(k[0]) or 0, k))
-    sources = [f"{'/'.join(k)}: " + ", ".join(shown(f) for f in cells.loc[k, "files"]) + f" ({cells.loc[k, 'n']} runs)"
-               for k in order]
-    files[out / "README.md"] = page(frame, summary, paired, sources, resources, figs)
-    return files
 
 
 COMMAND = "montecarlo"

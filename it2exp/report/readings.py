@@ -1,14 +1,6 @@
 """The readings of Table 1 the calibration tries without simulating, and its qualitative features.
 
-`window_readings(t, v, starts, ends)`: what a column of Table 1 can be, of a trace v ≥ 0
-(|e_i| or |u_i|) on a window [start, end]: the integral ∫v dt (trapezoid rule on the trace's
-grid), its time mean ∫v dt / (end − start), the RMS √(∫v² dt / (end − start)), or the sum
-of the samples Σv_k with start ≤ t_k ≤ end and no dt. The window's ends are grid points
-(to 1e-9 s).
-
-`features(numbers)`: the four qualitative features of the published Table 1 (which the
-paper's own numbers all have), of tables shaped (..., 6, 4): rows case 1 type-1, case 1
-type-2, ..., case 3 type-2; columns IAE_1, IAE_2, IAU_1, IAU_2.
+What each reading and feature is: docs/report-beyond.md, "The readings".
 """
 from __future__ import annotations
 
@@ -45,7 +37,8 @@ def window_readings(t: np.ndarray, v: np.ndarray, starts: Sequence[float], ends:
 
 
 def features(numbers: np.ndarray) -> Dict[str, np.ndarray]:
-    """feature key -> bool (...,) of tables (..., 6, 4) (see the module docstring)."""
+    """feature key -> bool (...,) of tables (..., 6, 4): rows case 1 type-1, case 1 type-2, ..., case 3
+    type-2; columns IAE_1, IAE_2, IAU_1, IAU_2."""
     x = np.asarray(numbers, dtype=float)
     type1, type2 = x[..., 0::2, :], x[..., 1::2, :]
     iae = x[..., :, :2].reshape(x.shape[:-2] + (12,))
