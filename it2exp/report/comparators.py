@@ -1,25 +1,8 @@
 """The extended Table 1: every controller against IAIT2F on the Monte Carlo randomness.
 
-`it2exp-report comparators DIR --out reports/comparators` reads the runs below DIR (the
-report's one loader, `frame.runs`) that `make comparators` writes (cases 1–3 × IAIT2F, the
-two readings of [24] (errata 9, 9b), PD, computed torque, Slotine–Li and sliding mode,
-each on the same seeds of conf/experiment/montecarlo.yaml) and writes:
-
-- summary.csv: per cell, the share of diverged runs with its Wilson 95 % interval,
-  the mean of IAE₁, IAE₂, IAU₁, IAU₂ over the runs that finished with its 95 % percentile
-  bootstrap interval, and the paired difference of IAE = IAE₁ + IAE₂ and IAU = IAU₁ + IAU₂
-  against IAIT2F (it2-iait2f of the same case) over the seeds where both finished;
-- comparators.png: per case, IAE against IAU for every cell, with the intervals as bars;
-- README.md: the table and what it shows, every sentence computed from summary.csv.
-
-With --replicas DIR (the same cells run as 32 replicas whose x(0) moves by 1e-12,
-conf/perturbation/replicas.yaml), each cell is also classified as `make reproduce`
-classifies Table 1's: stable when no replica diverged and every IAE/IAU relative spread is
-below STABLE_THRESHOLD, erratic otherwise (it2exp/report/replicas.py).
-
-Intervals: it2exp.stats (scipy.stats.bootstrap's percentile interval, 2000 resamples, a
-fixed seed, so the page regenerates byte for byte; binomtest's Wilson interval), as on the
-Monte Carlo page.
+`it2exp-report comparators DIR [--replicas DIR] --out reports/comparators`: summary.csv, comparators.png
+and README.md of the cells `make comparators` runs; what each holds, the replicas' classes and the
+intervals (`it2exp.stats`): docs/report-beyond.md, "Comparators".
 
 References
 ----------
@@ -78,26 +61,25 @@ def load(paths) -> pd.DataFrame:
 
 
 def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
-    """Per cell: replicas, diverged replicas, the largest IAE/IAU relative spread over the
-    replicas that finished, and stable/erratic (see the module docstring)."""
+    """Per cell: replicas, diverged replicas, the largest IAE/IAU relative spread over the replicas that
+    finished, and stable (none diverged, the spread below replicas.STABLE_THRESHOLD) or erratic."""
     rows = []
-    for (case, controller, approximator), cell in replicas.groupby(["case", "controller", "approximator"]):
-        ok = cell[cell.status == "ok"]
+    for key, cell in replicas.groupby(CELL):
+        ok, diverged = cell[cell.status == "ok"], int((cell.status != "ok").sum())
         spread = max((relative_spread(ok[m].to_numpy(float)) for m in METRICS), default=np.nan) if len(ok) else np.inf
-        diverged = int((cell.status != "ok").sum())
-        rows.append({"case": case, "controller": controller, "approximator": approximator,
-                     "replicas": len(cell), "replicas_diverged": diverged, "replica_spread": spread,
+        rows.append({**dict(zip(CELL, key)), "replicas": len(cell), "replicas_diverged": diverged,
+                     "replica_spread": spread,
                      "replica_class": "stable" if diverged == 0 and spread < STABLE_THRESHOLD else "erratic"})
     return pd.DataFrame(rows)
 
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per cell (case, controller, approximator): see the module docstring."""
+    """One row per cell (case, controller, approximator): the runs, the diverged share with its Wilson
+    interval, the means over the runs that finished with their bootstrap intervals, and the paired mean
+    differences dIAE, dIAU against IAIT2F (it2) of the same case over the seeds where both finished."""
     rows = []
-    rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
     for (case, controller, approximator), cell in runs.groupby(CELL):
-        cell = cell.sort_values("seed")
-        diverged = int((cell.status != "ok").sum())
+        cell, diverged = cell.sort_values("seed"), int((cell.status != "ok").sum())
         low, high = stats.wilson_interval(diverged, len(cell))
         row = {"case": case, "controller": controller, "approximator": approximator, "runs": len(cell),
                "diverged": diverged, "diverged_share": diverged / len(cell), "diverged_low": low, "diverged_high": high}
@@ -109,16 +91,15 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
             raise ReportError(f"{case}: no it2-iait2f cell, the reference every other cell is paired with")
         paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
         for metric in ("IAE", "IAU"):
-            if (approximator, controller) == REFERENCE:
-                d = {"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)}
-            else:
-                d = stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float))
+            d = ({"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)}
+                 if (approximator, controller) == REFERENCE else
+                 stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float)))
             row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"] = d["diff"], d["diff_low"], d["diff_high"]
             row["paired_seeds"] = d["n"]
-        row["order"] = rank[controller]
         rows.append(row)
-    table = pd.DataFrame(rows).sort_values(["case", "order", "approximator"])
-    return table.drop(columns="order").reset_index(drop=True)
+    rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
+    return pd.DataFrame(rows).sort_values(["case", "controller", "approximator"], ignore_index=True,
+                                          key=lambda c: c.map(rank) if c.name == "controller" else c)
 
 
 def _with_interval(row, metric: str) -> str:
@@ -131,10 +112,9 @@ def findings(table: pd.DataFrame) -> list[str]:
     out = []
     for case, rows in table.groupby("case"):
         reference = rows[(rows.controller == REFERENCE[1]) & (rows.approximator == REFERENCE[0])].iloc[0]
-        better = [f"{label(r.controller)} ({r.approximator})" for r in rows.itertuples()
-                  if (r.controller, r.approximator) != REFERENCE and r.dIAE_high < 0 and r.dIAU_high < 0]
-        worse = [f"{label(r.controller)} ({r.approximator})" for r in rows.itertuples()
-                 if (r.controller, r.approximator) != REFERENCE and r.dIAE_low > 0 and r.dIAU_low > 0]
+        others = [r for r in rows.itertuples() if (r.approximator, r.controller) != REFERENCE]
+        better = [f"{label(r.controller)} ({r.approximator})" for r in others if r.dIAE_high < 0 and r.dIAU_high < 0]
+        worse = [f"{label(r.controller)} ({r.approximator})" for r in others if r.dIAE_low > 0 and r.dIAU_low > 0]
         out.append(f"- **{case}.** IAIT2F (it2): IAE {sig(reference.IAE)}, IAU {sig(reference.IAU)}, "
                    f"{reference.diverged} of {reference.runs} diverged. Lower on both (paired 95 % intervals below 0): "
                    f"{', '.join(better) or 'none'}. Higher on both: {', '.join(worse) or 'none'}.")
@@ -160,7 +140,8 @@ def _replica_mark(row) -> str:
 def shown(table: pd.DataFrame) -> pd.DataFrame:
     """The page's table: per cell the diverged share, the means and the paired differences with
     their intervals, and the replicas' class."""
-    return pd.DataFrame({"case": table.case, "controller": table.controller.map(label), "approximator": table.approximator,
+    return pd.DataFrame({"case": table.case, "controller": table.controller.map(label),
+                         "approximator": table.approximator,
                          "diverged": [f"{r.diverged}/{r.runs} {interval(r.diverged_low, r.diverged_high, sig, 2)}"
                                       for r in table.itertuples()],
                          **{name: [_with_interval(r, m) for _, r in table.iterrows()] for name, m in zip(
@@ -200,8 +181,7 @@ def plot(table: pd.DataFrame) -> bytes:
 
 
 def write(paths, out: Path, figures: bool = True, replicas=None) -> pd.DataFrame:
-    """summary.csv, comparators.png and README.md of the runs below `paths` into `out`;
-    `replicas`: the directories of the same cells' replicas (their stable/erratic column)."""
+    """The page's files of the runs below `paths` into `out`; `replicas`: the same cells' replicas."""
     with Output(dirs=[out]) as output:
         table = summarise(load(paths))
         if replicas:
