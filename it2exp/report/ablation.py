@@ -3,13 +3,8 @@
     it2exp-report ablation NAME [--dir experiments/ablations/NAME] [--out reports/ablations]
     it2exp-report ablation --all [--root experiments/ablations] [--out reports/ablations]
 
-Each ablation is one Hydra multirun, `conf/experiment/ablation_<NAME>.yaml` (`make
-ablation-<NAME>` runs it, then this page). What is the ablation's own: the setting, read from
-the config stored in each traces.h5 (through a transform: the number of rules of a centre
-list, its spread), the paper's and our default setting (ablations.yaml, with the page's
-words), the refusal of a stray job (one that differs in more than the setting and the cell),
-and the index of every page (`--all`, `<out>/README.md`). The numbers per (setting, cell)
-are the sweep page's: runs, diverged, medians over the runs that finished.
+What is the ablation's own (its setting, its words in ablations.yaml, the refusals, the index):
+docs/report-beyond.md, "Ablations".
 """
 from __future__ import annotations
 
@@ -74,7 +69,8 @@ def _ablation(path: Path) -> Ablation:
     cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
     swept = next(k for k in cfg["hydra"]["sweeper"]["params"] if k not in CELL)
     words = {"key": swept, "title": name, "label": swept, **PAGES.get(name, {})}
-    return Ablation(name=name, case=cfg["defaults"][0], swept=swept, **{**words, "varies": tuple(words.get("varies", ()))})
+    return Ablation(name=name, case=cfg["defaults"][0], swept=swept,
+                    **{**words, "varies": tuple(words.get("varies", ()))})
 
 
 def _ablations() -> Dict[str, Ablation]:
@@ -208,7 +204,8 @@ def index(results, missing) -> str:
     for r in results:
         spec, points = r["spec"], r["points"]
         sens = sensitivity(points)["IAE_1"]
-        iait2f = points[(points["approximator"] == "it2") & (points["controller"] == "iait2f") & (points["diverged"] > 0)]
+        cell = points["approximator"] + "+" + points["controller"]
+        iait2f = points[(cell == "it2+iait2f") & (points["diverged"] > 0)]
         rows.append({"ablation": f"[{spec.title}]({spec.name}.md)", "key": f"`{spec.key}`", "case": spec.case,
                      "settings": ", ".join(str(s) for s in spec.order(points["setting"])),
                      "paper": "" if spec.paper is None else str(spec.paper),

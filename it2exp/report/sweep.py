@@ -1,14 +1,8 @@
 """`it2exp-report sweep DIR [--out DIR]`: a page for any multirun of it2exp-run.
 
-The swept keys are the overrides whose values differ between the jobs' `.hydra/overrides.yaml`
-(the cell's own groups, approximator, controller and experiment, make the cell instead);
-without them, the config keys that differ between the files. Each setting's value is read
-from the config stored in its traces.h5. Per setting and cell (`analyse`): the runs, the
-diverged share with its Wilson interval, and per metric the median and p5-p95 band over the
-runs that finished, with the mean and its bootstrap interval (`it2exp.stats.describe`). The
-page (templates/sweep.md.j2) says only what the configs show: the random sources that were
-on, the seeds, and the command the jobs' overrides give. Written as README.md, points.csv
-and sweep.png.
+The swept keys come from the jobs' `.hydra/overrides.yaml` (else from the configs that differ); per
+setting and cell, `analyse` gives the runs, the diverged share and the medians, bands and means. How:
+docs/report-beyond.md, "Sweep".
 """
 from __future__ import annotations
 
@@ -43,22 +37,24 @@ def arguments(p) -> None:
 
 
 # --------------------------------------------------------------------------- what the jobs say
-def _yaml(path: Path):
-    """A job's .hydra/ file parsed; ReportError naming it when it is not YAML (edited)."""
+DAMAGED = "the job's provenance was edited or damaged: rerun it2exp-run into its directory"
+
+
+def _hydra(traces_path, name: str):
+    """(path, content) of the job's .hydra/<name> beside its traces.h5 (None without one); a ReportError
+    naming it when it is not YAML."""
+    path = Path(traces_path).parent / ".hydra" / name
     try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
+        return path, yaml.safe_load(path.read_text(encoding="utf-8")) if path.is_file() else None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: not readable YAML ({type(exc).__name__}); the job's provenance was "
-                          "edited or damaged: rerun it2exp-run into its directory") from None
+        raise ReportError(f"{path}: not readable YAML ({type(exc).__name__}); {DAMAGED}") from None
 
 
 def overrides_of(traces_path) -> List[str]:
     """The job's task overrides (`.hydra/overrides.yaml` beside its traces.h5), [] if none."""
-    path = Path(traces_path).parent / ".hydra" / "overrides.yaml"
-    found = _yaml(path) if path.is_file() else None
+    path, found = _hydra(traces_path, "overrides.yaml")
     if found is not None and not isinstance(found, list):
-        raise ReportError(f"{path}: not a list of overrides; the job's provenance was edited or damaged: "
-                          "rerun it2exp-run into its directory")
+        raise ReportError(f"{path}: not a list of overrides; {DAMAGED}")
     return [str(o) for o in (found or [])]
 
 
@@ -68,16 +64,13 @@ def _split(override: str):
 
 
 def _job_number(traces_path) -> int:
-    path = Path(traces_path).parent / ".hydra" / "hydra.yaml"
-    found = _yaml(path) if path.is_file() else None
+    """The job's hydra.job.num; 0 without one or for a single run (Hydra's MISSING, "???")."""
+    path, found = _hydra(traces_path, "hydra.yaml")
     job = cfg_get(found, "hydra.job.num") if isinstance(found, dict) else None
-    if job == "???":  # Hydra's MISSING: a single run (not a multirun job) has no number
-        return 0
     try:
-        return int(job) if job is not None else 0
+        return 0 if job is None or job == "???" else int(job)
     except (TypeError, ValueError):
-        raise ReportError(f"{path}: hydra.job.num is {job!r}, not a number; the job's provenance was edited "
-                          "or damaged: rerun it2exp-run into its directory") from None
+        raise ReportError(f"{path}: hydra.job.num is {job!r}, not a number; {DAMAGED}") from None
 
 
 def command(files: List[str], sweep_dir) -> Dict[str, object]:
@@ -87,8 +80,7 @@ def command(files: List[str], sweep_dir) -> Dict[str, object]:
     jobs = sorted(files, key=lambda f: (_job_number(f), f))
     for f in jobs:
         for key, value in map(_split, overrides_of(f)):
-            values.setdefault(key, [])
-            if value not in values[key]:
+            if value not in values.setdefault(key, []):
                 values[key].append(value)
     if not values:
         return {"command": None, "values": {}, "full_grid": True, "grid_jobs": 0}
@@ -122,23 +114,16 @@ def _setting(frame: pd.DataFrame, key: str) -> pd.Series:
     return frame["path"].map(value)
 
 
-#: The page's words for each random source `runner.random_sources` names, from the config.
-WORDS = {
-    "plant.uncertainty": lambda c: "plant parameters ± " + ", ".join(
-        f"{k} {v:g}" for k, v in c.plant.uncertainty.items()) + " relative (`plant.uncertainty`)",
-    "plant.x0_noise_std": lambda c: f"x(0) + N(0, {c.plant.x0_noise_std:g}²) (`plant.x0_noise_std`)",
-    "disturbance": lambda c: f"d(t) `{c.disturbance.kind}`, amplitude {c.disturbance.amplitude:g} (`disturbance`)",
-    "disturbance.noise_std": lambda c: f"noise on y, σ = {c.disturbance.noise_std:g} (`disturbance.noise_std`)",
-}
 #: What a stored config without a key (not written by it2exp-run) is read as: no randomness.
 QUIET = {"plant": {"uncertainty": {}, "x0_noise_std": 0.0},
          "disturbance": {"kind": "none", "amplitude": 0.0, "noise_std": 0.0}}
 
 
 def random_sources(cfg: dict) -> List[str]:
-    """The random sources a stored config turns on (`runner.random_sources`), in words."""
+    """The random sources a stored config turns on (`runner.random_sources`), in words
+    (templates/random_sources.j2; a source it has no words for is an error)."""
     full = OmegaConf.merge(QUIET, cfg)
-    return [WORDS[key](full) for key in runner.random_sources(full)]
+    return render("random_sources.j2", keys=runner.random_sources(full), c=full).splitlines()
 
 
 def random_text(frame: pd.DataFrame):
@@ -254,8 +239,9 @@ def write(sweep_dir, out=None, figures: bool = True) -> dict:
             full_grid=cmd["full_grid"], grid_jobs=cmd["grid_jobs"], jobs=len(files_),
             varied_values={k: list(dict.fromkeys(points[k].astype(str))) for k in keys},
             cells=[f"{c}/{a}/{k}" for c, a, k in dict.fromkeys(points[CELL].itertuples(index=False, name=None))],
-            seeds=seeds_text(frame), random=random_text(frame), horizon=cfg_get(cfg, "sim.horizon"), dt=cfg_get(cfg, "sim.dt"),
-            band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED, table=shown_points(points, keys, names),
+            seeds=seeds_text(frame), random=random_text(frame), horizon=cfg_get(cfg, "sim.horizon"),
+            dt=cfg_get(cfg, "sim.dt"), band=BAND, B=stats.DEFAULT_B, rng_seed=stats.DEFAULT_SEED,
+            table=shown_points(points, keys, names),
             figure="sweep.png" if figures else None, sources=[shown(f) for f in files_])
         output.publish(files)
     return {"points": points, "keys": keys, "out": out, "command": cmd["command"]}
