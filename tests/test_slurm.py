@@ -16,7 +16,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import h5py
@@ -24,17 +23,20 @@ import pytest
 
 import slurm_cluster
 from conftest import CLI, cli_environment, run_cli
+from flush_hook import FlushHook
 
 pytestmark = pytest.mark.slow
 
 # The README's submitit_slurm settings, sized for this one small node.
 SLURM = ["-m", "hydra/launcher=submitit_slurm", "hydra.launcher.partition=cpu", "hydra.launcher.cpus_per_task=1",
          "hydra.launcher.mem_gb=1", "n_jobs=1"]
-# One job of runs of ~1 s each (400 s of case 3 alone, every 100th step recorded),
-# simulated and flushed one by one (batch_size=1), that cannot finish within a minute's
-# time limit (its first time-limit signal arrives within ~30 s of the start).
-LONG = ["experiment=case3", "approximator=it2", "sim.horizon=400", "sim.record_every=100"]
-LONG_SEEDS = 160  # ~100 s of work on 2 cores here: past the 1-min time limit with a margin (80 finished in one attempt once start-up got 3 s faster)
+# One job of short runs flushed one by one (batch_size=1) and held by the runner's flush
+# hook (tests/flush_hook.py) after its HELD-th: the time limit and scancel land there, mid-job,
+# whatever the machine's load, so a handful of runs suffices (the job's length is not what
+# ends it, the hold is).
+LONG = ["experiment=case3", "approximator=it2", "sim.horizon=20", "sim.record_every=100"]
+LONG_SEEDS = 8
+HELD = 3
 
 
 @pytest.fixture(scope="module")
@@ -143,8 +145,7 @@ def test_montecarlo_batches_merge_into_the_local_page(slurm, tmp_path):
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory) -> dict:
     """The long job's runs, made locally in one go and in one batch (the oracle for the
-    resumed jobs; a run does not depend on its batch, and one batch of 80 costs about as
-    much as a few runs alone)."""
+    resumed jobs; a run does not depend on its batch)."""
     out = tmp_path_factory.mktemp("uninterrupted")
     proc = run_cli(*LONG, f"seeds={LONG_SEEDS}", f"batch_size={LONG_SEEDS}", "n_jobs=1", f"hydra.run.dir={out}")
     assert proc.returncode == 0, proc.stderr
@@ -175,77 +176,85 @@ def _check_final(job_dir: Path, uninterrupted: dict, seeds: int) -> None:
     assert len((job_dir / "metrics.csv").read_text().splitlines()) == seeds + 1
 
 
-def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
-    """timeout_min=1 on a job that needs longer: submitit's time-limit signal ends it with
-    its finished runs in traces.h5.tmp; the same command again resumes from them, until
-    the job completes; the result equals the uninterrupted run's."""
-    sweep = tmp_path / "timeout"
-    command = [*SLURM, "hydra.launcher.timeout_min=1", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
-               f"hydra.sweep.dir={sweep}"]
-    job, log, attempts = sweep / "0", sweep / "0" / "it2exp-run.log", []
-    before = 0  # complete runs before the attempt
-    for _ in range(15):  # each attempt gets up to ~30 s of work; about 3 suffice
-        started, seen = time.monotonic(), len(_read(log))
-        proc = run_cli(*command, timeout=300)
-        part = _read(log)[seen:]  # this attempt's lines: Hydra appends to the job's log
-        after = len(_complete(job)) if proc.returncode else LONG_SEEDS
-        attempts.append({"rc": proc.returncode, "wall_s": round(time.monotonic() - started, 1),
-                         "complete_before": before, "resumed": _resumed(part),
-                         "simulating": [int(n) for n in re.findall(r"simulating (\d+) runs", part)],
-                         "complete_after": after})
-        if proc.returncode == 0:
-            break
-        # submitit's time-limit handler, or (signalled before it was installed) SLURM's verdict
-        assert "Job not requeued because: timed-out" in proc.stderr or "UncompletedJobError" in proc.stderr, \
-            proc.stderr[-3000:]
-        assert after >= before, attempts  # nothing lost
-        before = after
-    print(f"\ntime-limit attempts: {attempts}")
-    assert attempts[-1]["rc"] == 0 and len(attempts) >= 2, attempts
-    assert any(a["complete_after"] for a in attempts[:-1]), attempts  # some attempt was cut mid-job
-    # each attempt recovered exactly the runs left complete before it and simulated only the
-    # rest (one signalled while it was starting up may log neither)
-    for a in attempts:
-        assert a["resumed"] in (([], [a["complete_before"]]) if a["complete_before"] else ([],)), attempts
-        assert a["simulating"] in ([], [LONG_SEEDS - a["complete_before"]]), attempts
-    last = attempts[-1]
-    assert last["resumed"] == [last["complete_before"]] and last["simulating"] == [LONG_SEEDS - last["complete_before"]]
+def _job_id(sweep: Path) -> str:
+    """The SLURM job id of a sweep's one job (submitit names its folder by it)."""
+    ids = [p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit()]
+    assert len(ids) == 1, ids
+    return ids[0]
+
+
+def _held_then(slurm, command: list, hook: FlushHook, action) -> tuple[int, str]:
+    """Start the sweep with the hook, wait until its job holds after its HELD-th flushed run,
+    call `action(job_id)`, and return the sweep's exit code and stderr once it ends."""
+    with subprocess.Popen([str(CLI), *command], env=hook.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as sweeping:
+        try:
+            assert hook.wait(HELD, sweeping) == (HELD, LONG_SEEDS)
+            action(_job_id(Path(command[-1].partition("=")[2])))
+            _, stderr = sweeping.communicate(timeout=300)
+        finally:
+            if sweeping.poll() is None:
+                sweeping.kill()
+    return sweeping.returncode, stderr
+
+
+def _resubmitted(command: list, job: Path, uninterrupted: dict) -> None:
+    """The same command again (without the hook) completes the job from the HELD runs left
+    complete, simulating only the rest; the result equals the uninterrupted run's."""
+    seen = len(_read(job / "it2exp-run.log"))
+    proc = run_cli(*command, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    part = _read(job / "it2exp-run.log")[seen:]  # this attempt's lines: Hydra appends to the job's log
+    assert _resumed(part) == [HELD], part
+    assert re.findall(r"simulating (\d+) runs", part) == [str(LONG_SEEDS - HELD)], part
     _check_final(job, uninterrupted, LONG_SEEDS)
 
 
-def test_a_job_cancelled_with_scancel_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
-    """scancel mid-run (submitit ignores the SIGTERM; SLURM SIGKILLs the job KillWait = 5 s
-    later): the sweep fails with the job CANCELLED, the finished runs stay in
-    traces.h5.tmp, and the same command again completes the job from them."""
-    seeds = 24
-    sweep = tmp_path / "scancel"
-    command = [*SLURM, "hydra.launcher.timeout_min=10", *LONG, "batch_size=1", f"seeds={seeds}",
+def test_a_job_past_its_time_limit_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
+    """A job held after its HELD-th run gets its time limit lowered to 1 min, already less
+    than the time left to it (scontrol update, as an administrator would): slurmctld's
+    time-limit check sends it submitit's time-limit signal (USR2, 90 s before the end), on
+    which submitit ends it, timed out, with its finished runs in traces.h5.tmp; the same
+    command again resumes from them and completes the job; the result equals the
+    uninterrupted run's. The message is submitit's USR2 handler's, and USR2 comes only from
+    the `--signal=USR2@90` submitit asks SLURM for. (Holding the job, rather than giving it
+    more work than a 1-min limit allows, makes the limit land mid-job at any load, and
+    costs 8 short runs instead of 160 long ones.)"""
+    sweep = tmp_path / "timeout"
+    command = [*SLURM, "hydra.launcher.timeout_min=10", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
                f"hydra.sweep.dir={sweep}"]
+    lowered = {}
+
+    def lower_the_limit(job_id):
+        subprocess.run(["scontrol", "update", f"JobId={job_id}", "TimeLimit=1"], env=slurm.env, check=True)
+        lowered["limit"] = _run_slurm(slurm, "squeue", "-h", "-j", job_id, "-o", "%l")
+
+    rc, stderr = _held_then(slurm, command, FlushHook(tmp_path, cli_environment()), lower_the_limit)
+    assert lowered["limit"] == "1:00", lowered  # the limit slurmctld holds for the job
+    assert rc != 0 and "Job not requeued because: timed-out" in stderr, stderr[-3000:]
     job = sweep / "0"
-    with subprocess.Popen([str(CLI), *command], env=cli_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                          text=True) as sweeping:
-        deadline = time.monotonic() + 120
-        while not re.search(r"flushed 5/", _read(job / "it2exp-run.log")):
-            assert sweeping.poll() is None and time.monotonic() < deadline, "the job did not get going"
-            time.sleep(0.3)
-        # submitit's folder of the sweep's one job, named by its SLURM job id
-        ids = [p.name for p in (sweep / ".submitit").iterdir() if p.name.isdigit()]
-        assert len(ids) == 1, ids
-        subprocess.run(["scancel", ids[0]], env=slurm.env, check=True)
-        cancelled = time.monotonic()
-        _, stderr = sweeping.communicate(timeout=120)
-        waited = time.monotonic() - cancelled
-    assert sweeping.returncode != 0 and "state: CANCELLED" in stderr, stderr[-3000:]
-    before = _complete(job)
-    assert 5 <= len(before) < seeds and before == list(range(len(before)))
-    proc = run_cli(*command, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    log = (job / "it2exp-run.log").read_text()
-    print(f"\nscancel: sweep exited {waited:.1f} s after scancel; {len(before)} runs complete before, "
-          f"resumed {_resumed(log)}, {seeds} after")
-    assert _resumed(log) == [len(before)]
-    assert f"simulating {seeds - len(before)} runs" in log
-    _check_final(job, uninterrupted, seeds)
+    assert _complete(job) == list(range(HELD))  # the held runs, nothing after them
+    _resubmitted(command, job, uninterrupted)
+
+
+def test_a_job_cancelled_with_scancel_resumes_when_resubmitted(slurm, tmp_path, uninterrupted):
+    """scancel of a job held after its HELD-th run (submitit ignores the SIGTERM; SLURM
+    SIGKILLs the job KillWait = 5 s later): the sweep fails with the job CANCELLED, the
+    finished runs stay in traces.h5.tmp, and the same command again completes the job from
+    them."""
+    sweep = tmp_path / "scancel"
+    command = [*SLURM, "hydra.launcher.timeout_min=10", *LONG, "batch_size=1", f"seeds={LONG_SEEDS}",
+               f"hydra.sweep.dir={sweep}"]
+    rc, stderr = _held_then(slurm, command, FlushHook(tmp_path, cli_environment()),
+                            lambda job_id: subprocess.run(["scancel", job_id], env=slurm.env, check=True))
+    assert rc != 0 and "state: CANCELLED" in stderr, stderr[-3000:]
+    job = sweep / "0"
+    assert _complete(job) == list(range(HELD))
+    _resubmitted(command, job, uninterrupted)
+
+
+def _run_slurm(slurm, *cmd) -> str:
+    return subprocess.run(cmd, env=slurm.env, capture_output=True, text=True, check=True).stdout.strip()
 
 
 def _read(path: Path) -> str:
