@@ -47,8 +47,9 @@ $(TEST_STAMP): $(STAMP)
 	touch $(TEST_STAMP)
 
 # Test files run in parallel, one worker per core (pytest-xdist; a file's tests stay on one
-# worker, so its module fixtures are built once).
-PYTEST = $(PY) -m pytest -q -n auto --dist loadfile
+# worker, so its module fixtures are built once), the longest files first
+# (tests/conftest.py: LONGEST_FIRST; without --no-loadscope-reorder xdist would reorder them).
+PYTEST = $(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 test: $(TEST_STAMP)
 	$(PYTEST)
