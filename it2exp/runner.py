@@ -38,7 +38,8 @@ full disk is one line too (`error: <dir>: no space left ...`): the space of each
 reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
 No module-level mutable state a job reads: joblib's launcher reuses worker processes
-between jobs (`_NEW_SWEEP_DIRS` is the sweep process's own, read only by `main`'s error path).
+between jobs (`_NEW_SWEEP_DIRS` and `_SWEEP_SIGNAL` are the sweep process's own, read only by
+`main`).
 """
 from __future__ import annotations
 
@@ -149,7 +150,7 @@ def _exit_on_config_error(key: str = "config"):
     try:
         yield
     except Exception as exc:  # noqa: BLE001 - see above
-        report_error(as_config_error(exc, key))
+        report_error(_interpolating_override(exc, sys.argv[1:], as_config_error(exc, key)))
         sys.exit(EXIT_CONFIG_ERROR)
 
 
@@ -635,8 +636,11 @@ class Preflight(Callback):
         sys.warnoptions.append("ignore:resource_tracker:UserWarning")
         if threading.current_thread() is threading.main_thread():
             # SIGTERM unwinds the sweep like Ctrl-C (`main` prints its one line); the
-            # launcher's workers end with this process (`_end_with_parent`)
-            signal.signal(signal.SIGTERM, _raise_interrupted)
+            # launcher's workers end with this process (`_end_with_parent`). Both signals are
+            # recorded too: a launcher may swallow the KeyboardInterrupt (a joblib sweep once
+            # exited 0 after SIGINT), and `main` must still not report success.
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, _record_and_raise)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         held = getattr(self, "_held", None)
@@ -1030,6 +1034,27 @@ def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
 
+# the first SIGTERM or SIGINT the sweep process received (0: none); read by `main`
+_SWEEP_SIGNAL = 0
+
+
+def _record_and_raise(signum, frame):
+    """The sweep process's SIGTERM/SIGINT: record it for `main`, pass it on to the launcher's
+    workers as SIGTERM (each job stops as on its own SIGTERM, its complete runs kept), then
+    unwind. Python drops an exception raised while a finaliser runs ("Exception ignored
+    in"), so a Ctrl-C landing there would let the sweep run on and exit 0 (seen once with
+    joblib under load); the workers' own signal and the record make it end as interrupted."""
+    import multiprocessing
+
+    global _SWEEP_SIGNAL
+    if not _SWEEP_SIGNAL:
+        _SWEEP_SIGNAL = signum
+        for worker in multiprocessing.active_children():  # loky's workers are multiprocessing's
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(worker.pid, signal.SIGTERM)
+    raise Interrupted(signum)
+
+
 @contextlib.contextmanager
 def _interruptible() -> Iterator[None]:
     """SIGTERM raises `Interrupted` in the main thread, as Ctrl-C raises KeyboardInterrupt
@@ -1336,7 +1361,7 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         merging = re.match(r"Error merging override ([+~]*)([^=\s]+)=", str(exc))
         if merging and not found.key.startswith(merging.group(2)):
             found = ConfigError(merging.group(2), found.constraint)
-        return found
+        return _interpolating_override(cause, argv, found)
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     if mark is not None:  # a YAML syntax error (a tab, an unclosed bracket)
         return ConfigError(str(mark.name), f"is not valid YAML: {_first_line(exc)} (line {mark.line + 1}, "
@@ -1347,6 +1372,27 @@ def composition_error(exc: Exception, argv: list[str]) -> ConfigError:
         if sep and key in groups and value in ("null", "None", ""):
             return ConfigError(key, f"must name an option of conf/{key}/, got {value or 'nothing'!r}")
     return ConfigError("overrides", _one_line(str(exc)))
+
+
+def _interpolating_override(cause: Exception, argv: list[str], found: ConfigError) -> ConfigError:
+    """`found`, or the override that holds the failing interpolation when it is another key's
+    (`name=${oc.env:UNSET}` fails while Hydra resolves hydra.run.dir, which reads ${name}):
+    the one override whose `${...}` value alone fails with the same kind of error."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    culprits = []
+    for arg in argv:
+        key, sep, value = arg.lstrip("+~").partition("=")
+        if sep and "${" in value and key != found.key:
+            try:
+                OmegaConf.create({"v": value}).v
+            except OmegaConfBaseException as exc:
+                if type(exc) is type(cause):
+                    culprits.append(key)
+    if len(culprits) != 1:
+        return found
+    read_by = f" (read by {found.key})" if found.key not in ("config", "overrides") else ""
+    return ConfigError(culprits[0], found.constraint + read_by)
 
 
 # [the sweep directory, then the directories this process made for it, deepest first] when
@@ -1399,13 +1445,15 @@ def main() -> None:
     hydra_utils.run_and_report = functools.partial(_run_and_report, original)
     try:
         _task()
+        signum = _SWEEP_SIGNAL  # a signal whose KeyboardInterrupt a launcher swallowed
     except KeyboardInterrupt as exc:  # SIGTERM or Ctrl-C of a sweep (a job prints its own line)
         signum = getattr(exc, "signum", signal.SIGINT)
+    finally:
+        hydra_utils.run_and_report = original
+    if signum:
         print(f"interrupted ({signal.Signals(signum).name}): each job's complete runs are kept in its "
               f"{TMP}; rerun the same command to resume", file=sys.stderr, flush=True)
         sys.exit(128 + signum)
-    finally:
-        hydra_utils.run_and_report = original
 
 
 @hydra.main(version_base="1.3", config_path=conf_dir(), config_name="config")
