@@ -53,11 +53,6 @@ def table(frame: pd.DataFrame, align: str = "") -> str:
                              colalign=[ALIGN[a] for a in align.ljust(frame.shape[1], "l")]) + "\n"
 
 
-def md_table(headers, rows, align="") -> str:
-    """`table` of rows (sequences) under `headers`."""
-    return table(pd.DataFrame(list(rows), columns=list(headers)), "".join(align))
-
-
 def png(fig, dpi: int = PNG_DPI) -> bytes:
     """A matplotlib figure as PNG bytes without the software tag (reruns give the same bytes)."""
     buf = io.BytesIO()
