@@ -236,6 +236,19 @@ def test_a_cell_of_two_code_versions_is_refused(tmp_path, capsys):
     assert "b0/traces.h5 and" in line and "b1/traces.h5" in line and "2 code versions" in line
 
 
+def test_two_cells_of_two_code_versions_are_refused(tmp_path, capsys):
+    """(27.8, not in the issue) Table 1's pair from two code versions, each cell of one version
+    (type-2 by code aaaa, type-1 by code bbbb): `it2exp-report runs --out r` would set their
+    IAE side by side; exit 2, one line naming a file of each, no r."""
+    for cell, (approximator, controller, fp) in {"t2": ("it2", "iait2f", "aaaa"), "t1": ("type1", "baseline", "bbbb")}.items():
+        write_traces(tmp_path / f"runs/{cell}/traces.h5", name="case1", approximator=approximator,
+                     controller=controller, e=[0.1, 0.1], u=[1.0, 1.0], seeds=(0,), fingerprint=fp)
+    assert cli.main([str(tmp_path / "runs"), "--out", str(tmp_path / "r")]) == 2
+    line = _one_error(capsys)
+    assert "t1/traces.h5 and" in line and "t2/traces.h5" in line and "2 code versions" in line, line
+    assert not (tmp_path / "r").exists()
+
+
 def test_an_input_of_symlinked_cells_is_read(tmp_path, capsys):
     """A directory whose cells are symlinks to run directories elsewhere (and a link back up,
     a loop): every cell is found once."""

@@ -97,7 +97,12 @@ def test_a_sweep_without_a_random_source_says_so(tmp_path):
     ("overrides.yaml", "[controller.rho=0.02, ", "overrides.yaml: not readable YAML (ParserError)"),
     ("overrides.yaml", "controller.rho: 0.02\n", "overrides.yaml: not a list of overrides"),
     ("hydra.yaml", "hydra: {job: {num: first}}\n", "hydra.yaml: hydra.job.num is 'first', not a number"),
-], ids=["overrides-not-yaml", "overrides-not-a-list", "job-num-not-a-number"])
+    # valid YAML, a valid override, but not what the job ran (the page's command would not give it)
+    ("overrides.yaml", "- experiment=case1\n- controller.rho=0.08\n",
+     "overrides.yaml: 'controller.rho=0.08', but its traces were run with controller.rho=0.04"),
+    ("overrides.yaml", "- sim.horizon=[oops\n", "overrides.yaml: 'sim.horizon=[oops' is not an override"),
+], ids=["overrides-not-yaml", "overrides-not-a-list", "job-num-not-a-number", "overrides-another-value",
+        "overrides-not-an-override"])
 def test_an_edited_job_provenance_is_one_line(tmp_path, capsys, name, text, fragment):
     """(27.13, not in the issue) `it2exp-report sweep S --out P` where job 1's .hydra/<name> was
     overwritten (it used to be a yaml traceback, or a TypeError): exit 2, one line naming the
@@ -135,7 +140,7 @@ def test_a_point_of_two_code_versions_is_refused(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["sweep", str(tmp_path / "s"), "--out", str(tmp_path / "p"), "--no-figures"]) == 2
     line, = capsys.readouterr().err.strip().splitlines()
-    assert "are both point 0.02/case1/it2/iait2f but were computed by 2 code versions (code_fingerprint)" in line, line
+    assert "were computed by 2 code versions (code_fingerprint)" in line, line
     assert str(tmp_path / "s" / "a" / "0" / "traces.h5") in line and str(tmp_path / "s" / "b" / "0" / "traces.h5") in line
     assert not (tmp_path / "p").exists()
 

@@ -88,6 +88,7 @@ def load(spec: Ablation, sweep_dir) -> Tuple[pd.DataFrame, pd.DataFrame]:
     if not find_traces([sweep_dir]):
         raise ReportError(f"no traces.h5 found under {sweep_dir}; run `make ablation-{spec.name}` first")
     frame = runs([sweep_dir])
+    sweep.check_overrides(frame)
     _refuse_other_case(spec, frame)
     _refuse_strays(spec, frame)
     raw = config_value(frame, spec.key)

@@ -114,7 +114,8 @@ def runs(paths: Sequence) -> pd.DataFrame:
     """One row per complete run below `paths` (run or sweep directories, or traces.h5 files), sorted
     by cell and seed; `attrs["files"]` maps each path to its root attributes, `attrs["settings"]`
     lists the config keys that differ between the files (each a column). ReportError: a path is
-    missing, no file is found, a file is unreadable or damaged, or two files hold the same run."""
+    missing, no file is found, a file is unreadable or damaged, two files hold the same run, or two
+    code versions (`code_fingerprint`) computed them."""
     paths = list(paths)
     missing = [str(p) for p in paths if not Path(p).exists()]
     if missing:
@@ -147,6 +148,10 @@ def runs(paths: Sequence) -> pd.DataFrame:
         where = sorted(dup[(dup[key] == first[key]).all(axis=1)]["path"].unique())
         raise ReportError(f"two trace files are the same cell {'/'.join(first[CELL])} (seed {first['seed']}): "
                           f"{' and '.join(where)}; pass a narrower directory")
+    versions = frame.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
+    if len(versions) > 1:  # a page's numbers (a cell's median, two cells side by side) are of one code
+        raise ReportError(f"{' and '.join(versions.iloc[:2])} were computed by {len(versions)} code versions "
+                          "(code_fingerprint); rerun the older runs with it2exp-run, which recomputes them")
     frame = frame.sort_values(CELL + ["seed", "path"], kind="stable", ignore_index=True)
     frame.attrs["files"], frame.attrs["settings"] = metas, settings
     return frame
@@ -188,22 +193,9 @@ def _mixed(frame: pd.DataFrame, by: List[str], columns: List[str]):
     return key, int(counts[counts > 1].iloc[0]), frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
 
 
-def one_code_per_group(frame: pd.DataFrame, by: List[str], what: str = "cell") -> None:
-    """ReportError when the runs of one group of `by` (a cell, a sweep's point) were computed
-    by different code (`code_fingerprint`): one number of the page would mix code versions."""
-    mixed = _mixed(frame, by, ["code_fingerprint"])
-    if mixed:
-        key, count, rows = mixed
-        files = rows.groupby("code_fingerprint", dropna=False)["path"].first().sort_values()
-        raise ReportError(f"{' and '.join(files.iloc[:2])} are both {what} {'/'.join(map(str, key))} but were "
-                          f"computed by {count} code versions (code_fingerprint); rerun the "
-                          "older batches with it2exp-run, which recomputes them")
-
-
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
-    """`frame`, refused (ReportError) when the files of one cell hold different configs or code:
+    """`frame`, refused (ReportError) when the files of one cell hold different configs:
     a page of one study over several files (seed batches) needs them to be one cell."""
-    one_code_per_group(frame, CELL)
     mixed = _mixed(frame, CELL, frame.attrs["settings"]) if frame.attrs["settings"] else None
     if mixed:
         files = sorted(mixed[2]["path"].unique())

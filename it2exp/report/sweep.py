@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from .. import runner, stats
 from . import ReportError, cfg_get
-from .frame import CELL, config_of, integral_metrics as metrics, one_code_per_group, runs
+from .frame import CELL, config_of, integral_metrics as metrics, runs
 from .output import Output
 from .render import interval, plain_log_ticks, png, render, shown, sig
 
@@ -56,6 +56,30 @@ def overrides_of(traces_path) -> List[str]:
     if found is not None and not isinstance(found, list):
         raise ReportError(f"{path}: not a list of overrides; {DAMAGED}")
     return [str(o) for o in (found or [])]
+
+
+def check_overrides(frame: pd.DataFrame) -> None:
+    """ReportError when a job's overrides set a config key to another value than the config
+    stored with its traces: its .hydra/ was edited, and the page's command (taken from the
+    overrides) would not give its numbers. Groups, deletions and interpolations are not compared."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for path, meta in frame.attrs["files"].items():
+        for text in overrides_of(path):
+            try:
+                o = parser.parse_override(text)
+            except Exception:  # noqa: BLE001 - Hydra's grammar errors have no common base here
+                raise ReportError(f"{Path(path).parent}/.hydra/overrides.yaml: {text!r} is not an override; "
+                                  f"{DAMAGED}") from None
+            stored = cfg_get(meta["config"], o.key_or_group)
+            value = None if o.is_delete() or o.is_sweep_override() else o.value()
+            interpolated = isinstance(value, str) and "${" in value
+            if value is None or stored is None or isinstance(stored, dict) or interpolated:
+                continue
+            if value != stored:
+                raise ReportError(f"{Path(path).parent}/.hydra/overrides.yaml: {text!r}, but its traces were run "
+                                  f"with {o.key_or_group}={stored!r}; {DAMAGED}")
 
 
 def _split(override: str):
@@ -141,7 +165,6 @@ def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
     """One row per (setting, cell) of the frame's `keys` columns: runs, diverged, its share and
     Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
     with its bootstrap CI."""
-    one_code_per_group(frame, keys + CELL, "point")  # a point over seed batches of two code versions
     rows = []
     for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
         ok = g[g["status"] == "ok"]
@@ -224,6 +247,7 @@ def write(sweep_dir, out=None, figures: bool = True) -> dict:
     out = Path(out or Path("reports/sweeps") / Path(sweep_dir).resolve().name)
     with Output(dirs=[out]) as output:
         frame = runs([sweep_dir])
+        check_overrides(frame)
         files_ = sorted(frame["path"].unique())
         cmd = command(files_, sweep_dir)
         keys = swept_keys(frame, cmd["values"])
