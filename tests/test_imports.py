@@ -210,7 +210,7 @@ def test_a_module_level_cycle_is_found_and_named(tmp_path):
 
 
 def test_a_cycle_through_a_function_level_import_is_found(tmp_path):
-    # util imports core only when called (as guard.py's `from .cli import load` does)
+    # util imports core only when called (the shape of the guard -> cli -> guard cycle issue 28 found)
     files = {**ACYCLIC, "pkg/util.py": "def helper():\n    from .core import api\n    return api\n"}
     graph = import_graph(write_package(tmp_path, files))
     assert graph["pkg.util"] == {"pkg.core": 2}
