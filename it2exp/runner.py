@@ -1426,6 +1426,8 @@ def _run_and_report(original, func):
     try:
         return func()
     except Exception as exc:  # noqa: BLE001 - classified below
+        if _SWEEP_SIGNAL:  # told to stop: what the launcher raised since (a worker's end) is that
+            raise Interrupted(_SWEEP_SIGNAL) from exc
         if _in_a_job(exc) or os.environ.get("HYDRA_FULL_ERROR") == "1":
             return original(functools.partial(_reraise, exc))
         _drop_new_sweep_dir()
@@ -1448,6 +1450,10 @@ def main() -> None:
         signum = _SWEEP_SIGNAL  # a signal whose KeyboardInterrupt a launcher swallowed
     except KeyboardInterrupt as exc:  # SIGTERM or Ctrl-C of a sweep (a job prints its own line)
         signum = getattr(exc, "signum", signal.SIGINT)
+    except SystemExit:  # a worker's exit sent back by the launcher, once the sweep was told to stop
+        if not _SWEEP_SIGNAL:
+            raise
+        signum = _SWEEP_SIGNAL
     finally:
         hydra_utils.run_and_report = original
     if signum:

@@ -133,6 +133,50 @@ def test_a_signal_whose_interrupt_a_launcher_swallowed_still_ends_the_sweep_as_i
     assert worker.exitcode == -signal.SIGTERM
 
 
+DROPS_THE_INTERRUPT = """
+import sys
+import it2exp.runner as runner
+handler = runner._record_and_raise
+def dropped(signum, frame):
+    try:
+        handler(signum, frame)
+    except KeyboardInterrupt:
+        pass  # as Python drops an exception raised while a finaliser runs
+runner._record_and_raise = dropped
+sys.argv = ["it2exp-run", *sys.argv[1:]]
+runner.main()
+"""
+
+
+@pytest.mark.slow
+def test_a_joblib_sweep_whose_interrupt_is_dropped_still_stops_as_interrupted(cli_env, tmp_path):
+    """The joblib sweep of the test below, its SIGINT landing where Python drops the
+    KeyboardInterrupt (what let a sweep run on to exit 0, with its jobs written as finished,
+    under a loaded suite; here forced by wrapping the sweep's handler): exit 130 and the
+    sweep's one line, every worker ended, no job written as finished."""
+    sweep = tmp_path / "sw"
+    args = ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "approximator=it2,type1",
+            "sim.horizon=2000", "sim.record_every=100", "seeds=4", "batch_size=1", "n_jobs=1",
+            f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen([str(CLI.parent / "python"), "-c", DROPS_THE_INTERRUPT, *args], env=cli_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        logs = [sweep / "0" / "it2exp-run.log", sweep / "1" / "it2exp-run.log"]
+        _wait(lambda: all(p.exists() and "simulating" in p.read_text() for p in logs) or proc.poll() is not None)
+        assert proc.poll() is None, proc.stderr.read()
+        workers = _descendants(proc.pid)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    _wait(lambda: not any(_alive(pid) for pid in workers))
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert err.strip().splitlines()[-1] == ("interrupted (SIGINT): each job's complete runs are kept in its "
+                                            "traces.h5.tmp; rerun the same command to resume"), err
+    assert not list(sweep.rglob("traces.h5"))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGHUP],
                          ids=["kill-9", "TERM", "INT", "HUP"])  # INT (kill -INT), HUP (a closed terminal): not in the issue
