@@ -69,6 +69,7 @@ def run(study, *args, cwd=None):
 
 
 @pytest.mark.parametrize("controller", ["iait2f", "pd_feedforward", "sigma_mod"])
+@pytest.mark.slow  # full-horizon CLI runs in subprocesses
 def test_the_examples_run_from_outside_the_repository_for_the_full_horizon(study, controller):
     out = study.parent / "runs" / controller
     proc = run(study, "plant=duffing", f"controller={controller}", f"hydra.run.dir={out}")
@@ -79,6 +80,7 @@ def test_the_examples_run_from_outside_the_repository_for_the_full_horizon(study
     print(f"{controller}: IAE_1 {metrics.IAE_1[0]:.4f}, IAU_1 {metrics.IAU_1[0]:.4f}")
 
 
+@pytest.mark.slow  # full-horizon CLI runs in subprocesses
 def test_a_multirun_over_the_users_controllers(study):
     out = study.parent / "sweep"
     proc = run(study, "--multirun", "plant=duffing", "controller=iait2f,pd_feedforward", "sim.horizon=2",

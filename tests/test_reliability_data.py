@@ -18,6 +18,8 @@ from it2exp import runner, traces
 from conftest import CLI, TINY, cli_environment, run_cli
 from flush_hook import FlushHook
 
+pytestmark = pytest.mark.slow  # the CLI in subprocesses, as `slow` means (make test-fast leaves them out)
+
 CASE3 = ["experiment=case3", *TINY]
 
 

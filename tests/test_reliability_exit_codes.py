@@ -13,12 +13,13 @@ import re
 import signal
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import pytest
 
 from conftest import CLI, REPO, TINY, cli_environment, run_cli
 from flush_hook import FlushHook
+
+pytestmark = pytest.mark.slow  # the CLI in subprocesses, as `slow` means (make test-fast leaves them out)
 
 # (name, overrides, environment, key) of inputs refused before any work
 REFUSED = [

@@ -18,6 +18,8 @@ import yaml
 
 from it2exp.report import cli
 
+pytestmark = pytest.mark.slow  # the CLI in subprocesses, as `slow` means (make test-fast leaves them out)
+
 SWEEP = ["experiment=case3", "controller.rho=0.02,0.04,0.08", "seeds=8", "perturbation=small", "sim.horizon=1"]
 
 
