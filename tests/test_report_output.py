@@ -192,6 +192,7 @@ def test_two_reports_into_one_directory_do_not_both_succeed(sweep, tmp_path, cap
 
 
 # --------------------------------------------------------------------------- 27.16: modes
+@pytest.mark.slow  # three whole reproduce pages with their figures, ~10 s each
 @pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
 def test_files_get_the_users_umask(sweep, tmp_path, umask, mode):
     old = os.umask(umask)
@@ -291,6 +292,7 @@ sys.exit(cli.main(sys.argv[3:]))
 """
 
 
+@pytest.mark.slow  # the report in a subprocess, killed
 def test_kill_9_after_the_commit_point_then_a_rerun_gives_the_whole_new_page(sweep, tmp_path):
     """`kill -9` of a report while it moves its committed files (synchronised on a FIFO the
     report writes once it is there, no clock): the directory holds a mix and the committed
