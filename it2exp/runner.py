@@ -641,6 +641,7 @@ class Preflight(Callback):
             # exited 0 after SIGINT), and `main` must still not report success.
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, _record_and_raise)
+            sys.unraisablehook = _quiet_when_interrupted(sys.unraisablehook)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         held = getattr(self, "_held", None)
@@ -1030,8 +1031,33 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+# the first SIGTERM or SIGINT of the running job (0: none), reset by `_interruptible`: Python
+# drops an exception raised inside a callback from C (numba's compiler calls llvmlite's
+# object-cache notifier through ctypes) or a finaliser, and the job then stops at its next
+# batch (`_stop_if_signalled`) instead of running on to write itself as finished
+_JOB_SIGNAL = 0
+
+
 def _raise_interrupted(signum, frame):
+    global _JOB_SIGNAL
+    _JOB_SIGNAL = _JOB_SIGNAL or signum
     raise Interrupted(signum)
+
+
+def _stop_if_signalled() -> None:
+    if _JOB_SIGNAL:
+        raise Interrupted(_JOB_SIGNAL)
+
+
+def _quiet_when_interrupted(hook):
+    """`sys.unraisablehook` that keeps an Interrupted Python dropped off stderr (the signal is
+    recorded and acted on later; the one line stays one line), others to `hook`."""
+    def unraisable(info):
+        if isinstance(info.exc_value, Interrupted):
+            log.info("%s arrived inside a callback; acted on at the next safe point", info.exc_value)
+        else:
+            hook(info)
+    return unraisable
 
 
 # the first SIGTERM or SIGINT the sweep process received (0: none); read by `main`
@@ -1062,10 +1088,14 @@ def _interruptible() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    global _JOB_SIGNAL
+    _JOB_SIGNAL = 0
     previous = {sig: signal.signal(sig, _raise_interrupted) for sig in (signal.SIGTERM, signal.SIGINT)}
+    hook, sys.unraisablehook = sys.unraisablehook, _quiet_when_interrupted(sys.unraisablehook)
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
@@ -1213,8 +1243,10 @@ def _execute_locked(cfg: DictConfig, out_dir: Path, seeds: list[int]) -> Path:
                             log.info("flushed %d/%d runs (seeds %s)", written, len(todo), _span(batch))
                             if flush_hook:
                                 _tell_flushed(flush_hook, written, len(todo))
+                            _stop_if_signalled()  # the batch's complete runs are kept
                 finally:
                     progress.close()
+                _stop_if_signalled()  # never written as finished after a signal
                 all_seeds = sorted(int(g.attrs["seed"]) for g in h5[traces.RUNS].values()
                                    if g.attrs.get("complete", False)) if traces.RUNS in h5 else []
                 h5.attrs["seeds"] = np.asarray(all_seeds, dtype=np.int64)

@@ -148,6 +148,36 @@ runner.main()
 """
 
 
+JOB_DROPS_THE_INTERRUPT = DROPS_THE_INTERRUPT.replace("_record_and_raise", "_raise_interrupted")
+
+
+@pytest.mark.slow
+def test_a_job_whose_interrupt_is_dropped_stops_at_its_next_batch(cli_env, tmp_path):
+    """`it2exp-run seeds=4 batch_size=1 sim.horizon=2000`, SIGTERM once it simulates, the
+    handler's Interrupted dropped as Python drops one raised in a ctypes callback (seen in a
+    cold suite: numba's compiler calling llvmlite's object-cache notifier, "Exception ignored
+    on calling ctypes callback function"): exit 143, the one line on stderr and nothing else,
+    the job never written as finished, its complete runs kept in traces.h5.tmp."""
+    out = tmp_path / "run"
+    args = ["sim.horizon=2000", "sim.record_every=100", "seeds=4", "batch_size=1", "n_jobs=1", f"hydra.run.dir={out}"]
+    proc = subprocess.Popen([str(CLI.parent / "python"), "-c", JOB_DROPS_THE_INTERRUPT, *args], env=cli_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        log = out / "it2exp-run.log"
+        _wait(lambda: (log.exists() and "simulating" in log.read_text()) or proc.poll() is not None)
+        assert proc.poll() is None, proc.stderr.read()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert [line for line in err.splitlines() if not line.startswith("seeds:")] == [
+        f"interrupted (SIGTERM): the complete runs are kept in {out / 'traces.h5.tmp'}; rerun the same command to resume"]
+    assert re.search(r"interrupted after \d+ of 4 runs", log.read_text()), log.read_text()
+    assert not (out / "traces.h5").exists() and (out / "traces.h5.tmp").exists()
+
+
 @pytest.mark.slow
 def test_a_joblib_sweep_whose_interrupt_is_dropped_still_stops_as_interrupted(cli_env, tmp_path):
     """The joblib sweep of the test below, its SIGINT landing where Python drops the
