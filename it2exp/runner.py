@@ -37,9 +37,9 @@ launcher's worker process is sent SIGTERM when its sweep dies, `_end_with_parent
 full disk is one line too (`error: <dir>: no space left ...`): the space of each run is
 reserved before HDF5 writes it (`reserve`). Exit codes: conf/hydra/help/it2exp.yaml.
 
-No module-level mutable state a job reads: joblib's launcher reuses worker processes
-between jobs (`_NEW_SWEEP_DIRS` and `_SWEEP_SIGNAL` are the sweep process's own, read only by
-`main`).
+No module-level mutable state a job reads across jobs: joblib's launcher reuses worker
+processes (`_NEW_SWEEP_DIRS` and `_SWEEP_SIGNAL` are the sweep process's own, read only by
+`main`; `_JOB_SIGNAL` is reset by `_interruptible` at each job's start).
 """
 from __future__ import annotations
 
@@ -1067,9 +1067,10 @@ _SWEEP_SIGNAL = 0
 def _record_and_raise(signum, frame):
     """The sweep process's SIGTERM/SIGINT: record it for `main`, pass it on to the launcher's
     workers as SIGTERM (each job stops as on its own SIGTERM, its complete runs kept), then
-    unwind. Python drops an exception raised while a finaliser runs ("Exception ignored
-    in"), so a Ctrl-C landing there would let the sweep run on and exit 0 (seen once with
-    joblib under load); the workers' own signal and the record make it end as interrupted."""
+    unwind. Python drops an exception raised in a finaliser or a callback from C ("Exception
+    ignored ..."), so a Ctrl-C landing there would let the sweep run on and exit 0 (seen in
+    loaded full suites); the workers' own signal and the record make it end as interrupted.
+    The job's counterpart is `_raise_interrupted`."""
     import multiprocessing
 
     global _SWEEP_SIGNAL
