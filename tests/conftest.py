@@ -16,17 +16,18 @@ CLI = Path(sys.executable).with_name("it2exp-run")
 TINY = ("sim.horizon=1.0", "n_jobs=1")
 
 # The longest test files, longest first (from a `--durations=0` profile, setup and call summed
-# per file). Under `make test` (xdist, --dist loadfile, 2 workers) a file is one worker's unit
+# per file, cold, 24 Dec). Under `make test` (xdist, --dist loadfile) a file is one worker's unit
 # and the workers take files in collection order, so the longest start first and the short
-# ones fill in around them (longest processing time first): the two workers finish together
-# instead of one starting the SLURM file while the other runs out of files. The Makefile
+# ones fill in around them (longest processing time first): the workers finish together
+# instead of one starting the SLURM file while another runs out of files. The Makefile
 # passes --no-loadscope-reorder, else xdist would order the files by their number of tests.
 # Every other file follows in its usual order; the order changes no test's verdict.
-LONGEST_FIRST = ("test_slurm.py", "test_engine.py", "test_reliability_data.py", "test_montecarlo.py",
-                 "test_reliability_loads.py", "test_reproduction_guard.py", "test_reliability_inputs.py",
-                 "test_reliability_faults.py", "test_report_sweep.py", "test_report_output.py", "test_pipeline.py",
-                 "test_comparators_report.py", "test_report.py", "test_cli_bad_input.py", "test_comparators.py",
-                 "test_launchers.py", "test_plugins.py", "test_ablation.py", "test_reliability_exit_codes.py")
+LONGEST_FIRST = ("test_plugins.py", "test_engine_plants.py", "test_engine.py", "test_slurm.py",
+                 "test_reliability_data.py", "test_comparators_report.py", "test_reproduction_guard.py",
+                 "test_reliability_faults.py", "test_launchers.py", "test_montecarlo.py", "test_report_sweep.py",
+                 "test_comparators.py", "test_reliability_exit_codes.py", "test_reliability_inputs.py",
+                 "test_report_output.py", "test_pipeline.py", "test_reliability_loads.py", "test_ablation.py",
+                 "test_reliability_report.py", "test_report_plot.py")
 
 
 def pytest_collection_modifyitems(config, items):

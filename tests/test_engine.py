@@ -35,8 +35,7 @@ from it2exp.delay import HistoryBuffer, NoDelay
 from it2exp.experiment import draw_scenario, batch_results, design
 from it2exp.fuzzy import IT2Approximator, RuleBase, Type1Approximator
 from it2exp.hysteresis import step_unchecked
-from it2exp.plants import PLANTS, Robot2Dof
-from it2exp.plants.robot2dof import arm_forces
+from it2exp.plants import PLANTS
 from it2exp.sim import Result
 from reference_loop import simulate as reference_simulate
 
@@ -105,20 +104,6 @@ def test_stable_cells_match_the_reference_loop_over_the_whole_horizon(case, appr
     assert reference["status"] == engine["status"] == "ok"
     for name in ("IAE", "IAU"):
         np.testing.assert_allclose(engine["metrics"][name], reference["metrics"][name], rtol=FULL_RTOL)
-
-
-EXACT_MODEL = ["controller.nominal=exact", "controller.regularization=none", "controller.gamma1=0",
-               "controller.gamma2=0"]
-
-
-@pytest.mark.parametrize("name", sorted(PLANTS))
-@pytest.mark.parametrize("model, horizon", [("exact", 1.0), ("fuzzy", 0.02)])
-def test_every_plant_with_delay_and_hysteresis_matches_the_reference_loop(name, model, horizon):
-    last = len(PLANTS[name].relative_degrees) - 1  # the last drift channel is delayed
-    overrides = [f"plant={name}", "delay=paper", f"delay.channels=[{last}]", "hysteresis=case3"] + (
-        EXACT_MODEL if model == "exact" else [])
-    reference, engine = both(overrides, horizon=horizon)
-    assert_close(reference, engine)
 
 
 def projection_radii():
@@ -194,32 +179,9 @@ def test_a_batch_gives_every_run_the_bits_it_gets_alone():
 
 
 # ----------------------------------------------------------------------------- unsupported parts
-class StifferArm(Robot2Dof):
-    """A plant of the user's: the arm with G doubled, its own definition (a plug-in)."""
-
-    @staticmethod
-    def drift_and_gain(x, k, F, G):
-        arm_forces(x, k, 0.0, 0.0, F, G)  # the parent's jitable helper (a class is no numba value)
-        for i in range(2):
-            for j in range(2):
-                G[i, j] = 2.0 * G[i, j]
-
-
 @dataclasses.dataclass(frozen=True)
 class CustomDelay(NoDelay):
     pass
-
-
-def test_a_plant_subclass_runs_its_own_definition():
-    """A subclass that redefines drift_and_gain gets a kernel of its own: its run follows
-    its F, G (checked through the closed loop's one-step response against the reference
-    loop of the numpy blocks), not the parent's."""
-    plant, controller, scenario, settings, x0, x_hat0, Theta0 = prepared(["experiment=case1", "sim.horizon=0.2"])
-    ours = simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
-    parent = simulate(plant, controller, scenario, settings, x0, x_hat0, Theta0)
-    oracle = reference_simulate(StifferArm(), controller, scenario, settings, x0, x_hat0, Theta0)
-    np.testing.assert_allclose(ours.x, oracle.x, rtol=1e-9, atol=1e-9)
-    assert np.max(np.abs(ours.x - parent.x)) > 1e-3
 
 
 def test_parts_the_loop_does_not_implement_are_refused_naming_them():
