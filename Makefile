@@ -48,11 +48,8 @@ $(TEST_STAMP): $(STAMP)
 
 # Test files run in parallel (pytest-xdist; a file's tests stay on one worker, so its module
 # fixtures are built once), the longest files first (tests/conftest.py: LONGEST_FIRST; without
-# --no-loadscope-reorder xdist would reorder them). One worker more than the cores: a worker
-# often waits (on a CLI subprocess, a SLURM job, another worker's kernel compile), and the
-# extra one uses that core meanwhile. TEST_WORKERS=N to choose.
-TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
-PYTEST = $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
+# --no-loadscope-reorder xdist would reorder them), one worker per core.
+PYTEST = $(PY) -m pytest -q -n auto --dist loadfile --no-loadscope-reorder
 
 test: $(TEST_STAMP)
 	$(PYTEST)
