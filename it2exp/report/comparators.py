@@ -15,11 +15,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import stats
 from ..control.plugins import CONTROLLERS as PLUGINS
 from . import ReportError, paper_values
 from .cells import TYPE2
-from .frame import config_value, one_config_per_cell, runs as load_runs
+from .frame import DIVERGED, cell_stats, config_value, one_config_per_cell, paired_stats, runs as load_runs
 from .output import Output
 from .render import MISSING, interval, png, render, sig
 from .replicas import STABLE_THRESHOLD, relative_spread
@@ -75,31 +74,29 @@ def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per cell (case, controller, approximator): the runs, the diverged share with its Wilson
-    interval, the means over the runs that finished with their bootstrap intervals, and the paired mean
-    differences dIAE, dIAU against IAIT2F (it2) of the same case over the seeds where both finished."""
-    rows = []
-    for (case, controller, approximator), cell in runs.groupby(CELL):
-        cell, diverged = cell.sort_values("seed"), int((cell.status != "ok").sum())
-        low, high = stats.wilson_interval(diverged, len(cell))
-        row = {"case": case, "controller": controller, "approximator": approximator, "runs": len(cell),
-               "diverged": diverged, "diverged_share": diverged / len(cell), "diverged_low": low, "diverged_high": high}
-        for metric in METRICS + ("IAE", "IAU"):
-            d = stats.describe(cell[metric].to_numpy(float))
-            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = d["mean"], d["ci_low"], d["ci_high"]
-        reference = runs[(runs.case == case) & (runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
-        if reference.empty:
-            raise ReportError(f"{case}: no it2-iait2f cell, the reference every other cell is paired with")
-        paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
-        for metric in ("IAE", "IAU"):
-            d = ({"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)}
-                 if (approximator, controller) == REFERENCE else
-                 stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float)))
-            row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"] = d["diff"], d["diff_low"], d["diff_high"]
-            row["paired_seeds"] = d["n"]
-        rows.append(row)
+    interval (`frame.cell_stats`), the means over the runs that finished with their bootstrap intervals, and
+    the paired mean differences dIAE, dIAU against IAIT2F (it2) of the same case over the seeds where both
+    finished (`frame.paired_stats`)."""
+    measures = METRICS + ("IAE", "IAU")
+    s = cell_stats(runs, CELL, measures)
+    table = s[CELL + DIVERGED].assign(**{f"{m}{end}": s[f"{m}_{stat}"] for m in measures for end, stat in (
+        ("", "mean"), ("_low", "ci_low"), ("_high", "ci_high"))})
+    reference = runs[(runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
+    lacking = sorted(set(runs.case) - set(reference.case))
+    if lacking:
+        raise ReportError(f"{lacking[0]}: no it2-iait2f cell, the reference every other cell is paired with")
+    paired = []
+    for (case, controller, approximator), cell in runs.groupby(CELL, sort=False):
+        d = (dict.fromkeys(("IAE", "IAU"), {"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)})
+             if (approximator, controller) == REFERENCE else
+             paired_stats(reference[reference.case == case], cell, ("IAE", "IAU")))
+        ends = ("", "_low", "_high")
+        paired.append({**{f"dIAE{e}": d["IAE"][f"diff{e}"] for e in ends}, "paired_seeds": d["IAU"]["n"],
+                       **{f"dIAU{e}": d["IAU"][f"diff{e}"] for e in ends}})
     rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
-    return pd.DataFrame(rows).sort_values(["case", "controller", "approximator"], ignore_index=True,
-                                          key=lambda c: c.map(rank) if c.name == "controller" else c)
+    return pd.concat([table, pd.DataFrame(paired)], axis=1).sort_values(
+        ["case", "controller", "approximator"], ignore_index=True,
+        key=lambda c: c.map(rank) if c.name == "controller" else c)
 
 
 def _with_interval(row, metric: str) -> str:

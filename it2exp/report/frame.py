@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from .. import traces
+from .. import stats, traces
 from ..config import flatten
 from ..metrics import metric_column
 from . import ReportError, cfg_get
@@ -22,6 +22,7 @@ from .cells import case_number
 
 TRACES_NAME = "traces.h5"
 CELL = ["case", "approximator", "controller"]
+DIVERGED = ["runs", "diverged", "diverged_share", "diverged_low", "diverged_high"]
 #: Config keys that are the cell or never change a run (left out of the varying columns).
 NOT_SETTINGS = ("name", "approximator.kind", "controller.kind") + tuple(traces.HASH_IGNORED_KEYS)
 #: The switches that make the paper's cases (Sec. 5.1-5.3) what they are: case 1 neither,
@@ -234,6 +235,32 @@ def cells(frame: pd.DataFrame) -> pd.DataFrame:
     out["diverged"] = out["runs"] - out["ok"]
     rank = {name: i for i, name in enumerate(case_names(frame))}
     return out.loc[sorted(out.index, key=lambda k: (rank[k[0]], k))]
+
+
+def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band: Sequence[float] = (),
+               **bootstrap) -> pd.DataFrame:
+    """The pages' one per-cell analysis: a row per group of `by` (in the frame's order) with its DIVERGED
+    columns (runs, diverged ones, their share and Wilson interval) and per metric `stats.describe` as
+    `<metric>_<n|n_missing|mean|std|median|ci_low|ci_high>` (a diverged run's metrics are NaN, so over the
+    finished runs) and the finished runs' percentiles `band` as `<metric>_p<q>`."""
+    rows = []
+    for key, g in frame.groupby(by, sort=False, dropna=False):
+        ok, n = g[g["status"] == "ok"], len(g)
+        row = dict(zip(by, key), **dict(zip(DIVERGED, (n, n - len(ok), (n - len(ok)) / n,
+                                                       *stats.wilson_interval(n - len(ok), n)))))
+        for m in metrics:
+            row.update({f"{m}_{k}": v for k, v in stats.describe(g[m].to_numpy(float), **bootstrap).items()})
+            v = ok[m].to_numpy(float)
+            row.update(zip([f"{m}_p{q:g}" for q in band], np.percentile(v, band) if len(v) else [np.nan] * len(band)))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def paired_stats(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], **bootstrap) -> dict:
+    """Per metric, `stats.paired` of b's runs against a's over the seeds both have, in seed order."""
+    common = sorted(set(a["seed"]) & set(b["seed"]))
+    a, b = a.set_index("seed").loc[common], b.set_index("seed").loc[common]
+    return {m: stats.paired(a[m].to_numpy(float), b[m].to_numpy(float), **bootstrap) for m in metrics}
 
 
 def integral_metrics(frame: pd.DataFrame) -> List[str]:

@@ -16,7 +16,7 @@ import pandas as pd
 from .. import stats
 from . import cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
-from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
+from .frame import CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
 from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table
 
@@ -56,13 +56,14 @@ def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
 
 
 # --------------------------------------------------------------------------- statistics
-def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
-                 seed=stats.DEFAULT_SEED) -> List[dict]:
-    """Per case, cell and metric: the runs, the diverged ones and `stats.describe` over the seeds."""
-    cells = [(case, ak, _cell(frame, case, ak)) for case in case_names(frame) for ak in CELLS]
-    return [{"case": case, "approximator": ak[0], "controller": ak[1], "metric": m, "runs": len(cell),
-             "diverged": int((cell["status"] != "ok").sum()), **stats.describe(cell[m].to_numpy(), level, B, seed)}
-            for case, ak, cell in cells if not cell.empty for m in _metrics(frame)]
+def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
+    """Per case, cell (cells.CELLS) and metric: the runs, the diverged ones and `stats.describe` over the
+    seeds (`frame.cell_stats`)."""
+    s = cell_stats(frame, CELL, _metrics(frame), **bootstrap).set_index(CELL)
+    cells = s.loc[[k for k in ((case, *ak) for case in case_names(frame) for ak in CELLS) if k in s.index]]
+    return [{"case": case, "approximator": a, "controller": c, "metric": m, "runs": r["runs"],
+             "diverged": r["diverged"], **{k: r[f"{m}_{k}"] for k in SUMMARY_FIELDS[6:]}}
+            for (case, a, c), r in zip(cells.index, cells.to_dict("records")) for m in _metrics(frame)]
 
 
 def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from .. import runner, stats
 from . import ReportError, cfg_get
-from .frame import CELL, config_of, integral_metrics as metrics, runs
+from .frame import CELL, DIVERGED, cell_stats, config_of, integral_metrics as metrics, runs
 from .output import Output
 from .render import interval, plain_log_ticks, png, render, shown, sig
 
@@ -162,24 +162,15 @@ def random_text(frame: pd.DataFrame):
 
 # --------------------------------------------------------------------------- analysis
 def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
-    """One row per (setting, cell) of the frame's `keys` columns: runs, diverged, its share and
-    Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
+    """One row per (setting, cell) of the frame's `keys` columns (`frame.cell_stats`): runs, diverged, its
+    share and Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
     with its bootstrap CI."""
-    rows = []
-    for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
-        ok = g[g["status"] == "ok"]
-        diverged = len(g) - len(ok)
-        lo, hi = stats.wilson_interval(diverged, len(g))
-        row = dict(zip(keys + CELL, key), runs=len(g), diverged=diverged, diverged_share=diverged / len(g),
-                   diverged_low=lo, diverged_high=hi)
-        for m in metrics(frame):
-            v = ok[m].to_numpy(float)
-            d = stats.describe(v)
-            p5, p95 = np.percentile(v, BAND) if len(v) else (np.nan, np.nan)
-            row.update({m: d["median"], f"{m}_p5": p5, f"{m}_p95": p95, f"{m}_mean": d["mean"],
-                        f"{m}_mean_low": d["ci_low"], f"{m}_mean_high": d["ci_high"]})
-        rows.append(row)
-    return pd.DataFrame(rows).sort_values(keys + CELL, kind="stable", ignore_index=True)
+    names = metrics(frame)
+    columns = {f"{m}_{stat}": m + name for m in names for stat, name in (
+        ("median", ""), ("p5", "_p5"), ("p95", "_p95"), ("mean", "_mean"), ("ci_low", "_mean_low"),
+        ("ci_high", "_mean_high"))}
+    points = cell_stats(frame, keys + CELL, names, BAND)[keys + CELL + DIVERGED + list(columns)]
+    return points.rename(columns=columns).sort_values(keys + CELL, kind="stable", ignore_index=True)
 
 
 # --------------------------------------------------------------------------- rendering
