@@ -7,11 +7,29 @@ from __future__ import annotations
 
 import os
 import secrets
+from dataclasses import dataclass
 from pathlib import Path
 
 
 class ReportError(RuntimeError):
     """A problem with the report's inputs; the CLI prints it as one line and exits non-zero."""
+
+
+@dataclass(frozen=True)
+class Page:
+    """A page module's subcommand (its `PAGE`): name, place in the help, one-line help, and its
+    arguments, each `arg(...)` as argparse's add_argument takes them; the module's `main(args)` runs it."""
+    command: str
+    order: int
+    help: str
+    arguments: tuple = ()
+
+
+def arg(*names, **options) -> tuple:
+    return names, options
+
+
+NO_FIGURES = arg("--no-figures", action="store_true", help="write the tables and text only")
 
 
 def cfg_get(cfg: dict, dotted: str, default=None):

@@ -18,7 +18,7 @@ import pandas as pd
 import yaml
 
 from ..compose import conf_dir
-from . import ReportError, sweep
+from . import NO_FIGURES, Page, ReportError, arg, sweep
 from .calibration import spread_of
 from .cells import CELLS, TYPE1, TYPE2, case_number
 from .frame import actual_case, config_of, config_value, find_traces, is_case, runs, switches
@@ -228,18 +228,13 @@ def write_all(root=DEFAULT_ROOT, out_dir=DEFAULT_OUT, figures: bool = True) -> d
     return {"results": results, "missing": missing}
 
 
-COMMAND = "ablation"
-ORDER = 20
-HELP = "an ablation page, or --all of them"
-
-
-def arguments(p) -> None:
-    p.add_argument("name", nargs="?", help=f"one of {', '.join(ABLATIONS)}")
-    p.add_argument("--all", action="store_true", help="every ablation whose sweep exists, and the index")
-    p.add_argument("--dir", help="the sweep directory (default experiments/ablations/NAME)")
-    p.add_argument("--root", default=DEFAULT_ROOT, help="where --all looks for the sweeps")
-    p.add_argument("--out", default=DEFAULT_OUT)
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("ablation", 20, "an ablation page, or --all of them", (
+    arg("name", nargs="?", help=f"one of {', '.join(ABLATIONS)}"),
+    arg("--all", action="store_true", help="every ablation whose sweep exists, and the index"),
+    arg("--dir", help="the sweep directory (default experiments/ablations/NAME)"),
+    arg("--root", default=DEFAULT_ROOT, help="where --all looks for the sweeps"),
+    arg("--out", default=DEFAULT_OUT),
+    NO_FIGURES))
 
 
 def main(args) -> str:

@@ -18,7 +18,7 @@ import pandas as pd
 import yaml
 
 from .. import stats
-from . import ReportError, cfg_get, paper_values
+from . import Page, ReportError, arg, cfg_get, paper_values
 from .cells import SIDES, case_number, side_of
 from .frame import find_traces, runs, traces_of
 from .montecarlo import resource_records
@@ -270,11 +270,6 @@ def write(paths: Sequence, out, experiments: Optional[str] = None, horizons: Seq
     return {"long": long, "rows": rows, "numbers": numbers, "best": b, "page": out, "experiments": list(files)}
 
 
-COMMAND = "calibration"
-ORDER = 30
-HELP = "the calibration page"
-
-
 def _floats(text: str, option: str) -> tuple:
     try:
         return tuple(float(h) for h in text.split(","))
@@ -282,14 +277,14 @@ def _floats(text: str, option: str) -> tuple:
         raise ReportError(f"{option}: not a comma-separated list of numbers: {text!r}") from None
 
 
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="*", metavar="DIR", help=f"the grid sweep (default {DEFAULT_INPUT})")
-    p.add_argument("--out", default=DEFAULT_OUT, help="the page; its figure goes beside it (<stem>_log_ratio.png)")
-    p.add_argument("--experiments", help="write calibrated_case{1,2,3}.yaml into this directory")
-    p.add_argument("--horizons", default=",".join(f"{h:g}" for h in HORIZONS),
-                   help="window ends T to evaluate, comma-separated (default %(default)s)")
-    p.add_argument("--starts", default=",".join(f"{h:g}" for h in STARTS),
-                   help="window starts to evaluate, comma-separated (default %(default)s)")
+PAGE = Page("calibration", 30, "the calibration page", (
+    arg("paths", nargs="*", metavar="DIR", help=f"the grid sweep (default {DEFAULT_INPUT})"),
+    arg("--out", default=DEFAULT_OUT, help="the page; its figure goes beside it (<stem>_log_ratio.png)"),
+    arg("--experiments", help="write calibrated_case{1,2,3}.yaml into this directory"),
+    arg("--horizons", default=",".join(f"{h:g}" for h in HORIZONS),
+        help="window ends T to evaluate, comma-separated (default %(default)s)"),
+    arg("--starts", default=",".join(f"{h:g}" for h in STARTS),
+        help="window starts to evaluate, comma-separated (default %(default)s)")))
 
 
 def main(args) -> str:

@@ -1,7 +1,7 @@
 """`it2exp-report [SUBCOMMAND] ...`: the report pages from trace files; it never simulates.
 
-A subcommand per module of this package that names a `COMMAND` (with `HELP`, `ORDER`,
-`arguments(parser)` and `main(args)`); without one, `reproduce`. Bad input: one line on stderr
+A subcommand per module of this package that names a `PAGE` (a `Page`: command, order, help,
+arguments) and `main(args)`; without one, `reproduce`. Bad input: one line on stderr
 and exit 2 (the guard: 1 when a fresh number leaves its band). Every page writes through `output`.
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ def pages() -> Dict[str, object]:
     from .. import report
 
     found = [importlib.import_module(f"{report.__name__}.{m.name}") for m in pkgutil.iter_modules(report.__path__)]
-    return {m.COMMAND: m for m in sorted((m for m in found if hasattr(m, "COMMAND")), key=lambda m: m.ORDER)}
+    return {m.PAGE.command: m for m in sorted((m for m in found if hasattr(m, "PAGE")), key=lambda m: m.PAGE.order)}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -35,7 +35,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="{" + ",".join(modules) + "}")
     for name, module in modules.items():
-        module.arguments(sub.add_parser(name, help=module.HELP, description=module.__doc__.split("\n\n")[0]))
+        p = sub.add_parser(name, help=module.PAGE.help, description=module.__doc__.split("\n\n")[0])
+        for names, options in module.PAGE.arguments:
+            p.add_argument(*names, **options)
     args = parser.parse_args(argv)
     prog = PROG if args.command == DEFAULT else f"{PROG} {args.command}"
     try:

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from ..control.plugins import CONTROLLERS as PLUGINS
-from . import ReportError, paper_values
+from . import NO_FIGURES, Page, ReportError, arg, paper_values
 from .cells import TYPE2
 from .frame import DIVERGED, cell_stats, config_value, one_config_per_cell, paired_stats, runs as load_runs
 from .output import Output
@@ -198,16 +198,11 @@ def files(table: pd.DataFrame, out, figures: bool = True) -> dict:
     return written
 
 
-COMMAND = "comparators"
-ORDER = 50
-HELP = "the extended Table 1 (make comparators)"
-
-
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="+", metavar="DIR", help="the Monte Carlo cells of every controller")
-    p.add_argument("--replicas", nargs="*", metavar="DIR", default=(), help="the same cells as replicas")
-    p.add_argument("--out", default="reports/comparators", help="output directory (default reports/comparators)")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("comparators", 50, "the extended Table 1 (make comparators)", (
+    arg("paths", nargs="+", metavar="DIR", help="the Monte Carlo cells of every controller"),
+    arg("--replicas", nargs="*", metavar="DIR", default=(), help="the same cells as replicas"),
+    arg("--out", default="reports/comparators", help="output directory (default reports/comparators)"),
+    NO_FIGURES))
 
 
 def main(args) -> str:

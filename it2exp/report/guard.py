@@ -16,7 +16,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 from scipy.stats import binomtest
 
-from . import ReportError, claims as claims_mod, paper_values
+from . import Page, ReportError, arg, claims as claims_mod, paper_values
 from .frame import load
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
@@ -111,16 +111,11 @@ def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], 
     return found, len(reps)
 
 
-COMMAND = "guard"
-ORDER = 40
-HELP = "fresh replicas against the committed ones"
-
-
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas")
-    p.add_argument("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv")
-    p.add_argument("--claims", default="reports/claims.json",
-                   help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")
+PAGE = Page("guard", 40, "fresh replicas against the committed ones", (
+    arg("paths", nargs="+", metavar="FRESH_DIR", help="directories (or traces.h5) of fresh replicas"),
+    arg("--committed", default="reports/replicas.csv", help="default: reports/replicas.csv"),
+    arg("--claims", default="reports/claims.json",
+        help="committed claim verdicts to compare (default: reports/claims.json; '' to skip)")))
 
 
 def main(args):

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import cfg_get
+from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
 from .frame import CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
@@ -234,15 +234,10 @@ def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
     return {"frame": frame, "cells": frame.groupby(CELL).ngroups, "summary": summary, "paired": paired, "out": out}
 
 
-COMMAND = "montecarlo"
-ORDER = 10
-HELP = "the Monte Carlo page"
-
-
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("montecarlo", 10, "the Monte Carlo page", (
+    arg("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})"),
+    arg("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})"),
+    NO_FIGURES))
 
 
 def main(args) -> str:

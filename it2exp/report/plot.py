@@ -12,21 +12,18 @@ from typing import List
 
 from matplotlib.figure import Figure
 
-from . import ReportError, cfg_get
+from . import Page, ReportError, arg, cfg_get
 from .figures import axis_label, finite, names, save, slug
 from .frame import find_traces, runs, traces_of
 from .output import Output
 
-COMMAND = "plot"
-ORDER = 80
-HELP = "one run's outputs, errors and controls (Figs. 6-8 for any plant)"
 DEFAULT_OUT = "plots"
 
 
-def arguments(p) -> None:
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory of it2exp-run (or its traces.h5)")
-    p.add_argument("--seeds", help="comma-separated seeds to draw (default: the lowest seed in the file)")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}/)")
+PAGE = Page("plot", 80, "one run's outputs, errors and controls (Figs. 6-8 for any plant)", (
+    arg("run_dir", metavar="RUN_DIR", help="a run directory of it2exp-run (or its traces.h5)"),
+    arg("--seeds", help="comma-separated seeds to draw (default: the lowest seed in the file)"),
+    arg("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}/)")))
 
 
 def _seeds(text, available: List[int]) -> List[int]:

@@ -13,29 +13,26 @@ from typing import List
 
 import pandas as pd
 
-from . import claims as claims_mod, figures as figures_mod, table1
+from . import NO_FIGURES, Page, arg, claims as claims_mod, figures as figures_mod, table1
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
 from .frame import case_names, cells, config_value, load
 from .output import Output
 from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold, write_replicas
 
-COMMAND = "reproduce"
-ORDER = 0
-HELP = "the paper's Section 5 (the default)"
 DEFAULT_INPUT = "experiments/reproduce"
 
 
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
-                   help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}")
-    p.add_argument("--out", default="reports", help="output directory (default: reports/)")
-    p.add_argument("--errata", default="reports/ERRATA.md",
-                   help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)")
-    p.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
-                   help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
-                        f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("reproduce", 0, "the paper's Section 5 (the default)", (
+    arg("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
+        help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}"),
+    arg("--out", default="reports", help="output directory (default: reports/)"),
+    arg("--errata", default="reports/ERRATA.md",
+        help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)"),
+    arg("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
+        help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
+             f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})"),
+    NO_FIGURES))
 
 
 def _grid_notes(frame: pd.DataFrame) -> List[str]:

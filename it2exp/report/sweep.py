@@ -17,23 +17,20 @@ import yaml
 from omegaconf import OmegaConf
 
 from .. import runner, stats
-from . import ReportError, cfg_get
+from . import NO_FIGURES, Page, ReportError, arg, cfg_get
 from .frame import CELL, DIVERGED, cell_stats, config_of, integral_metrics as metrics, runs
 from .output import Output
 from .render import interval, plain_log_ticks, png, render, shown, sig
 
-COMMAND = "sweep"
-ORDER = 25
-HELP = "a page for any multirun: the swept keys, per setting medians, intervals, diverged share"
 CELL_GROUPS = ("approximator", "controller", "experiment")
 NOT_SWEPT = CELL_GROUPS + ("seeds", "n_jobs", "batch_size", "overwrite")
 BAND = (5, 95)
 
 
-def arguments(p) -> None:
-    p.add_argument("dir", metavar="DIR", help="the sweep directory (hydra.sweep.dir)")
-    p.add_argument("--out", help="output directory (default reports/sweeps/<DIR's name>)")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("sweep", 25, "a page for any multirun: the swept keys, per setting medians, intervals, diverged share", (
+    arg("dir", metavar="DIR", help="the sweep directory (hydra.sweep.dir)"),
+    arg("--out", help="output directory (default reports/sweeps/<DIR's name>)"),
+    NO_FIGURES))
 
 
 # --------------------------------------------------------------------------- what the jobs say

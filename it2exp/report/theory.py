@@ -6,21 +6,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import ReportError
+from . import Page, ReportError, arg
 from .output import Output
 
-COMMAND = "theory"
-ORDER = 60
-HELP = "Theorem 1's sufficient conditions for a config, or the paper's cases"
 
-
-def arguments(p) -> None:
-    p.add_argument("overrides", nargs="*", metavar="OVERRIDE",
-                   help="Hydra overrides of it2exp-run, e.g. experiment=case2")
-    p.add_argument("--paper-cases", action="store_true", help="cases 1-3 in one page (reports/THEORY.md)")
-    p.add_argument("--out", help="write the page here (default: print it)")
-    p.add_argument("--config-dir", action="append", default=[], metavar="DIR",
-                   help="a config directory of yours, added to conf/ (as it2exp-run --config-dir adds it)")
+PAGE = Page("theory", 60, "Theorem 1's sufficient conditions for a config, or the paper's cases", (
+    arg("overrides", nargs="*", metavar="OVERRIDE",
+        help="Hydra overrides of it2exp-run, e.g. experiment=case2"),
+    arg("--paper-cases", action="store_true", help="cases 1-3 in one page (reports/THEORY.md)"),
+    arg("--out", help="write the page here (default: print it)"),
+    arg("--config-dir", action="append", default=[], metavar="DIR",
+        help="a config directory of yours, added to conf/ (as it2exp-run --config-dir adds it)")))
 
 
 def _page(args) -> str:
