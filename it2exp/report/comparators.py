@@ -26,6 +26,8 @@ from .replicas import STABLE_THRESHOLD, relative_spread
 REFERENCE = TYPE2  # it2 + iait2f: the cell every other one is paired with
 # The baseline whose file sets a Ĝ floor (controller.g_min): a reading of [24], not a plug-in.
 PROJECTED = "baseline_projected"
+METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
+CELL = ["case", "controller", "approximator"]
 
 
 def label(kind: str) -> str:
@@ -41,8 +43,6 @@ def order(kinds) -> list[str]:
     baseline after the baseline), then the user's by name."""
     builtin = [k for kind in PLUGINS for k in ((kind, PROJECTED) if kind == "baseline" else (kind,))]
     return [k for k in builtin if k in set(kinds)] + sorted(set(kinds) - set(builtin))
-METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
-CELL = ["case", "controller", "approximator"]
 
 
 def load(paths) -> pd.DataFrame:

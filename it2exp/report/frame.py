@@ -73,8 +73,8 @@ def case_of(cfg: dict, path) -> str:
 
 def is_case(cfg: dict, number: int) -> bool:
     """Whether a config's CASE_SWITCHES are case `number`'s; a switch it lacks is not checked."""
-    return all(o is None or o == p for o, p in zip((cfg_get(cfg, k) for k in CASE_SWITCHES),
-                                                    paper_case_switches(number)))
+    ours = (cfg_get(cfg, k) for k in CASE_SWITCHES)
+    return all(o is None or o == p for o, p in zip(ours, paper_case_switches(number)))
 
 
 def switches(cfg: dict) -> str:
@@ -183,31 +183,17 @@ def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u"
     return [_datasets(path, stamps[path], tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
 
 
-def _mixed(frame: pd.DataFrame, by: List[str], columns: List[str]):
-    """(key, values, rows) of the first group of `by` in which a column of `columns` takes
-    several values (`values`: how many), or None."""
-    counts = frame.groupby(by, dropna=False)[columns].nunique(dropna=False).max(axis=1)
-    if not (counts > 1).any():
-        return None
-    key = counts[counts > 1].index[0]
-    key = key if isinstance(key, tuple) else (key,)
-    return key, int(counts[counts > 1].iloc[0]), frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
-
-
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
     """`frame`, refused (ReportError) when the files of one cell hold different configs:
     a page of one study over several files (seed batches) needs them to be one cell."""
-    mixed = _mixed(frame, CELL, frame.attrs["settings"]) if frame.attrs["settings"] else None
-    if mixed:
-        files = sorted(mixed[2]["path"].unique())
-        raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(mixed[0])} but hold different "
+    settings = frame.attrs["settings"]
+    counts = frame.groupby(CELL, dropna=False)[settings].nunique(dropna=False).max(axis=1) if settings else []
+    if len(counts) and (counts > 1).any():
+        key = counts[counts > 1].index[0]  # the first cell whose files differ
+        files = sorted(frame[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1)]["path"].unique())
+        raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(key)} but hold different "
                           "configs; pass directories of one study")
     return frame
-
-
-def load(paths) -> pd.DataFrame:
-    """The runs below `paths` as the pages of one study read them: one config per cell."""
-    return one_config_per_cell(runs(paths))
 
 
 # --------------------------------------------------------------------------- per cell

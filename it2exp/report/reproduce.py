@@ -15,7 +15,7 @@ import pandas as pd
 
 from . import NO_FIGURES, Page, arg, claims as claims_mod, figures as figures_mod, table1
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
-from .frame import case_names, cells, config_value, load
+from .frame import case_names, cells, config_value, one_config_per_cell, runs
 from .output import Output
 from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold, write_replicas
@@ -59,7 +59,7 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
     threshold = check_threshold(stable_threshold)
     out = Path(out_dir)
     with Output(dirs=[out]) as output:
-        frame, files = load(paths), {}
+        frame, files = one_config_per_cell(runs(paths)), {}
         notes = _grid_notes(frame)
         reps = write_replicas(frame, out, files, threshold, table1.VALUE_DECIMALS)
         figs = figures_mod.write_figures(frame, out, files, backlash_fn, reps["replicas"]) if figures else []
@@ -68,13 +68,13 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
         classified = list(reps["replicas"].values())
-        runs = sorted({r.runs for r in classified})
+        counts = sorted({r.runs for r in classified})
         moves = sorted({r.x0_move for r in classified if r.runs > 1})
         count = {k: sum(r.klass == k for r in classified) for k in ("stable", "erratic", "single")}
         files[out / "REPRODUCTION.md"] = render(
             "reproduction.md.j2", errata=_rel(errata_path, out), notes=notes, replicas=bool(classified),
             findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out), threshold=threshold,
-            runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
+            runs=(f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}") if counts else "",
             moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
             n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"],
             table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"], claims_md=files[out / "claims.md"],
