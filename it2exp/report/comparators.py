@@ -20,7 +20,7 @@ from . import NO_FIGURES, Page, ReportError, arg, paper_values
 from .cells import TYPE2
 from .frame import DIVERGED, cell_stats, config_value, one_config_per_cell, paired_stats, runs as load_runs
 from .output import Output
-from .render import MISSING, interval, png, render, sig
+from .render import MISSING, interval, png, render, sig, with_interval
 from .replicas import STABLE_THRESHOLD, relative_spread
 
 REFERENCE = TYPE2  # it2 + iait2f: the cell every other one is paired with
@@ -99,10 +99,6 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
         key=lambda c: c.map(rank) if c.name == "controller" else c)
 
 
-def _with_interval(row, metric: str) -> str:
-    return f"{sig(row[metric], 4)} {interval(row[f'{metric}_low'], row[f'{metric}_high'], sig, 4)}".strip()
-
-
 def findings(table: pd.DataFrame) -> list[str]:
     """Sentences computed from the table: which cells beat IAIT2F on both metrics, and what
     the projection of errata 9b changes for the baseline."""
@@ -141,7 +137,7 @@ def shown(table: pd.DataFrame) -> pd.DataFrame:
                          "approximator": table.approximator,
                          "diverged": [f"{r.diverged}/{r.runs} {interval(r.diverged_low, r.diverged_high, sig, 2)}"
                                       for r in table.itertuples()],
-                         **{name: [_with_interval(r, m) for _, r in table.iterrows()] for name, m in zip(
+                         **{name: [with_interval(r, m) for _, r in table.iterrows()] for name, m in zip(
                              ("IAE₁", "IAE₂", "IAU₁", "IAU₂", "ΔIAE", "ΔIAU"), METRICS + ("dIAE", "dIAU"))},
                          "replicas": [_replica_mark(r) for _, r in table.iterrows()]})
 

@@ -19,7 +19,7 @@ from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
 from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics,
                     one_config_per_cell, runs)
 from .output import Output
-from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table
+from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -93,14 +93,12 @@ def _csv(rows: List[dict], fields: Sequence[str]) -> str:
 
 
 def _paired_table(rows: List[dict]) -> str:
-    def ci(r, key, digits=4):  # the value with its interval
-        return f"{g(r[key], digits)} {interval(r[f'{key}_low'], r[f'{key}_high'], g, digits)}"
-
     def share(r, key):  # a share with its interval, both ends printed even when missing
         return f"{pct(r[key])} [{pct(r[f'{key}_low'])}, {pct(r[f'{key}_high'])}]"
     return table(pd.DataFrame([{
         "case": r["case"], "metric": r["metric"], "mean a": g(r["mean_a"]), "mean b": g(r["mean_b"]),
-        "b − a [95 % CI]": ci(r, "diff"), "b / a [95 % CI]": ci(r, "ratio", 3), "b wins [95 % CI]": share(r, "wins"),
+        "b − a [95 % CI]": with_interval(r, "diff"), "b / a [95 % CI]": with_interval(r, "ratio", 3),
+        "b wins [95 % CI]": share(r, "wins"),
         "pairs": f"{r['n']}" + (f" ({r['n_dropped']} dropped)" if r["n_dropped"] else ""),
         "b wins, diverged = loss [95 % CI]": share(r, "wins_all"),
         "diverged a / b": f"{r['n_a_failed']} / {r['n_b_failed']}"}

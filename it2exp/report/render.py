@@ -43,6 +43,11 @@ def interval(lo, hi, text=sig, *args) -> str:
     return "" if "" in (_special(lo), _special(hi)) else f"[{text(lo, *args)}, {text(hi, *args)}]"
 
 
+def with_interval(row, key: str, digits: int = 4, ends=("_low", "_high")) -> str:
+    """row[key] and its interval [row[key + ends[0]], row[key + ends[1]]], each to `digits` significant digits."""
+    return f"{sig(row[key], digits)} {interval(row[key + ends[0]], row[key + ends[1]], sig, digits)}"
+
+
 def table(frame: pd.DataFrame, align: str = "") -> str:
     """`frame` as a GitHub Markdown table; `align`: a letter per column, l | r | c (default l)."""
     def cell(v) -> str:

@@ -20,7 +20,7 @@ from .. import runner, stats
 from . import NO_FIGURES, Page, ReportError, arg, cfg_get
 from .frame import CELL, DIVERGED, cell_stats, config_of, integral_metrics as metrics, runs
 from .output import Output
-from .render import interval, plain_log_ticks, png, render, shown, sig
+from .render import interval, plain_log_ticks, png, render, shown, sig, with_interval
 
 CELL_GROUPS = ("approximator", "controller", "experiment")
 NOT_SWEPT = CELL_GROUPS + ("seeds", "n_jobs", "batch_size", "overwrite")
@@ -178,11 +178,10 @@ def shown_points(points: pd.DataFrame, keys: List[str], names: List[str]) -> pd.
     shown_["cell"] = points["approximator"] + "+" + points["controller"] + " (" + points["case"] + ")"
     shown_["diverged"] = [f"{r.diverged}/{r.runs} = {sig(r.diverged_share, 3)} "
                           f"{interval(r.diverged_low, r.diverged_high, sig, 2)}" for r in points.itertuples()]
+    rows = [r for _, r in points.iterrows()]
     for m in names:
-        shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [
-            f"{sig(r[m])} {interval(r[f'{m}_p5'], r[f'{m}_p95'])}" for _, r in points.iterrows()]
-        shown_[f"{m} mean [95 % CI]"] = [
-            f"{sig(r[f'{m}_mean'])} {interval(r[f'{m}_mean_low'], r[f'{m}_mean_high'])}" for _, r in points.iterrows()]
+        shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [with_interval(r, m, ends=("_p5", "_p95")) for r in rows]
+        shown_[f"{m} mean [95 % CI]"] = [with_interval(r, f"{m}_mean") for r in rows]
     return shown_
 
 
