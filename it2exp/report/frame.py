@@ -196,6 +196,11 @@ def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
+def load(paths) -> pd.DataFrame:
+    """The runs below `paths` as the pages of one study read them: one config per cell."""
+    return one_config_per_cell(runs(paths))
+
+
 # --------------------------------------------------------------------------- per cell
 def config_value(frame: pd.DataFrame, dotted: str, default=None) -> pd.Series:
     """The config value `dotted` of each run's file, aligned with `frame`'s rows."""

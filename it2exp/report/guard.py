@@ -17,7 +17,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 from scipy.stats import binomtest
 
 from . import Page, ReportError, arg, claims as claims_mod, paper_values
-from .frame import one_config_per_cell, runs
+from .frame import load
 from .replicas import ERRATIC, STATS, classify_all, supported_digits
 
 METRICS = paper_values.COLUMNS
@@ -103,7 +103,7 @@ def check(paths, committed_csv, claims_json: Optional[str]) -> tuple[list[str], 
     committed = _read_option("--committed", committed_csv, load_committed)
     committed_claims = _read_option("--claims", claims_json,
                                     lambda p: json.loads(Path(p).read_text(encoding="utf-8")) if p else None)
-    frame = one_config_per_cell(runs(paths))
+    frame = load(paths)
     reps = classify_all(frame)
     found = violations(reps, committed)
     if committed_claims is not None:

@@ -16,8 +16,7 @@ import pandas as pd
 from .. import stats
 from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
-from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics,
-                    one_config_per_cell, runs)
+from .frame import CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
 from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
@@ -36,8 +35,8 @@ COMPARISONS = (
 
 # --------------------------------------------------------------------------- the frame
 def load(paths: Sequence) -> pd.DataFrame:
-    """The runs of the study below `paths` (one config per cell), IAE_i/IAU_i NaN where a run diverged."""
-    frame = one_config_per_cell(runs(paths))
+    """The runs of the study below `paths` (`frame.load`), IAE_i/IAU_i NaN where a run diverged."""
+    frame = frame_load(paths)
     frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
     return frame
 

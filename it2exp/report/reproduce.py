@@ -15,7 +15,7 @@ import pandas as pd
 
 from . import NO_FIGURES, Page, arg, claims as claims_mod, figures as figures_mod, table1
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
-from .frame import case_names, cells, config_value, one_config_per_cell, runs
+from .frame import case_names, cells, config_value, load
 from .output import Output
 from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold, write_replicas
@@ -59,7 +59,7 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
     threshold = check_threshold(stable_threshold)
     out = Path(out_dir)
     with Output(dirs=[out]) as output:
-        frame, files = one_config_per_cell(runs(paths)), {}
+        frame, files = load(paths), {}
         notes = _grid_notes(frame)
         reps = write_replicas(frame, out, files, threshold, table1.VALUE_DECIMALS)
         figs = figures_mod.write_figures(frame, out, files, backlash_fn, reps["replicas"]) if figures else []
