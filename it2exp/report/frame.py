@@ -232,15 +232,16 @@ def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band:
                **bootstrap) -> pd.DataFrame:
     """The pages' one per-cell analysis: a row per group of `by` (in the frame's order) with its DIVERGED
     columns (runs, diverged ones, their share and Wilson interval) and per metric `stats.describe` as
-    `<metric>_<n|n_missing|mean|std|median|ci_low|ci_high>` (a diverged run's metrics are NaN, so over the
-    finished runs) and the finished runs' percentiles `band` as `<metric>_p<q>`."""
+    `<metric>_<n|n_missing|mean|std|median|ci_low|ci_high>` over the finished runs (a diverged run's value
+    counts as missing, whatever its file holds) and their percentiles `band` as `<metric>_p<q>`."""
     rows = []
     for key, g in frame.groupby(by, sort=False, dropna=False):
         ok, n = g[g["status"] == "ok"], len(g)
         row = dict(zip(by, key), **dict(zip(DIVERGED, (n, n - len(ok), (n - len(ok)) / n,
                                                        *stats.wilson_interval(n - len(ok), n)))))
         for m in metrics:
-            row.update({f"{m}_{k}": v for k, v in stats.describe(g[m].to_numpy(float), **bootstrap).items()})
+            described = stats.describe(g[m].where(g["status"] == "ok").to_numpy(float), **bootstrap)
+            row.update({f"{m}_{k}": v for k, v in described.items()})
             v = ok[m].to_numpy(float)
             row.update(zip([f"{m}_p{q:g}" for q in band], np.percentile(v, band) if len(v) else [np.nan] * len(band)))
         rows.append(row)
@@ -248,9 +249,11 @@ def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band:
 
 
 def paired_stats(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], **bootstrap) -> dict:
-    """Per metric, `stats.paired` of b's runs against a's over the seeds both have, in seed order."""
+    """Per metric, `stats.paired` of b's runs against a's over the seeds both have, in seed order (a diverged
+    run's value counts as missing, as in cell_stats)."""
     common = sorted(set(a["seed"]) & set(b["seed"]))
-    a, b = a.set_index("seed").loc[common], b.set_index("seed").loc[common]
+    a, b = (x.assign(**{m: x[m].where(x["status"] == "ok") for m in metrics}).set_index("seed").loc[common]
+            for x in (a, b))
     return {m: stats.paired(a[m].to_numpy(float), b[m].to_numpy(float), **bootstrap) for m in metrics}
 
 
