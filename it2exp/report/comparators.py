@@ -15,18 +15,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import stats
 from ..control.plugins import CONTROLLERS as PLUGINS
-from . import ReportError, paper_values
+from . import NO_FIGURES, Page, ReportError, arg, paper_values
 from .cells import TYPE2
-from .frame import config_value, one_config_per_cell, runs as load_runs
+from .frame import DIVERGED, cell_stats, config_value, one_config_per_cell, paired_stats, runs as load_runs
 from .output import Output
-from .render import MISSING, interval, png, render, sig
+from .render import MISSING, interval, png, render, sig, with_interval
 from .replicas import STABLE_THRESHOLD, relative_spread
 
 REFERENCE = TYPE2  # it2 + iait2f: the cell every other one is paired with
 # The baseline whose file sets a Ĝ floor (controller.g_min): a reading of [24], not a plug-in.
 PROJECTED = "baseline_projected"
+METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
+CELL = ["case", "controller", "approximator"]
 
 
 def label(kind: str) -> str:
@@ -42,8 +43,6 @@ def order(kinds) -> list[str]:
     baseline after the baseline), then the user's by name."""
     builtin = [k for kind in PLUGINS for k in ((kind, PROJECTED) if kind == "baseline" else (kind,))]
     return [k for k in builtin if k in set(kinds)] + sorted(set(kinds) - set(builtin))
-METRICS = paper_values.COLUMNS  # IAE_1, IAE_2, IAU_1, IAU_2
-CELL = ["case", "controller", "approximator"]
 
 
 def load(paths) -> pd.DataFrame:
@@ -75,35 +74,29 @@ def replica_classes(replicas: pd.DataFrame) -> pd.DataFrame:
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per cell (case, controller, approximator): the runs, the diverged share with its Wilson
-    interval, the means over the runs that finished with their bootstrap intervals, and the paired mean
-    differences dIAE, dIAU against IAIT2F (it2) of the same case over the seeds where both finished."""
-    rows = []
-    for (case, controller, approximator), cell in runs.groupby(CELL):
-        cell, diverged = cell.sort_values("seed"), int((cell.status != "ok").sum())
-        low, high = stats.wilson_interval(diverged, len(cell))
-        row = {"case": case, "controller": controller, "approximator": approximator, "runs": len(cell),
-               "diverged": diverged, "diverged_share": diverged / len(cell), "diverged_low": low, "diverged_high": high}
-        for metric in METRICS + ("IAE", "IAU"):
-            d = stats.describe(cell[metric].to_numpy(float))
-            row[metric], row[f"{metric}_low"], row[f"{metric}_high"] = d["mean"], d["ci_low"], d["ci_high"]
-        reference = runs[(runs.case == case) & (runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
-        if reference.empty:
-            raise ReportError(f"{case}: no it2-iait2f cell, the reference every other cell is paired with")
-        paired = cell.merge(reference[["seed", "IAE", "IAU"]], on="seed", suffixes=("", "_reference"))
-        for metric in ("IAE", "IAU"):
-            d = ({"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)}
-                 if (approximator, controller) == REFERENCE else
-                 stats.paired(paired[f"{metric}_reference"].to_numpy(float), paired[metric].to_numpy(float)))
-            row[f"d{metric}"], row[f"d{metric}_low"], row[f"d{metric}_high"] = d["diff"], d["diff_low"], d["diff_high"]
-            row["paired_seeds"] = d["n"]
-        rows.append(row)
+    interval (`frame.cell_stats`), the means over the runs that finished with their bootstrap intervals, and
+    the paired mean differences dIAE, dIAU against IAIT2F (it2) of the same case over the seeds where both
+    finished (`frame.paired_stats`)."""
+    measures = METRICS + ("IAE", "IAU")
+    s = cell_stats(runs, CELL, measures)
+    table = s[CELL + DIVERGED].assign(**{f"{m}{end}": s[f"{m}_{stat}"] for m in measures for end, stat in (
+        ("", "mean"), ("_low", "ci_low"), ("_high", "ci_high"))})
+    reference = runs[(runs.approximator == REFERENCE[0]) & (runs.controller == REFERENCE[1])]
+    lacking = sorted(set(runs.case) - set(reference.case))
+    if lacking:
+        raise ReportError(f"{lacking[0]}: no it2-iait2f cell, the reference every other cell is paired with")
+    paired = []
+    for (case, controller, approximator), cell in runs.groupby(CELL, sort=False):
+        d = (dict.fromkeys(("IAE", "IAU"), {"diff": np.nan, "diff_low": np.nan, "diff_high": np.nan, "n": len(cell)})
+             if (approximator, controller) == REFERENCE else
+             paired_stats(reference[reference.case == case], cell, ("IAE", "IAU")))
+        ends = ("", "_low", "_high")
+        paired.append({**{f"dIAE{e}": d["IAE"][f"diff{e}"] for e in ends}, "paired_seeds": d["IAU"]["n"],
+                       **{f"dIAU{e}": d["IAU"][f"diff{e}"] for e in ends}})
     rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
-    return pd.DataFrame(rows).sort_values(["case", "controller", "approximator"], ignore_index=True,
-                                          key=lambda c: c.map(rank) if c.name == "controller" else c)
-
-
-def _with_interval(row, metric: str) -> str:
-    return f"{sig(row[metric], 4)} {interval(row[f'{metric}_low'], row[f'{metric}_high'], sig, 4)}".strip()
+    return pd.concat([table, pd.DataFrame(paired)], axis=1).sort_values(
+        ["case", "controller", "approximator"], ignore_index=True,
+        key=lambda c: c.map(rank) if c.name == "controller" else c)
 
 
 def findings(table: pd.DataFrame) -> list[str]:
@@ -144,7 +137,7 @@ def shown(table: pd.DataFrame) -> pd.DataFrame:
                          "approximator": table.approximator,
                          "diverged": [f"{r.diverged}/{r.runs} {interval(r.diverged_low, r.diverged_high, sig, 2)}"
                                       for r in table.itertuples()],
-                         **{name: [_with_interval(r, m) for _, r in table.iterrows()] for name, m in zip(
+                         **{name: [with_interval(r, m) for _, r in table.iterrows()] for name, m in zip(
                              ("IAE₁", "IAE₂", "IAU₁", "IAU₂", "ΔIAE", "ΔIAU"), METRICS + ("dIAE", "dIAU"))},
                          "replicas": [_replica_mark(r) for _, r in table.iterrows()]})
 
@@ -201,16 +194,11 @@ def files(table: pd.DataFrame, out, figures: bool = True) -> dict:
     return written
 
 
-COMMAND = "comparators"
-ORDER = 50
-HELP = "the extended Table 1 (make comparators)"
-
-
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="+", metavar="DIR", help="the Monte Carlo cells of every controller")
-    p.add_argument("--replicas", nargs="*", metavar="DIR", default=(), help="the same cells as replicas")
-    p.add_argument("--out", default="reports/comparators", help="output directory (default reports/comparators)")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("comparators", 50, "the extended Table 1 (make comparators)", (
+    arg("paths", nargs="+", metavar="DIR", help="the Monte Carlo cells of every controller"),
+    arg("--replicas", nargs="*", metavar="DIR", default=(), help="the same cells as replicas"),
+    arg("--out", default="reports/comparators", help="output directory (default reports/comparators)"),
+    NO_FIGURES))
 
 
 def main(args) -> str:

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from .. import traces
+from .. import stats, traces
 from ..config import flatten
 from ..metrics import metric_column
 from . import ReportError, cfg_get
@@ -22,6 +22,7 @@ from .cells import case_number
 
 TRACES_NAME = "traces.h5"
 CELL = ["case", "approximator", "controller"]
+DIVERGED = ["runs", "diverged", "diverged_share", "diverged_low", "diverged_high"]
 #: Config keys that are the cell or never change a run (left out of the varying columns).
 NOT_SETTINGS = ("name", "approximator.kind", "controller.kind") + tuple(traces.HASH_IGNORED_KEYS)
 #: The switches that make the paper's cases (Sec. 5.1-5.3) what they are: case 1 neither,
@@ -72,8 +73,8 @@ def case_of(cfg: dict, path) -> str:
 
 def is_case(cfg: dict, number: int) -> bool:
     """Whether a config's CASE_SWITCHES are case `number`'s; a switch it lacks is not checked."""
-    return all(o is None or o == p for o, p in zip((cfg_get(cfg, k) for k in CASE_SWITCHES),
-                                                    paper_case_switches(number)))
+    ours = (cfg_get(cfg, k) for k in CASE_SWITCHES)
+    return all(o is None or o == p for o, p in zip(ours, paper_case_switches(number)))
 
 
 def switches(cfg: dict) -> str:
@@ -182,24 +183,15 @@ def traces_of(rows: pd.DataFrame, names: Sequence[str] = ("t", "y", "y_ref", "u"
     return [_datasets(path, stamps[path], tuple(names))[rid] for path, rid in zip(rows["path"], rows["run_id"])]
 
 
-def _mixed(frame: pd.DataFrame, by: List[str], columns: List[str]):
-    """(key, values, rows) of the first group of `by` in which a column of `columns` takes
-    several values (`values`: how many), or None."""
-    counts = frame.groupby(by, dropna=False)[columns].nunique(dropna=False).max(axis=1)
-    if not (counts > 1).any():
-        return None
-    key = counts[counts > 1].index[0]
-    key = key if isinstance(key, tuple) else (key,)
-    return key, int(counts[counts > 1].iloc[0]), frame[(frame[by] == pd.Series(key, index=by)).all(axis=1)]
-
-
 def one_config_per_cell(frame: pd.DataFrame) -> pd.DataFrame:
     """`frame`, refused (ReportError) when the files of one cell hold different configs:
     a page of one study over several files (seed batches) needs them to be one cell."""
-    mixed = _mixed(frame, CELL, frame.attrs["settings"]) if frame.attrs["settings"] else None
-    if mixed:
-        files = sorted(mixed[2]["path"].unique())
-        raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(mixed[0])} but hold different "
+    settings = frame.attrs["settings"]
+    counts = frame.groupby(CELL, dropna=False)[settings].nunique(dropna=False).max(axis=1) if settings else []
+    if len(counts) and (counts > 1).any():
+        key = counts[counts > 1].index[0]  # the first cell whose files differ
+        files = sorted(frame[(frame[CELL] == pd.Series(key, index=CELL)).all(axis=1)]["path"].unique())
+        raise ReportError(f"{' and '.join(files[:2])} are both cell {'/'.join(key)} but hold different "
                           "configs; pass directories of one study")
     return frame
 
@@ -234,6 +226,35 @@ def cells(frame: pd.DataFrame) -> pd.DataFrame:
     out["diverged"] = out["runs"] - out["ok"]
     rank = {name: i for i, name in enumerate(case_names(frame))}
     return out.loc[sorted(out.index, key=lambda k: (rank[k[0]], k))]
+
+
+def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band: Sequence[float] = (),
+               **bootstrap) -> pd.DataFrame:
+    """The pages' one per-cell analysis: a row per group of `by` (in the frame's order) with its DIVERGED
+    columns (runs, diverged ones, their share and Wilson interval) and per metric `stats.describe` as
+    `<metric>_<n|n_missing|mean|std|median|ci_low|ci_high>` over the finished runs (a diverged run's value
+    counts as missing, whatever its file holds) and their percentiles `band` as `<metric>_p<q>`."""
+    rows = []
+    for key, g in frame.groupby(by, sort=False, dropna=False):
+        ok, n = g[g["status"] == "ok"], len(g)
+        row = dict(zip(by, key), **dict(zip(DIVERGED, (n, n - len(ok), (n - len(ok)) / n,
+                                                       *stats.wilson_interval(n - len(ok), n)))))
+        for m in metrics:
+            described = stats.describe(g[m].where(g["status"] == "ok").to_numpy(float), **bootstrap)
+            row.update({f"{m}_{k}": v for k, v in described.items()})
+            v = ok[m].to_numpy(float)
+            row.update(zip([f"{m}_p{q:g}" for q in band], np.percentile(v, band) if len(v) else [np.nan] * len(band)))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def paired_stats(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], **bootstrap) -> dict:
+    """Per metric, `stats.paired` of b's runs against a's over the seeds both have, in seed order (a diverged
+    run's value counts as missing, as in cell_stats)."""
+    common = sorted(set(a["seed"]) & set(b["seed"]))
+    a, b = (x.assign(**{m: x[m].where(x["status"] == "ok") for m in metrics}).set_index("seed").loc[common]
+            for x in (a, b))
+    return {m: stats.paired(a[m].to_numpy(float), b[m].to_numpy(float), **bootstrap) for m in metrics}
 
 
 def integral_metrics(frame: pd.DataFrame) -> List[str]:

@@ -14,11 +14,11 @@ import numpy as np
 import pandas as pd
 
 from .. import stats
-from . import cfg_get
+from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
-from .frame import CELL, case_names, cell_runs, config_of, integral_metrics as _metrics, load as frame_load
+from .frame import CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load
 from .output import Output
-from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table
+from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
 DEFAULT_INPUT = "experiments/montecarlo"
 DEFAULT_OUT = "reports/montecarlo"
@@ -56,13 +56,14 @@ def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
 
 
 # --------------------------------------------------------------------------- statistics
-def summary_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
-                 seed=stats.DEFAULT_SEED) -> List[dict]:
-    """Per case, cell and metric: the runs, the diverged ones and `stats.describe` over the seeds."""
-    cells = [(case, ak, _cell(frame, case, ak)) for case in case_names(frame) for ak in CELLS]
-    return [{"case": case, "approximator": ak[0], "controller": ak[1], "metric": m, "runs": len(cell),
-             "diverged": int((cell["status"] != "ok").sum()), **stats.describe(cell[m].to_numpy(), level, B, seed)}
-            for case, ak, cell in cells if not cell.empty for m in _metrics(frame)]
+def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
+    """Per case, cell (cells.CELLS) and metric: the runs, the diverged ones and `stats.describe` over the
+    seeds (`frame.cell_stats`)."""
+    s = cell_stats(frame, CELL, _metrics(frame), **bootstrap).set_index(CELL)
+    cells = s.loc[[k for k in ((case, *ak) for case in case_names(frame) for ak in CELLS) if k in s.index]]
+    return [{"case": case, "approximator": a, "controller": c, "metric": m, "runs": r["runs"],
+             "diverged": r["diverged"], **{k: r[f"{m}_{k}"] for k in SUMMARY_FIELDS[6:]}}
+            for (case, a, c), r in zip(cells.index, cells.to_dict("records")) for m in _metrics(frame)]
 
 
 def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
@@ -91,14 +92,12 @@ def _csv(rows: List[dict], fields: Sequence[str]) -> str:
 
 
 def _paired_table(rows: List[dict]) -> str:
-    def ci(r, key, digits=4):  # the value with its interval
-        return f"{g(r[key], digits)} {interval(r[f'{key}_low'], r[f'{key}_high'], g, digits)}"
-
     def share(r, key):  # a share with its interval, both ends printed even when missing
         return f"{pct(r[key])} [{pct(r[f'{key}_low'])}, {pct(r[f'{key}_high'])}]"
     return table(pd.DataFrame([{
         "case": r["case"], "metric": r["metric"], "mean a": g(r["mean_a"]), "mean b": g(r["mean_b"]),
-        "b − a [95 % CI]": ci(r, "diff"), "b / a [95 % CI]": ci(r, "ratio", 3), "b wins [95 % CI]": share(r, "wins"),
+        "b − a [95 % CI]": with_interval(r, "diff"), "b / a [95 % CI]": with_interval(r, "ratio", 3),
+        "b wins [95 % CI]": share(r, "wins"),
         "pairs": f"{r['n']}" + (f" ({r['n_dropped']} dropped)" if r["n_dropped"] else ""),
         "b wins, diverged = loss [95 % CI]": share(r, "wins_all"),
         "diverged a / b": f"{r['n_a_failed']} / {r['n_b_failed']}"}
@@ -233,15 +232,10 @@ def write_report(paths: Sequence, out_dir, figures: bool = True) -> dict:
     return {"frame": frame, "cells": frame.groupby(CELL).ngroups, "summary": summary, "paired": paired, "out": out}
 
 
-COMMAND = "montecarlo"
-ORDER = 10
-HELP = "the Monte Carlo page"
-
-
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("montecarlo", 10, "the Monte Carlo page", (
+    arg("paths", nargs="*", metavar="DIR", help=f"Monte Carlo directories (default {DEFAULT_INPUT})"),
+    arg("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})"),
+    NO_FIGURES))
 
 
 def main(args) -> str:

@@ -13,29 +13,26 @@ from typing import List
 
 import pandas as pd
 
-from . import claims as claims_mod, figures as figures_mod, table1
+from . import NO_FIGURES, Page, arg, claims as claims_mod, figures as figures_mod, table1
 from .cells import APPROXIMATORS, CONTROLLERS, cell_name
 from .frame import case_names, cells, config_value, load
 from .output import Output
 from .render import render, shown
 from .replicas import STABLE_THRESHOLD, check_threshold, write_replicas
 
-COMMAND = "reproduce"
-ORDER = 0
-HELP = "the paper's Section 5 (the default)"
 DEFAULT_INPUT = "experiments/reproduce"
 
 
-def arguments(p) -> None:
-    p.add_argument("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
-                   help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}")
-    p.add_argument("--out", default="reports", help="output directory (default: reports/)")
-    p.add_argument("--errata", default="reports/ERRATA.md",
-                   help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)")
-    p.add_argument("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
-                   help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
-                        f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("reproduce", 0, "the paper's Section 5 (the default)", (
+    arg("paths", nargs="*", metavar="RUN_OR_SWEEP_DIR",
+        help=f"run or sweep directories (or traces.h5 files); default {DEFAULT_INPUT}"),
+    arg("--out", default="reports", help="output directory (default: reports/)"),
+    arg("--errata", default="reports/ERRATA.md",
+        help="the errata register REPRODUCTION.md links to (default: reports/ERRATA.md)"),
+    arg("--stable-threshold", default=str(STABLE_THRESHOLD), metavar="SPREAD",
+        help="a cell is stable when no replica diverged and every IAE/IAU relative spread "
+             f"(max - min)/|median| over its replicas is below this (> 0; default {STABLE_THRESHOLD:g})"),
+    NO_FIGURES))
 
 
 def _grid_notes(frame: pd.DataFrame) -> List[str]:
@@ -71,13 +68,13 @@ def run(paths, out_dir, errata_path, figures: bool = True, backlash_fn=None,
         tables = table1.write_tables(frame, out, files, reps["replicas"])
         cl = claims_mod.write_claims(frame, out, files)
         classified = list(reps["replicas"].values())
-        runs = sorted({r.runs for r in classified})
+        counts = sorted({r.runs for r in classified})
         moves = sorted({r.x0_move for r in classified if r.runs > 1})
         count = {k: sum(r.klass == k for r in classified) for k in ("stable", "erratic", "single")}
         files[out / "REPRODUCTION.md"] = render(
             "reproduction.md.j2", errata=_rel(errata_path, out), notes=notes, replicas=bool(classified),
             findings=_rel(Path(errata_path).with_name("FINDINGS.md"), out), threshold=threshold,
-            runs=(f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}") if runs else "",
+            runs=(f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}") if counts else "",
             moves=", ".join(f"{m:g}" for m in moves), n_stable=count["stable"], n_erratic=count["erratic"],
             n_single=count["single"], unmoved=0.0 in moves, replicas_table=reps["table"],
             table1_md=tables["table1.md"], table_2x2_md=tables["table_2x2.md"], claims_md=files[out / "claims.md"],

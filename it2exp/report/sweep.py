@@ -17,23 +17,20 @@ import yaml
 from omegaconf import OmegaConf
 
 from .. import runner, stats
-from . import ReportError, cfg_get
-from .frame import CELL, config_of, integral_metrics as metrics, runs
+from . import NO_FIGURES, Page, ReportError, arg, cfg_get
+from .frame import CELL, DIVERGED, cell_stats, config_of, integral_metrics as metrics, runs
 from .output import Output
-from .render import interval, plain_log_ticks, png, render, shown, sig
+from .render import interval, plain_log_ticks, png, render, shown, sig, with_interval
 
-COMMAND = "sweep"
-ORDER = 25
-HELP = "a page for any multirun: the swept keys, per setting medians, intervals, diverged share"
 CELL_GROUPS = ("approximator", "controller", "experiment")
 NOT_SWEPT = CELL_GROUPS + ("seeds", "n_jobs", "batch_size", "overwrite")
 BAND = (5, 95)
 
 
-def arguments(p) -> None:
-    p.add_argument("dir", metavar="DIR", help="the sweep directory (hydra.sweep.dir)")
-    p.add_argument("--out", help="output directory (default reports/sweeps/<DIR's name>)")
-    p.add_argument("--no-figures", action="store_true", help="write the tables and text only")
+PAGE = Page("sweep", 25, "a page for any multirun: the swept keys, per setting medians, intervals, diverged share", (
+    arg("dir", metavar="DIR", help="the sweep directory (hydra.sweep.dir)"),
+    arg("--out", help="output directory (default reports/sweeps/<DIR's name>)"),
+    NO_FIGURES))
 
 
 # --------------------------------------------------------------------------- what the jobs say
@@ -162,24 +159,15 @@ def random_text(frame: pd.DataFrame):
 
 # --------------------------------------------------------------------------- analysis
 def analyse(frame: pd.DataFrame, keys: List[str]) -> pd.DataFrame:
-    """One row per (setting, cell) of the frame's `keys` columns: runs, diverged, its share and
-    Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
+    """One row per (setting, cell) of the frame's `keys` columns (`frame.cell_stats`): runs, diverged, its
+    share and Wilson interval, and per metric the median, p5, p95 over the finished runs and the mean
     with its bootstrap CI."""
-    rows = []
-    for key, g in frame.groupby(keys + CELL, sort=False, dropna=False):
-        ok = g[g["status"] == "ok"]
-        diverged = len(g) - len(ok)
-        lo, hi = stats.wilson_interval(diverged, len(g))
-        row = dict(zip(keys + CELL, key), runs=len(g), diverged=diverged, diverged_share=diverged / len(g),
-                   diverged_low=lo, diverged_high=hi)
-        for m in metrics(frame):
-            v = ok[m].to_numpy(float)
-            d = stats.describe(v)
-            p5, p95 = np.percentile(v, BAND) if len(v) else (np.nan, np.nan)
-            row.update({m: d["median"], f"{m}_p5": p5, f"{m}_p95": p95, f"{m}_mean": d["mean"],
-                        f"{m}_mean_low": d["ci_low"], f"{m}_mean_high": d["ci_high"]})
-        rows.append(row)
-    return pd.DataFrame(rows).sort_values(keys + CELL, kind="stable", ignore_index=True)
+    names = metrics(frame)
+    columns = {f"{m}_{stat}": m + name for m in names for stat, name in (
+        ("median", ""), ("p5", "_p5"), ("p95", "_p95"), ("mean", "_mean"), ("ci_low", "_mean_low"),
+        ("ci_high", "_mean_high"))}
+    points = cell_stats(frame, keys + CELL, names, BAND)[keys + CELL + DIVERGED + list(columns)]
+    return points.rename(columns=columns).sort_values(keys + CELL, kind="stable", ignore_index=True)
 
 
 # --------------------------------------------------------------------------- rendering
@@ -190,11 +178,10 @@ def shown_points(points: pd.DataFrame, keys: List[str], names: List[str]) -> pd.
     shown_["cell"] = points["approximator"] + "+" + points["controller"] + " (" + points["case"] + ")"
     shown_["diverged"] = [f"{r.diverged}/{r.runs} = {sig(r.diverged_share, 3)} "
                           f"{interval(r.diverged_low, r.diverged_high, sig, 2)}" for r in points.itertuples()]
+    rows = [r for _, r in points.iterrows()]
     for m in names:
-        shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [
-            f"{sig(r[m])} {interval(r[f'{m}_p5'], r[f'{m}_p95'])}" for _, r in points.iterrows()]
-        shown_[f"{m} mean [95 % CI]"] = [
-            f"{sig(r[f'{m}_mean'])} {interval(r[f'{m}_mean_low'], r[f'{m}_mean_high'])}" for _, r in points.iterrows()]
+        shown_[f"{m} median [p{BAND[0]}, p{BAND[1]}]"] = [with_interval(r, m, ends=("_p5", "_p95")) for r in rows]
+        shown_[f"{m} mean [95 % CI]"] = [with_interval(r, f"{m}_mean") for r in rows]
     return shown_
 
 
