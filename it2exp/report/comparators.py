@@ -91,10 +91,11 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
              if (approximator, controller) == REFERENCE else
              paired_stats(reference[reference.case == case], cell, ("IAE", "IAU")))
         ends = ("", "_low", "_high")
-        paired.append({**{f"dIAE{e}": d["IAE"][f"diff{e}"] for e in ends}, "paired_seeds": d["IAU"]["n"],
+        paired.append({"case": case, "controller": controller, "approximator": approximator,
+                       **{f"dIAE{e}": d["IAE"][f"diff{e}"] for e in ends}, "paired_seeds": d["IAU"]["n"],
                        **{f"dIAU{e}": d["IAU"][f"diff{e}"] for e in ends}})
     rank = {name: k for k, name in enumerate(order(runs.controller.unique()))}
-    return pd.concat([table, pd.DataFrame(paired)], axis=1).sort_values(
+    return table.merge(pd.DataFrame(paired), on=CELL, validate="one_to_one").sort_values(
         ["case", "controller", "approximator"], ignore_index=True,
         key=lambda c: c.map(rank) if c.name == "controller" else c)
 

@@ -62,7 +62,7 @@ def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
     s = cell_stats(frame, CELL, _metrics(frame), **bootstrap).set_index(CELL)
     cells = s.loc[[k for k in ((case, *ak) for case in case_names(frame) for ak in CELLS) if k in s.index]]
     return [{"case": case, "approximator": a, "controller": c, "metric": m, "runs": r["runs"],
-             "diverged": r["diverged"], **{k: r[f"{m}_{k}"] for k in SUMMARY_FIELDS[6:]}}
+             "diverged": r["diverged"], **{k: r[f"{m}_{k}"] for k in DESCRIBED}}
             for (case, a, c), r in zip(cells.index, cells.to_dict("records")) for m in _metrics(frame)]
 
 
@@ -77,8 +77,8 @@ def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_
 
 
 # --------------------------------------------------------------------------- text
-SUMMARY_FIELDS = ("case", "approximator", "controller", "metric", "runs", "diverged", "n", "n_missing",
-                  "mean", "std", "median", "ci_low", "ci_high")
+DESCRIBED = ("n", "n_missing", "mean", "std", "median", "ci_low", "ci_high")  # of stats.describe
+SUMMARY_FIELDS = ("case", "approximator", "controller", "metric", "runs", "diverged") + DESCRIBED
 PAIRED_FIELDS = ("case", "comparison", "a", "b", "metric", "seeds_common", "n", "n_dropped", "mean_a", "mean_b",
                  "diff", "diff_low", "diff_high", "ratio", "ratio_low", "ratio_high", "n_wins", "wins",
                  "wins_low", "wins_high", "n_all", "n_a_failed", "n_b_failed", "n_wins_all", "wins_all",
