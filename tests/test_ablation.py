@@ -195,7 +195,7 @@ def test_one_ablation_end_to_end(tmp_path):
     text = (tmp_path / "out" / "reducer.md").read_text()
     assert {r[0] for r in md_rows(text)[2:]} >= {"km (default)", "eiasc", "nie_tan"}
     points = ablation.load(ablation.ABLATIONS["reducer"], tmp_path / "reducer")[0]
-    points = points.set_index(["setting", "approximator", "controller"])
+    points = points.set_index(["setting", "approximator", "controller"]).sort_index()
     km, eiasc = points.loc["km", "IAE_1"], points.loc["eiasc", "IAE_1"]
     assert len(km) and set(km.index) == set(eiasc.index)
     for cell in km.index:  # two exact reducers: the same centroid, the same closed loop

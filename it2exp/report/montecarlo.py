@@ -16,7 +16,8 @@ import pandas as pd
 from .. import stats
 from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
-from .frame import CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load
+from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load,
+                    paired_stats)
 from .output import Output
 from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
@@ -66,14 +67,18 @@ def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
             for (case, a, c), r in zip(cells.index, cells.to_dict("records")) for m in _metrics(frame)]
 
 
-def paired_rows(frame: pd.DataFrame, level=stats.DEFAULT_LEVEL, B=stats.DEFAULT_B,
-                seed=stats.DEFAULT_SEED) -> List[dict]:
-    """Per case, comparison and metric: `stats.paired` of b against a over their common seeds."""
-    pairs = [(case, c, _pairs(frame, case, c[2], c[3])) for case in case_names(frame) for c in COMPARISONS]
-    return [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key), "b": cell_name(*b_key),
-             "metric": m, "seeds_common": len(p[0]),
-             **stats.paired(p[0][m].to_numpy(), p[1][m].to_numpy(), level, B, seed)}
-            for case, (cid, title, a_key, b_key), p in pairs if p is not None for m in _metrics(frame)]
+def paired_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
+    """Per case, comparison and metric: `frame.paired_stats` of b against a over their common seeds."""
+    rows = []
+    for case in case_names(frame):
+        for cid, title, a_key, b_key in COMPARISONS:
+            a, b = cell_runs(frame, case, a_key), cell_runs(frame, case, b_key)
+            if len(a) and len(b):
+                common = len(set(a["seed"]) & set(b["seed"]))
+                rows += [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key),
+                          "b": cell_name(*b_key), "metric": m, "seeds_common": common, **p}
+                         for m, p in paired_stats(a, b, _metrics(frame), **bootstrap).items()]
+    return rows
 
 
 # --------------------------------------------------------------------------- text
