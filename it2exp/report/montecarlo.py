@@ -69,16 +69,12 @@ def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
 
 def paired_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
     """Per case, comparison and metric: `frame.paired_stats` of b against a over their common seeds."""
-    rows = []
-    for case in case_names(frame):
-        for cid, title, a_key, b_key in COMPARISONS:
-            a, b = cell_runs(frame, case, a_key), cell_runs(frame, case, b_key)
-            if len(a) and len(b):
-                common = len(set(a["seed"]) & set(b["seed"]))
-                rows += [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key),
-                          "b": cell_name(*b_key), "metric": m, "seeds_common": common, **p}
-                         for m, p in paired_stats(a, b, _metrics(frame), **bootstrap).items()]
-    return rows
+    cells = [(case, c, cell_runs(frame, case, c[2]), cell_runs(frame, case, c[3]))
+             for case in case_names(frame) for c in COMPARISONS]
+    return [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key), "b": cell_name(*b_key),
+             "metric": m, "seeds_common": len(set(a["seed"]) & set(b["seed"])), **p}
+            for case, (cid, title, a_key, b_key), a, b in cells if len(a) and len(b)
+            for m, p in paired_stats(a, b, _metrics(frame), **bootstrap).items()]
 
 
 # --------------------------------------------------------------------------- text
