@@ -16,8 +16,8 @@ import pandas as pd
 from .. import stats
 from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
-from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics, load as frame_load,
-                    paired_stats)
+from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics,
+                    load as frame_load, paired_stats)
 from .output import Output
 from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
@@ -72,7 +72,7 @@ def paired_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
     cells = [(case, c, cell_runs(frame, case, c[2]), cell_runs(frame, case, c[3]))
              for case in case_names(frame) for c in COMPARISONS]
     return [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key), "b": cell_name(*b_key),
-             "metric": m, "seeds_common": len(set(a["seed"]) & set(b["seed"])), **p}
+             "metric": m, "seeds_common": p["n"] + p["n_dropped"], **p}  # the pairs stats.paired was given
             for case, (cid, title, a_key, b_key), a, b in cells if len(a) and len(b)
             for m, p in paired_stats(a, b, _metrics(frame), **bootstrap).items()]
 
