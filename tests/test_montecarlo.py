@@ -144,6 +144,38 @@ def test_report_summary_merges_seed_batches_and_counts_divergence(synthetic):
     assert (out / "boxes.png").stat().st_size > 10_000 and (out / "paired.png").stat().st_size > 10_000
 
 
+def test_the_figures_draw_each_cells_values_and_each_pairs_ratio_seed_by_seed(synthetic, monkeypatch):
+    """What the two figures hand to matplotlib's boxplot, against the fixture's known arrays: each
+    cell's values (a diverged run not drawn) and, per comparison, b / a seed by seed; a comparison
+    whose cell is absent gets no row of panels."""
+    root, _, base_iae, base_iau = synthetic
+    drawn, draw = [], mc._boxes
+
+    def recorded(ax, data, labels, *args, **kwargs):
+        drawn.append((labels, data))
+        return draw(ax, data, labels, *args, **kwargs)
+    monkeypatch.setattr(mc, "_boxes", recorded)
+    frame = mc.load([root])
+    mc.boxes_figure(frame)
+    labels, data = drawn[0]  # case1, IAE_1
+    assert labels == ["type1\nbaseline", "type1\niait2f", "it2\nbaseline", "it2\niait2f"]
+    np.testing.assert_array_equal(data[0], base_iae[:, 0])
+    np.testing.assert_array_equal(data[3], base_iae[:, 0] - 0.1)
+    assert len(data[2]) == 39  # it2+baseline's seed 7 diverged
+    drawn.clear()
+    mc.paired_figure(frame)
+    assert len(drawn) == len(mc.COMPARISONS)  # one case with all four cells: every comparison
+    metrics, ratios = drawn[0]  # the paper's pair: it2+iait2f / type1+baseline
+    assert metrics == ["IAE_1", "IAE_2", "IAU_1", "IAU_2"]
+    np.testing.assert_array_equal(ratios[0], (base_iae[:, 0] - 0.1) / base_iae[:, 0])
+    np.testing.assert_allclose(ratios[2], np.full(40, 1.5), rtol=1e-15)
+    _, ratios = drawn[2]  # approximator@baseline: it2+baseline / type1+baseline, the same values
+    np.testing.assert_array_equal(ratios[0], np.ones(39))
+    drawn.clear()
+    fig = mc.paired_figure(mc.load([root / "case1/type1-baseline", root / "case1/it2-iait2f"]))
+    assert [labels for labels, _ in drawn] == [metrics] and len(fig.axes) == 1  # the paper's pair alone
+
+
 def test_report_is_deterministic(synthetic, tmp_path):
     root, out, _, _ = synthetic
     again = tmp_path / "again"

@@ -248,12 +248,17 @@ def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band:
     return pd.DataFrame(rows)
 
 
-def paired_stats(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], **bootstrap) -> dict:
-    """Per metric, `stats.paired` of b's runs against a's over the seeds both have, in seed order (a diverged
-    run's value counts as missing, as in cell_stats)."""
+def paired_runs(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str]) -> tuple:
+    """(a, b): two cells' runs over the seeds both have, indexed by seed in order (a diverged run's
+    `metrics` count as missing, as in cell_stats)."""
     common = sorted(set(a["seed"]) & set(b["seed"]))
-    a, b = (x.assign(**{m: x[m].where(x["status"] == "ok") for m in metrics}).set_index("seed").loc[common]
-            for x in (a, b))
+    return tuple(x.assign(**{m: x[m].where(x["status"] == "ok") for m in metrics}).set_index("seed").loc[common]
+                 for x in (a, b))
+
+
+def paired_stats(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], **bootstrap) -> dict:
+    """Per metric, `stats.paired` of b's runs against a's (`paired_runs`)."""
+    a, b = paired_runs(a, b, metrics)
     return {m: stats.paired(a[m].to_numpy(float), b[m].to_numpy(float), **bootstrap) for m in metrics}
 
 

@@ -17,7 +17,7 @@ from .. import stats
 from . import NO_FIGURES, Page, arg, cfg_get
 from .cells import CELLS, TYPE1, TYPE2, case_number, cell_name
 from .frame import (CELL, case_names, cell_runs, cell_stats, config_of, integral_metrics as _metrics,
-                    load as frame_load, paired_stats)
+                    load as frame_load, paired_runs, paired_stats)
 from .output import Output
 from .render import MISSING, interval, pct, plain_log_ticks, png, render, shown, sig as g, table, with_interval
 
@@ -40,20 +40,6 @@ def load(paths: Sequence) -> pd.DataFrame:
     frame = frame_load(paths)
     frame.loc[frame["status"] != "ok", _metrics(frame)] = np.nan
     return frame
-
-
-def _cell(frame: pd.DataFrame, case: str, cell) -> pd.DataFrame:
-    """One cell's runs indexed by seed (empty if the cell is absent)."""
-    return cell_runs(frame, case, cell).set_index("seed")
-
-
-def _pairs(frame: pd.DataFrame, case: str, a_key, b_key):
-    """(a, b) indexed by their common seeds, or None when a cell is absent."""
-    a, b = _cell(frame, case, a_key), _cell(frame, case, b_key)
-    if a.empty or b.empty:
-        return None
-    common = a.index.intersection(b.index).sort_values()
-    return a.loc[common], b.loc[common]
 
 
 # --------------------------------------------------------------------------- statistics
@@ -168,7 +154,7 @@ def boxes_figure(frame: pd.DataFrame):
     axes = fig.subplots(len(metrics), len(cases), squeeze=False)
     colors = {TYPE1: "tab:blue", TYPE2: "tab:red"}
     for j, case in enumerate(cases):
-        cells = {ak: cell for ak in CELLS if not (cell := _cell(frame, case, ak)).empty}
+        cells = {ak: cell for ak in CELLS if not (cell := cell_runs(frame, case, ak)).empty}
         for i, metric in enumerate(metrics):
             if not cells:
                 continue
@@ -187,16 +173,18 @@ def paired_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
     cases, metrics = case_names(frame), _metrics(frame)
-    comps = [c for c in COMPARISONS if any(_pairs(frame, k, c[2], c[3]) is not None for k in cases)]
+    cells = {(k, cid): (cell_runs(frame, k, a), cell_runs(frame, k, b)) for k in cases for cid, _, a, b in COMPARISONS}
+    pairs = {key: paired_runs(a, b, metrics) for key, (a, b) in cells.items() if len(a) and len(b)}
+    comps = [c for c in COMPARISONS if any((k, c[0]) in pairs for k in cases)]
     fig = Figure(figsize=(3.6 * len(cases), 2.3 * max(1, len(comps))), layout="constrained")
     axes = fig.subplots(max(1, len(comps)), len(cases), squeeze=False)
     for i, (cid, title, a_key, b_key) in enumerate(comps):
         for j, case in enumerate(cases):
-            pair = _pairs(frame, case, a_key, b_key)
-            if pair is None:
+            if (case, cid) not in pairs:  # a cell of the comparison absent in this case
                 axes[i][j].set_axis_off()
                 continue
-            ratios = [(pair[1][m] / pair[0][m]).to_numpy() for m in metrics]
+            a, b = pairs[case, cid]
+            ratios = [(b[m] / a[m]).to_numpy() for m in metrics]
             data = [r[np.isfinite(r) & (r > 0)] for r in ratios]
             _boxes(axes[i][j], data, metrics, case if i == 0 else None, all(d.size for d in data), one=True)
             if j == 0:
