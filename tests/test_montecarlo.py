@@ -160,8 +160,9 @@ def test_the_figures_draw_each_cells_values_and_each_pairs_ratio_seed_by_seed(sy
     labels, data = drawn[0]  # case1, IAE_1
     assert labels == ["type1\nbaseline", "type1\niait2f", "it2\nbaseline", "it2\niait2f"]
     np.testing.assert_array_equal(data[0], base_iae[:, 0])
+    np.testing.assert_array_equal(data[1], base_iae[:, 0])
+    np.testing.assert_array_equal(data[2], np.delete(base_iae[:, 0], 7))  # it2+baseline's seed 7 diverged
     np.testing.assert_array_equal(data[3], base_iae[:, 0] - 0.1)
-    assert len(data[2]) == 39  # it2+baseline's seed 7 diverged
     drawn.clear()
     mc.paired_figure(frame)
     assert len(drawn) == len(mc.COMPARISONS)  # one case with all four cells: every comparison
@@ -174,6 +175,30 @@ def test_the_figures_draw_each_cells_values_and_each_pairs_ratio_seed_by_seed(sy
     drawn.clear()
     fig = mc.paired_figure(mc.load([root / "case1/type1-baseline", root / "case1/it2-iait2f"]))
     assert [labels for labels, _ in drawn] == [metrics] and len(fig.axes) == 1  # the paper's pair alone
+
+
+def test_the_paired_figure_leaves_blank_the_panel_of_a_cell_absent_in_one_case(tmp_path):
+    """Two cases, it2+baseline run in case2 only: the figure's rows are the paper's pair and the two
+    comparisons with it2+baseline (approximator@baseline, controller@it2), whose case1 panels are blank."""
+    seeds, values = [0, 1, 2], np.ones((3, 2))
+    for case, cells in (("case1", ("type1-baseline", "it2-iait2f")),
+                        ("case2", ("type1-baseline", "it2-iait2f", "it2-baseline"))):
+        for cell in cells:
+            _write_cell(tmp_path / case / cell / "traces.h5", case, *cell.split("-"), seeds, values, 50 * values)
+    fig = mc.paired_figure(mc.load([tmp_path]))
+    assert [ax.axison for ax in fig.axes] == [True, True, False, True, False, True]  # rows x (case1, case2)
+
+
+def test_two_cells_are_paired_by_seed_whatever_their_order_and_a_diverged_run_is_missing():
+    """frame.paired_runs on two hand-built cells: b lacks a's seed 1 and lists its seeds in another
+    order; a's seed 3 diverged, with a finite value left in its row. The pairs are seeds 0, 2, 3."""
+    from it2exp.report.frame import paired_runs
+
+    a = pd.DataFrame({"seed": [0, 1, 2, 3], "status": ["ok", "ok", "ok", "diverged"], "IAE_1": [1.0, 2.0, 3.0, 4.0]})
+    b = pd.DataFrame({"seed": [3, 0, 2], "status": ["ok"] * 3, "IAE_1": [30.0, 10.0, 20.0]})
+    a, b = paired_runs(a, b, ["IAE_1"])
+    assert list(a.index) == list(b.index) == [0, 2, 3]
+    np.testing.assert_array_equal((b["IAE_1"] / a["IAE_1"]).to_numpy(), [10.0, 20.0 / 3.0, np.nan])
 
 
 def test_report_is_deterministic(synthetic, tmp_path):

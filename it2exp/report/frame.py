@@ -7,7 +7,7 @@ import functools
 import json
 import os
 from pathlib import Path
-from typing import Iterable, List, Optional, Sequence
+from typing import Iterable, List, Optional, Sequence, Tuple
 
 import h5py
 import numpy as np
@@ -248,9 +248,9 @@ def cell_stats(frame: pd.DataFrame, by: List[str], metrics: Sequence[str], band:
     return pd.DataFrame(rows)
 
 
-def paired_runs(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str]) -> tuple:
-    """(a, b): two cells' runs over the seeds both have, indexed by seed in order (a diverged run's
-    `metrics` count as missing, as in cell_stats)."""
+def paired_runs(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str]) -> Tuple[pd.DataFrame, pd.DataFrame]:
+    """(a, b): two cells' runs over the seeds both have, indexed by seed in ascending order, empty
+    when they share none (a diverged run's `metrics` count as missing, as in cell_stats)."""
     common = sorted(set(a["seed"]) & set(b["seed"]))
     return tuple(x.assign(**{m: x[m].where(x["status"] == "ok") for m in metrics}).set_index("seed").loc[common]
                  for x in (a, b))

@@ -147,6 +147,8 @@ def _boxes(ax, data, labels, title, log, one=False, **style):
 
 
 def boxes_figure(frame: pd.DataFrame):
+    """Per metric and case, a box per cell of its values over the seeds (`frame` as `load` gives it:
+    a diverged run's values missing)."""
     from matplotlib.figure import Figure
 
     cases, metrics = case_names(frame), _metrics(frame)
@@ -170,6 +172,8 @@ def boxes_figure(frame: pd.DataFrame):
 
 
 def paired_figure(frame: pd.DataFrame):
+    """Per comparison and case, a box per metric of b / a seed by seed (`frame.paired_runs`); a
+    comparison with a cell absent in a case leaves that panel blank."""
     from matplotlib.figure import Figure
 
     cases, metrics = case_names(frame), _metrics(frame)
