@@ -1085,7 +1085,11 @@ def _record_and_raise(signum, frame):
 @contextlib.contextmanager
 def _interruptible() -> Iterator[None]:
     """SIGTERM raises `Interrupted` in the main thread, as Ctrl-C raises KeyboardInterrupt
-    (the default SIGTERM would end the process without closing the traces file)."""
+    (the default SIGTERM would end the process without closing the traces file). An error
+    raised after a signal arrived is that signal's: its Interrupted was dropped where it
+    landed, and what failed next followed from it (numpy's array coercion clears an
+    exception raised in a sequence's `__len__`, then reports the config's matrix as not
+    numeric: a job stopped by SIGTERM once said `error: plant.gains.K_C: ...`)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -1095,6 +1099,12 @@ def _interruptible() -> Iterator[None]:
     hook, sys.unraisablehook = sys.unraisablehook, _quiet_when_interrupted(sys.unraisablehook)
     try:
         yield
+    except Exception as exc:  # noqa: BLE001 - re-raised unless a signal came first
+        if not _JOB_SIGNAL:
+            raise
+        log.info("after %s: %s: %s (the signal's consequence)", signal.Signals(_JOB_SIGNAL).name,
+                 type(exc).__name__, _one_line(str(exc)))
+        raise Interrupted(_JOB_SIGNAL) from exc
     finally:
         sys.unraisablehook = hook
         for sig, handler in previous.items():

@@ -133,6 +133,40 @@ def test_a_signal_whose_interrupt_a_launcher_swallowed_still_ends_the_sweep_as_i
     assert worker.exitcode == -signal.SIGTERM
 
 
+class _SignallingRows:
+    """A nested list as numpy sees OmegaConf's ListConfig (a sequence: `__len__`, `__getitem__`),
+    whose `__len__` sends this process SIGTERM: the handler's Interrupted is raised inside numpy's
+    array coercion, which clears it and reports the rows as not numeric (numpy 2.4)."""
+
+    def __init__(self, rows):
+        self.rows = rows
+
+    def __len__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return len(self.rows)
+
+    def __getitem__(self, i):
+        return self.rows[i]
+
+
+def test_an_error_after_a_signal_numpy_dropped_stops_the_job_as_interrupted():
+    """SIGTERM landing inside numpy's coercion of a config matrix (seen in a full suite: a joblib job
+    whose sweep took kill -9 logged `error: plant.gains.K_C: must be a numeric matrix of shape (4, 2)`
+    instead of its interrupted line): the ConfigError that follows is the signal's, and the job ends
+    as Interrupted(SIGTERM), the error its cause. Without a signal the ConfigError stays itself."""
+    from it2exp.config import ConfigError
+    from it2exp.control.parts import matrix
+
+    with pytest.raises(runner.Interrupted) as ended:
+        with runner._interruptible():
+            matrix("plant.gains.K_C", _SignallingRows([[1.0, 2.0]]), (1, 2))
+    assert ended.value.signum == signal.SIGTERM and isinstance(ended.value.__cause__, ConfigError)
+    assert signal.getsignal(signal.SIGTERM) is not runner._raise_interrupted  # restored
+    with pytest.raises(ConfigError, match="plant.gains.K_C"):
+        with runner._interruptible():
+            matrix("plant.gains.K_C", [["x"]], (1, 1))
+
+
 DROPS_THE_INTERRUPT = """
 import sys
 import it2exp.runner as runner
