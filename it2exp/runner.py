@@ -146,9 +146,12 @@ def as_config_error(exc: Exception, key: str = "config") -> ConfigError:
 @contextlib.contextmanager
 def _exit_on_config_error(key: str = "config"):
     """One line and exit code 2 for any exception raised before any work: Hydra turns an
-    exception of a callback into a warning and runs the job anyway, so none may escape."""
+    exception of a callback into a warning and runs the job anyway, so none may escape. A
+    signal meanwhile escapes as `Interrupted`, even when what it raised was dropped and an
+    error followed (`_interruptible`)."""
     try:
-        yield
+        with _interruptible():
+            yield
     except Exception as exc:  # noqa: BLE001 - see above
         report_error(_interpolating_override(exc, sys.argv[1:], as_config_error(exc, key)))
         sys.exit(EXIT_CONFIG_ERROR)
@@ -1034,7 +1037,8 @@ class Interrupted(KeyboardInterrupt):
 # the first SIGTERM or SIGINT of the running job (0: none), reset by `_interruptible`: Python
 # drops an exception raised inside a callback from C (numba's compiler calls llvmlite's
 # object-cache notifier through ctypes) or a finaliser, and the job then stops at its next
-# batch (`_stop_if_signalled`) instead of running on to write itself as finished
+# batch (`_stop_if_signalled`) or its next error (`_interruptible`) instead of running on
+# to write itself as finished
 _JOB_SIGNAL = 0
 
 
@@ -1086,10 +1090,11 @@ def _record_and_raise(signum, frame):
 def _interruptible() -> Iterator[None]:
     """SIGTERM raises `Interrupted` in the main thread, as Ctrl-C raises KeyboardInterrupt
     (the default SIGTERM would end the process without closing the traces file). An error
-    raised after a signal arrived is that signal's: its Interrupted was dropped where it
-    landed, and what failed next followed from it (numpy's array coercion clears an
-    exception raised in a sequence's `__len__`, then reports the config's matrix as not
-    numeric: a job stopped by SIGTERM once said `error: plant.gains.K_C: ...`)."""
+    raised after a signal arrived ends the job as that signal's: its Interrupted was dropped
+    where it landed, or replaced while unwinding, and what failed next most likely followed
+    from it (numpy's array coercion clears an exception raised in a sequence's `__len__`, then
+    reports the config's matrix as not numeric: a job stopped by SIGTERM once said `error:
+    plant.gains.K_C: ...`). The error and its traceback go to the log."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -1102,8 +1107,8 @@ def _interruptible() -> Iterator[None]:
     except Exception as exc:  # noqa: BLE001 - re-raised unless a signal came first
         if not _JOB_SIGNAL:
             raise
-        log.info("after %s: %s: %s (the signal's consequence)", signal.Signals(_JOB_SIGNAL).name,
-                 type(exc).__name__, _one_line(str(exc)))
+        log.info("after %s: %s: %s (most likely the signal's consequence)", signal.Signals(_JOB_SIGNAL).name,
+                 type(exc).__name__, _one_line(str(exc)), exc_info=True)
         raise Interrupted(_JOB_SIGNAL) from exc
     finally:
         sys.unraisablehook = hook
@@ -1158,23 +1163,25 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir", provenance: di
     then `provenance` (.hydra/'s files, `provenance_files`) when given.
 
     Raises ConfigError (bad input, a directory another job writes), DiskFull, or
-    Interrupted (SIGTERM, Ctrl-C) after closing the traces file: its complete runs resume."""
+    Interrupted (SIGTERM, Ctrl-C; also when one of the others follows a signal) after
+    closing the traces file: its complete runs resume."""
     out_dir = Path(out_dir).absolute()
-    try:
-        seeds = preflight(cfg, out_dir, key)
-    except Exception as exc:  # noqa: BLE001 - every failure of a check is bad input (`as_config_error`)
-        raise as_config_error(exc) from None
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with writer_lock(out_dir, key), _interruptible():
-        container = OmegaConf.to_container(cfg, resolve=True)
-        if not cfg.overwrite:  # again under the lock: a job that ended meanwhile may have left traces
-            check_existing(out_dir, container, key)
-        check_dir(out_dir, container, key, bool(cfg.overwrite))
-        warn_identical_runs(cfg, len(seeds))
-        final = _execute_locked(cfg, out_dir, seeds)
-        if provenance is not None:
-            write_provenance(out_dir, provenance)
-        return final
+    with _interruptible():
+        try:
+            seeds = preflight(cfg, out_dir, key)
+        except Exception as exc:  # noqa: BLE001 - every failure of a check is bad input (`as_config_error`)
+            raise as_config_error(exc) from None
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with writer_lock(out_dir, key):
+            container = OmegaConf.to_container(cfg, resolve=True)
+            if not cfg.overwrite:  # again under the lock: a job that ended meanwhile may have left traces
+                check_existing(out_dir, container, key)
+            check_dir(out_dir, container, key, bool(cfg.overwrite))
+            warn_identical_runs(cfg, len(seeds))
+            final = _execute_locked(cfg, out_dir, seeds)
+            if provenance is not None:
+                write_provenance(out_dir, provenance)
+            return final
 
 
 def random_sources(cfg) -> list[str]:

@@ -7,6 +7,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -149,22 +150,51 @@ class _SignallingRows:
         return self.rows[i]
 
 
-def test_an_error_after_a_signal_numpy_dropped_stops_the_job_as_interrupted():
-    """SIGTERM landing inside numpy's coercion of a config matrix (seen in a full suite: a joblib job
-    whose sweep took kill -9 logged `error: plant.gains.K_C: must be a numeric matrix of shape (4, 2)`
-    instead of its interrupted line): the ConfigError that follows is the signal's, and the job ends
-    as Interrupted(SIGTERM), the error its cause. Without a signal the ConfigError stays itself."""
-    from it2exp.config import ConfigError
+def _refused_by_numpy():
+    """parts.matrix of rows whose `__len__` signals: numpy drops the Interrupted, matrix refuses."""
     from it2exp.control.parts import matrix
 
-    with pytest.raises(runner.Interrupted) as ended:
-        with runner._interruptible():
-            matrix("plant.gains.K_C", _SignallingRows([[1.0, 2.0]]), (1, 2))
-    assert ended.value.signum == signal.SIGTERM and isinstance(ended.value.__cause__, ConfigError)
-    assert signal.getsignal(signal.SIGTERM) is not runner._raise_interrupted  # restored
+    matrix("plant.gains.K_C", _SignallingRows([[1.0, 2.0]]), (1, 2))
+
+
+def _refused_after_a_swallowed_signal():
+    """The same without numpy: the Interrupted caught and dropped, then a ConfigError."""
+    from it2exp.config import ConfigError
+
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+    except runner.Interrupted:
+        pass
+    raise ConfigError("plant.gains.K_C", "must be a numeric matrix of shape (1, 2)")
+
+
+@pytest.mark.parametrize("refused", [_refused_by_numpy, _refused_after_a_swallowed_signal])
+def test_an_error_after_a_dropped_signal_stops_the_job_as_interrupted(refused, monkeypatch):
+    """SIGTERM whose Interrupted is dropped, then a ConfigError (seen in a full suite: a joblib job whose
+    sweep took kill -9 logged `error: plant.gains.K_C: must be a numeric matrix of shape (4, 2)`
+    instead of its interrupted line, the signal having landed in numpy's coercion of the matrix): the
+    job's context and the callbacks' (`_exit_on_config_error`) end as Interrupted(SIGTERM), the error
+    its cause, and restore the handlers; without a signal the error stays itself."""
+    from it2exp.config import ConfigError
+
+    monkeypatch.setattr(runner, "_JOB_SIGNAL", 0)
+    hook = sys.unraisablehook
+
+    def ignored(signum, frame):  # what a context that installs no handler leaves: a failure, not an exit
+        pass
+    outside = signal.signal(signal.SIGTERM, ignored)
+    try:
+        for context in (runner._interruptible, runner._exit_on_config_error):
+            with pytest.raises(runner.Interrupted) as ended:
+                with context():
+                    refused()
+            assert ended.value.signum == signal.SIGTERM and isinstance(ended.value.__cause__, ConfigError)
+            assert signal.getsignal(signal.SIGTERM) is ignored and sys.unraisablehook is hook  # restored
+    finally:
+        signal.signal(signal.SIGTERM, outside)
     with pytest.raises(ConfigError, match="plant.gains.K_C"):
         with runner._interruptible():
-            matrix("plant.gains.K_C", [["x"]], (1, 1))
+            raise ConfigError("plant.gains.K_C", "must be finite")
 
 
 DROPS_THE_INTERRUPT = """
