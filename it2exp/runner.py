@@ -148,10 +148,11 @@ def _exit_on_config_error(key: str = "config"):
     """One line and exit code 2 for any exception raised before any work: Hydra turns an
     exception of a callback into a warning and runs the job anyway, so none may escape. A
     signal meanwhile escapes as `Interrupted`, even when what it raised was dropped and an
-    error followed (`_interruptible`)."""
+    error followed, or nothing did (`_interruptible`, `_stop_if_signalled`)."""
     try:
         with _interruptible():
             yield
+            _stop_if_signalled()
     except Exception as exc:  # noqa: BLE001 - see above
         report_error(_interpolating_override(exc, sys.argv[1:], as_config_error(exc, key)))
         sys.exit(EXIT_CONFIG_ERROR)
@@ -1094,7 +1095,7 @@ def _interruptible() -> Iterator[None]:
     where it landed, or replaced while unwinding, and what failed next most likely followed
     from it (numpy's array coercion clears an exception raised in a sequence's `__len__`, then
     reports the config's matrix as not numeric: a job stopped by SIGTERM once said `error:
-    plant.gains.K_C: ...`). The error and its traceback go to the log."""
+    plant.gains.K_C: ...`). The error is logged."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -1108,7 +1109,7 @@ def _interruptible() -> Iterator[None]:
         if not _JOB_SIGNAL:
             raise
         log.info("after %s: %s: %s (most likely the signal's consequence)", signal.Signals(_JOB_SIGNAL).name,
-                 type(exc).__name__, _one_line(str(exc)), exc_info=True)
+                 type(exc).__name__, _one_line(str(exc)))
         raise Interrupted(_JOB_SIGNAL) from exc
     finally:
         sys.unraisablehook = hook
@@ -1171,6 +1172,7 @@ def execute(cfg: DictConfig, out_dir, key: str = "hydra.run.dir", provenance: di
             seeds = preflight(cfg, out_dir, key)
         except Exception as exc:  # noqa: BLE001 - every failure of a check is bad input (`as_config_error`)
             raise as_config_error(exc) from None
+        _stop_if_signalled()  # a signal dropped while checking (a compile's ctypes callback): before any file
         out_dir.mkdir(parents=True, exist_ok=True)
         with writer_lock(out_dir, key):
             container = OmegaConf.to_container(cfg, resolve=True)

@@ -168,13 +168,25 @@ def _refused_after_a_swallowed_signal():
     raise ConfigError("plant.gains.K_C", "must be a numeric matrix of shape (1, 2)")
 
 
-@pytest.mark.parametrize("refused", [_refused_by_numpy, _refused_after_a_swallowed_signal])
-def test_an_error_after_a_dropped_signal_stops_the_job_as_interrupted(refused, monkeypatch):
+def _passed_after_a_swallowed_signal():
+    """The Interrupted caught and dropped, and nothing fails after it."""
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+    except runner.Interrupted:
+        pass
+
+
+@pytest.mark.parametrize("refused, contexts", [
+    (_refused_by_numpy, ("_interruptible", "_exit_on_config_error")),
+    (_refused_after_a_swallowed_signal, ("_interruptible", "_exit_on_config_error")),
+    (_passed_after_a_swallowed_signal, ("_exit_on_config_error",))])  # a job's own stops at its next batch
+def test_an_error_after_a_dropped_signal_stops_the_job_as_interrupted(refused, contexts, monkeypatch):
     """SIGTERM whose Interrupted is dropped, then a ConfigError (seen in a full suite: a joblib job whose
     sweep took kill -9 logged `error: plant.gains.K_C: must be a numeric matrix of shape (4, 2)`
     instead of its interrupted line, the signal having landed in numpy's coercion of the matrix): the
     job's context and the callbacks' (`_exit_on_config_error`) end as Interrupted(SIGTERM), the error
-    its cause, and restore the handlers; without a signal the error stays itself."""
+    its cause, and restore the handlers; the callbacks' checks end so when nothing failed, too. Without
+    a signal the error stays itself."""
     from it2exp.config import ConfigError
 
     monkeypatch.setattr(runner, "_JOB_SIGNAL", 0)
@@ -184,11 +196,13 @@ def test_an_error_after_a_dropped_signal_stops_the_job_as_interrupted(refused, m
         pass
     outside = signal.signal(signal.SIGTERM, ignored)
     try:
-        for context in (runner._interruptible, runner._exit_on_config_error):
+        for context in contexts:
             with pytest.raises(runner.Interrupted) as ended:
-                with context():
+                with getattr(runner, context)():
                     refused()
-            assert ended.value.signum == signal.SIGTERM and isinstance(ended.value.__cause__, ConfigError)
+            assert ended.value.signum == signal.SIGTERM
+            if refused is _refused_after_a_swallowed_signal:  # (numpy may one day pass the Interrupted on)
+                assert isinstance(ended.value.__cause__, ConfigError)
             assert signal.getsignal(signal.SIGTERM) is ignored and sys.unraisablehook is hook  # restored
     finally:
         signal.signal(signal.SIGTERM, outside)
