@@ -53,13 +53,19 @@ def summary_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
             for (case, a, c), r in zip(cells.index, cells.to_dict("records")) for m in _metrics(frame)]
 
 
+def comparison_cells(frame: pd.DataFrame) -> dict:
+    """{(case, comparison): (a's runs, b's runs)} of each COMPARISONS entry whose two cells the case
+    has, case by case in the frame's order."""
+    found = {(case, c): (cell_runs(frame, case, c[2]), cell_runs(frame, case, c[3]))
+             for case in case_names(frame) for c in COMPARISONS}
+    return {key: (a, b) for key, (a, b) in found.items() if len(a) and len(b)}
+
+
 def paired_rows(frame: pd.DataFrame, **bootstrap) -> List[dict]:
     """Per case, comparison and metric: `frame.paired_stats` of b against a over their common seeds."""
-    cells = [(case, c, cell_runs(frame, case, c[2]), cell_runs(frame, case, c[3]))
-             for case in case_names(frame) for c in COMPARISONS]
     return [{"case": case, "comparison": cid, "title": title, "a": cell_name(*a_key), "b": cell_name(*b_key),
              "metric": m, "seeds_common": p["n"] + p["n_dropped"], **p}  # the pairs stats.paired was given
-            for case, (cid, title, a_key, b_key), a, b in cells if len(a) and len(b)
+            for (case, (cid, title, a_key, b_key)), (a, b) in comparison_cells(frame).items()
             for m, p in paired_stats(a, b, _metrics(frame), **bootstrap).items()]
 
 
@@ -177,8 +183,7 @@ def paired_figure(frame: pd.DataFrame):
     from matplotlib.figure import Figure
 
     cases, metrics = case_names(frame), _metrics(frame)
-    cells = {(k, cid): (cell_runs(frame, k, a), cell_runs(frame, k, b)) for k in cases for cid, _, a, b in COMPARISONS}
-    pairs = {key: paired_runs(a, b, metrics) for key, (a, b) in cells.items() if len(a) and len(b)}
+    pairs = {(case, c[0]): paired_runs(a, b, metrics) for (case, c), (a, b) in comparison_cells(frame).items()}
     comps = [c for c in COMPARISONS if any((k, c[0]) in pairs for k in cases)]
     fig = Figure(figsize=(3.6 * len(cases), 2.3 * max(1, len(comps))), layout="constrained")
     axes = fig.subplots(max(1, len(comps)), len(cases), squeeze=False)
